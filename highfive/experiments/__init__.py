@@ -1,0 +1,1 @@
+"""Experiments: the checker comparison and its report."""

@@ -1,0 +1,62 @@
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(scope="session")
+def box_scenario():
+    """A low box at the origin that only the robot's base can touch."""
+    from highfive.scene import scenario_from_dict
+
+    return scenario_from_dict({
+        "name": "box-fixture",
+        "workspace": {"x": [-2.0, 2.0], "y": [-2.0, 2.0]},
+        "robot": {"start": [-1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]},
+        "obstacles": [{"name": "crate", "shape": "box", "size": [0.4, 0.6, 0.3],
+                       "position": [0.0, 0.0, 0.15]}],
+    })
+
+
+@pytest.fixture(scope="session")
+def arch_scenario():
+    from highfive.scene import generate
+
+    return generate("arch", 0)
+
+
+@pytest.fixture(scope="session")
+def rooms_scenario():
+    from highfive.scene import generate
+
+    return generate("rooms", 0)
+
+
+@pytest.fixture(scope="session")
+def missions_scenario():
+    from highfive.scene import generate
+
+    return generate("missions", 0)
+
+
+@pytest.fixture(scope="session")
+def arch_checker(arch_scenario):
+    from highfive.collision.classical import ClassicalChecker
+
+    return ClassicalChecker(arch_scenario)
+
+
+@pytest.fixture(scope="session")
+def box_checker(box_scenario):
+    from highfive.collision.classical import ClassicalChecker
+
+    return ClassicalChecker(box_scenario)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(1234)

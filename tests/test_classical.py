@@ -1,0 +1,94 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from highfive.collision.classical import ClassicalChecker
+from highfive.robot.model import BASE_RADIUS
+from highfive.scene import scenario_from_dict
+
+
+def test_base_c_obstacle_is_the_box_grown_by_the_base_radius(box_checker):
+    # crate: 0.4 x 0.6 footprint at the origin; the arm stays upright, only the base can touch
+    xs = np.linspace(-0.6, 0.6, 61)
+    ys = np.linspace(-0.7, 0.7, 71)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    Q = np.zeros((X.size, 7))
+    Q[:, 0], Q[:, 1] = X.ravel(), Y.ravel()
+    Q[:, 2] = np.random.default_rng(0).uniform(-np.pi, np.pi, len(Q))  # yaw does not matter
+    free = box_checker.are_configs_free(Q)
+    dx = np.maximum(np.abs(Q[:, 0]) - 0.2, 0.0)
+    dy = np.maximum(np.abs(Q[:, 1]) - 0.3, 0.0)
+    dist = np.hypot(dx, dy)  # distance from the base centre to the box footprint
+    clear = np.abs(dist - BASE_RADIUS) > 2e-3  # skip the boundary band
+    expected_free = dist > BASE_RADIUS
+    assert np.array_equal(free[clear], expected_free[clear])
+    assert (~free).sum() > 100
+
+
+def test_witness_points_at_the_colliding_body(box_checker):
+    q = np.zeros(7)
+    q[0] = 0.35  # base overlaps the crate by 0.05 in x
+    w = box_checker.witnesses(q)
+    assert w and w[0].body == "base" and w[0].obstacle == "crate"
+    assert abs(w[0].depth - 0.05) < 1e-3
+    assert box_checker.colliding_bodies(q).tolist() == [True, False, False, False, False, False]
+
+
+def test_witness_for_the_hand():
+    s = scenario_from_dict({
+        "workspace": {"x": [-2.0, 2.0], "y": [-2.0, 2.0]},
+        "obstacles": [{"name": "ball", "shape": "sphere", "size": [0.03],
+                       "position": [0.0, 0.0, 1.74]}],
+    })
+    c = ClassicalChecker(s)
+    w = c.witnesses(np.zeros(7))  # hand spans z in [1.675, 1.775]
+    assert [x.body for x in w] == ["hand"] and w[0].obstacle == "ball"
+
+
+def test_clearance_of_the_base(box_checker):
+    q = np.zeros(7)
+    q[0] = 0.9  # base surface at 0.7, box face at 0.2
+    env, self_ = box_checker.clearance(q[None])
+    assert abs(env[0, 0] - 0.5) < 1e-6
+    assert env.shape == self_.shape == (1, 6)
+
+
+def test_counts_configurations_not_calls(box_checker):
+    box_checker.reset_stats()
+    box_checker.are_configs_free(np.zeros((17, 7)))
+    assert box_checker.stats["classical_checks"] == 17
+
+
+def test_moving_obstacle_is_posed_by_time():
+    s = scenario_from_dict({
+        "workspace": {"x": [-3.0, 3.0], "y": [-3.0, 3.0]},
+        "obstacles": [{"name": "cart", "shape": "box", "size": [0.4, 0.4, 0.4],
+                       "position": [1.0, 0.0, 0.2],
+                       "motion": {"waypoints": [[0.0, 1.0, 0.0, 0.2], [10.0, -1.0, 0.0, 0.2]]}}],
+    })
+    c = ClassicalChecker(s)
+    assert not c.is_static
+    q = np.zeros(7)
+    assert c.is_config_free(q, t=0.0)
+    assert not c.is_config_free(q, t=5.0)
+    assert c.is_config_free(q, t=10.0)
+    Q = np.zeros((3, 7))
+    assert c.are_configs_free(Q, t=np.array([0.0, 5.0, 10.0])).tolist() == [True, False, True]
+    a, b = np.zeros(7), np.zeros(7)
+    b[3] = 0.5
+    assert not c.is_edge_free(a, b, 4.0, 6.0)
+    assert c.is_edge_free(a, b, 0.0, 0.5)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_edges_agree_with_dense_point_checks(arch_checker, seed):
+    rng = np.random.default_rng(seed)
+    sp = arch_checker.space
+    A = sp.sample(rng, 60)
+    B = A + rng.normal(scale=0.3, size=A.shape)
+    B[:, :2] = np.clip(B[:, :2], sp.lower[:2], sp.upper[:2])
+    verdict = arch_checker.are_edges_free(A, B)
+    for i in range(len(A)):
+        pts = sp.edge_points(A[i], B[i])
+        assert verdict[i] == bool(arch_checker.are_configs_free(pts).all())
