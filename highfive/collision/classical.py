@@ -83,6 +83,11 @@ class ClassicalChecker:
         self._body_row = {}
         for idx, name in self.model.robot_body_indices.items():
             self._body_row[int(idx)] = BODY_NAMES.index(name)
+        plant = self.model.plant
+        self._moving_body = {}
+        for m, p in enumerate(self.model.moving):
+            body = plant.GetBodyByName(p.name)
+            self._moving_body[int(body.index())] = m
         self.reset_stats()
 
     # --- the checker protocol --------------------------------------------------------
@@ -128,33 +133,36 @@ class ClassicalChecker:
         points, edge_index, times = edge_samples(self.space, A, B, t_a, t_b)
         return self.check_edge_points(points, edge_index, times, len(A))
 
-    def check_edge_points(self, points, edge_index, times, num_edges,
-                          skip=None) -> np.ndarray:
+    def check_edge_points(self, points, edge_index, times, num_edges, skip=None, *,
+                          return_collisions: bool = False):
         """Coarse-to-fine exact check of precomputed edge points.
 
         Args:
             points: (m, 7) interpolated points, edge after edge.
-            edge_index: (m,) the edge of each point.
+            edge_index: (m,) the edge of each point (non-decreasing).
             times: (m,) scene time of each point.
             num_edges: number of edges.
             skip: optional (m,) bool, points already known free (not checked).
+            return_collisions: also return the indices of the points found in collision.
         """
         free = np.ones(num_edges, dtype=bool)
-        if len(points) == 0:
-            return free
-        starts = np.searchsorted(edge_index, np.arange(num_edges))
-        local = np.arange(len(points)) - starts[edge_index]
-        last = np.r_[edge_index[1:] != edge_index[:-1], True]
-        todo = np.ones(len(points), dtype=bool) if skip is None else ~skip
-        for stride in _ROUNDS:
-            pick = todo & free[edge_index] & ((local % stride == 0) | last)
-            if not pick.any():
-                continue
-            idx = np.flatnonzero(pick)
-            ok = self.are_configs_free(points[idx], times[idx])
-            todo[idx] = False
-            bad = edge_index[idx[~ok]]
-            free[bad] = False
+        hits: list[np.ndarray] = []
+        if len(points):
+            starts = np.searchsorted(edge_index, np.arange(num_edges))
+            local = np.arange(len(points)) - starts[edge_index]
+            last = np.r_[edge_index[1:] != edge_index[:-1], True]
+            todo = np.ones(len(points), dtype=bool) if skip is None else ~skip
+            for stride in _ROUNDS:
+                pick = todo & free[edge_index] & ((local % stride == 0) | last)
+                if not pick.any():
+                    continue
+                idx = np.flatnonzero(pick)
+                ok = self.are_configs_free(points[idx], times[idx])
+                todo[idx] = False
+                free[edge_index[idx[~ok]]] = False
+                hits.append(idx[~ok])
+        if return_collisions:
+            return free, (np.concatenate(hits) if hits else np.zeros(0, np.int64))
         return free
 
     def is_edge_free(self, q_a, q_b, t_a: float = 0.0, t_b: float | None = None) -> bool:
@@ -204,19 +212,24 @@ class ClassicalChecker:
             out[row] = kinds[idx] != RobotCollisionType.kNoCollision
         return out
 
-    def clearance(self, Q, t=0.0, *, influence: float = 1.0):
-        """Per-body clearance of free configurations.
+    def clearance(self, Q, t=0.0, *, influence: float = 1.0, per_moving: bool = False):
+        """Per-body clearance of configurations.
 
         Returns:
             (env, self_) arrays of shape (n, 6): for each configuration and robot body
-            (BODY_NAMES order), the distance to the nearest obstacle (env) and to the
-            nearest other robot body it may collide with (self_), capped at
-            ``influence`` metres; negative when penetrating.
+            (BODY_NAMES order), the distance to the nearest static obstacle (env) and to
+            the nearest other robot body it may collide with (self_), capped at
+            ``influence`` metres; negative when penetrating. With ``per_moving``, a third
+            array (n, M, 6) of distances to each moving obstacle (None if there is none);
+            otherwise moving obstacles count in env.
         """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         full = self.model.full_positions(Q, t)
-        env = np.full((len(Q), len(BODY_NAMES)), influence)
-        self_ = np.full((len(Q), len(BODY_NAMES)), influence)
+        nb = len(BODY_NAMES)
+        env = np.full((len(Q), nb), influence)
+        self_ = np.full((len(Q), nb), influence)
+        M = len(self.model.moving)
+        moving = np.full((len(Q), M, nb), influence) if (per_moving and M) else None
         start = time.perf_counter()
         for n, qf in enumerate(full):
             c = self.checker.CalcRobotClearance(qf, influence)
@@ -226,8 +239,15 @@ class ClassicalChecker:
             d = np.asarray(c.distances())
             kinds = c.collision_types()
             is_self = np.array([k == RobotCollisionType.kSelfCollision for k in kinds])
-            others = [int(i) for i in c.other_indices()]
-            np.minimum.at(env[n], rows[~is_self], d[~is_self])
+            others = np.array([int(i) for i in c.other_indices()])
+            env_rows = ~is_self
+            if moving is not None:
+                m_of = np.array([self._moving_body.get(o, -1) for o in others])
+                on_moving = env_rows & (m_of >= 0)
+                if on_moving.any():
+                    np.minimum.at(moving[n], (m_of[on_moving], rows[on_moving]), d[on_moving])
+                env_rows &= m_of < 0
+            np.minimum.at(env[n], rows[env_rows], d[env_rows])
             if is_self.any():
                 np.minimum.at(self_[n], rows[is_self], d[is_self])
                 orows = np.array([self._body_row.get(o, -1) for o in others])[is_self]
@@ -236,6 +256,8 @@ class ClassicalChecker:
         self._time += time.perf_counter() - start
         self._checks += len(Q)
         self._calls += 1
+        if per_moving:
+            return env, self_, moving
         return env, self_
 
 

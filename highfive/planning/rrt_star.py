@@ -8,7 +8,13 @@ Every iteration hands the checker all the edges it needs in ONE batched
 ``are_edges_free`` call: the edge from each node of the near set (nearest included)
 to the new configuration, which serves both for choosing the parent and for
 rewiring (edges are symmetric), plus the edges from the new configuration to every
-not-yet-connected goal within steering range.
+not-yet-connected goal within steering range. (With a non-static checker the goal
+edges need the new node's time, known only once its parent is chosen, so they take
+a second call in the iterations that have any.)
+
+Randomness comes only from the ``rng`` argument; the default sampler draws its
+uniform samples (and the goal-bias coin flips) in blocks of 128, so a run is
+reproducible for a given seed whatever the wall-clock budget stops it at.
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ Sampler = Callable[[np.random.Generator, int], np.ndarray]
 _TWO_PI = 2.0 * math.pi
 _DUPLICATE = 1e-12  # C-space distance under which a new configuration duplicates a node
 _IMPROVEMENT = 1e-12  # smallest cost decrease that counts as an improvement
+_NO_INDEX = np.empty(0, dtype=np.intp)
+_SAMPLE_BLOCK = 128  # uniform samples (and goal-bias draws) drawn from the rng at once
 
 
 class PlannerStatus(Enum):
@@ -160,15 +168,22 @@ class SearchTree:
     non-root node; ``children[p]`` lists exactly the nodes whose parent is p.
 
     Nodes are stored column-major (Fortran order) so that vectorised operations over
-    all nodes run along contiguous memory.
+    all nodes run along contiguous memory, after ``fixed`` rows (the planner keeps
+    its goal configurations there, so that one distance pass over
+    ``rows_with_fixed()`` serves both the tree and the goals).
 
     Attributes:
         size: number of nodes.
         children: per node, the list of its children.
     """
 
-    def __init__(self, dimension: int, capacity: int = 1024) -> None:
-        self._nodes = np.empty((capacity, dimension), order="F")
+    def __init__(self, dimension: int, capacity: int = 1024, *,
+                 fixed: np.ndarray | None = None) -> None:
+        fixed = np.empty((0, dimension)) if fixed is None else np.atleast_2d(fixed)
+        self._fixed_count = len(fixed)
+        self._storage = np.empty((self._fixed_count + capacity, dimension), order="F")
+        self._storage[: self._fixed_count] = fixed
+        self._nodes = self._storage[self._fixed_count:]
         self._parent = np.full(capacity, -1, dtype=np.intp)
         self._cost = np.zeros(capacity)
         self._time = np.zeros(capacity)
@@ -201,11 +216,16 @@ class SearchTree:
         """(size,) index of the goal a node is, -1 for ordinary nodes."""
         return self._goal[: self.size]
 
+    def rows_with_fixed(self) -> np.ndarray:
+        """(fixed + size, 7): the fixed rows followed by the nodes (a view)."""
+        return self._storage[: self._fixed_count + self.size]
+
     def _grow(self) -> None:
         capacity = 2 * len(self._parent)
-        nodes = np.empty((capacity, self._nodes.shape[1]), order="F")
-        nodes[: self.size] = self._nodes[: self.size]
-        self._nodes = nodes
+        storage = np.empty((self._fixed_count + capacity, self._storage.shape[1]), order="F")
+        storage[: self._fixed_count + self.size] = self.rows_with_fixed()
+        self._storage = storage
+        self._nodes = storage[self._fixed_count:]
         for name, fill in (("_parent", -1), ("_cost", 0.0), ("_time", 0.0), ("_goal", -1)):
             old = getattr(self, name)
             new = np.full(capacity, fill, dtype=old.dtype)
@@ -304,26 +324,34 @@ class _TreeMetric:
     Same metric as the space (weighted Euclidean norm of the wrapped difference; a
     test asserts agreement to 1e-12), specialised for the tree's column-major
     storage: only the continuous columns are wrapped (with ``rint``, which gives
-    the same magnitude as the space's wrap). On the development machine
+    the same magnitude as the space's wrap), in place, and the weighted sum of
+    squares is one matrix-vector product. On the development machine
     ``space.distance`` over 5000 nodes took ~550 us (a float ``%`` on all seven
-    columns); this takes ~50 us, the largest share of the per-iteration overhead.
+    columns); ``squared`` takes ~40 us, the largest share of the per-iteration
+    overhead.
     """
 
     def __init__(self, space: ConfigurationSpace) -> None:
         self.continuous = [int(j) for j in np.flatnonzero(space.continuous)]
-        self.weights = np.asarray(space.weights, dtype=float)
-        self.weighted = not np.all(self.weights == 1.0)
+        self.weights_squared = np.asarray(space.weights, dtype=float) ** 2
+        self._buffer = np.empty((0, space.dimension), order="F")
 
     def squared(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:
-        diff = nodes - q
+        """Squared distances (n,) from each row of ``nodes`` to ``q``."""
+        n = len(nodes)
+        if len(self._buffer) < n:
+            self._buffer = np.empty((max(n, 2 * len(self._buffer)), nodes.shape[1]), order="F")
+        diff = np.subtract(nodes, q, out=self._buffer[:n])
         for j in self.continuous:
             column = diff[:, j]
-            column -= _TWO_PI * np.rint(column * (1.0 / _TWO_PI))
-        if self.weighted:
-            diff *= self.weights
-        return np.einsum("ij,ij->i", diff, diff)
+            turns = np.rint(column * (1.0 / _TWO_PI))
+            turns *= _TWO_PI
+            column -= turns
+        np.square(diff, out=diff)
+        return diff @ self.weights_squared
 
     def __call__(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Distances (n,) from each row of ``nodes`` to ``q``."""
         return np.sqrt(self.squared(nodes, q))
 
 
@@ -406,21 +434,16 @@ class RRTStar:
             return np.zeros(len(np.atleast_2d(B)))
         return segment_durations(self.space, A, B, self.velocity_limits)
 
-    def _sample(self, rng: np.random.Generator) -> np.ndarray:
-        if self.sampler is None:
-            return self.space.sample(rng)
-        return np.asarray(self.sampler(rng, 1), dtype=float).reshape(-1)
-
-    def _near(self, d_new: np.ndarray, n: int) -> np.ndarray:
-        """Indices of the near set among n nodes, given distances to the new node."""
+    def _near(self, sq_new: np.ndarray, n: int) -> np.ndarray:
+        """Indices of the near set among n nodes, given squared distances to the new node."""
         if self.options.rewire == "k_nearest":
             k = min(n, int(math.ceil(self.k_rrt * math.log(n + 1))))
             if k >= n:
                 return np.arange(n)
-            return np.argpartition(d_new, k - 1)[:k]
+            return np.argpartition(sq_new, k - 1)[:k]
         d = self.space.dimension
         r = min(self.gamma_rrt * (math.log(n + 1) / (n + 1)) ** (1.0 / d), self.range)
-        return np.flatnonzero(d_new <= r)
+        return np.flatnonzero(sq_new <= r * r)
 
     # -- planning --------------------------------------------------------------
 
@@ -464,16 +487,18 @@ class RRTStar:
         self.last_tree = tree
 
         tc = clock()
-        start_free = bool(np.asarray(checker.are_configs_free(start[None, :], t_start))[0])
-        if not start_free:
-            split["collision"] += clock() - tc
-            return self._result(PlannerStatus.INVALID_START, state, tree, None, goals_all)
-        goal_free = np.asarray(checker.are_configs_free(goals_all, t_start), dtype=bool)
+        free = np.asarray(checker.are_configs_free(np.vstack([start, goals_all]), t_start),
+                          dtype=bool)
         split["collision"] += clock() - tc
+        if not free[0]:
+            return self._result(PlannerStatus.INVALID_START, state, tree)
+        goal_free = free[1:]
         if not np.any(goal_free):
-            return self._result(PlannerStatus.INVALID_GOAL, state, tree, None, goals_all)
+            return self._result(PlannerStatus.INVALID_GOAL, state, tree)
         goal_ids = np.flatnonzero(goal_free)  # indices into the caller's goals
         goals = goals_all[goal_ids]
+        tree = SearchTree(dim, fixed=goals)
+        self.last_tree = tree
         goal_node = np.full(len(goals), -1, dtype=np.intp)  # tree node of each goal
         state.goal_ids = goal_ids
 
@@ -497,8 +522,14 @@ class RRTStar:
         self._update_best(tree, goal_node, state, iteration=0)
 
         metric = self._metric
+        block_next = _SAMPLE_BLOCK  # position in the current block of pre-drawn samples
+        biased = samples = np.empty(0)
         range_ = self.range
         tol = opts.goal_tolerance
+        k_nearest_mode = opts.rewire == "k_nearest"
+        range_squared = range_ * range_
+        num_goals = len(goals)
+        has_connected = bool(np.any(goal_node >= 0))
         iteration = 0
         while True:
             now = clock() - t0
@@ -514,69 +545,85 @@ class RRTStar:
 
             # Sample (goal bias: a goal not connected yet), then steer from the nearest.
             ts = clock()
+            if block_next == _SAMPLE_BLOCK:
+                biased = rng.random(_SAMPLE_BLOCK) < opts.goal_bias
+                if self.sampler is None:
+                    samples = space.sample(rng, _SAMPLE_BLOCK)
+                block_next = 0
             unconnected = goal_node < 0
-            if rng.random() < opts.goal_bias and unconnected.any():
+            if biased[block_next] and unconnected.any():
                 candidates = np.flatnonzero(unconnected)
                 x_rand = goals[candidates[rng.integers(len(candidates))]]
+            elif self.sampler is None:
+                x_rand = samples[block_next]
             else:
-                x_rand = self._sample(rng)
+                x_rand = np.asarray(self.sampler(rng, 1), dtype=float).reshape(-1)
+            block_next += 1
             tn = clock()
             split["sampling"] += tn - ts
             n = tree.size
             nodes = tree._nodes[:n]
-            d_rand = metric(nodes, x_rand)
-            i_nearest = int(np.argmin(d_rand))
-            d_nearest = float(d_rand[i_nearest])
+            rows = tree.rows_with_fixed()  # the goals, then the n nodes
+            sq_all = metric.squared(rows, x_rand)
+            sq_new = sq_all[num_goals:]
+            i_nearest = int(np.argmin(sq_new))
+            d_nearest = math.sqrt(sq_new[i_nearest])
             if d_nearest <= _DUPLICATE:
                 split["nearest"] += clock() - tn
                 continue
-            if d_nearest > range_:
+            steered = d_nearest > range_
+            duplicate = False
+            if steered:
                 x_new = space.clip(space.interpolate(nodes[i_nearest], x_rand,
                                                      range_ / d_nearest))
-                d_new = metric(nodes, x_new)
+                sq_all = metric.squared(rows, x_new)
+                sq_new = sq_all[num_goals:]
+                duplicate = float(sq_new.min()) <= _DUPLICATE**2
             else:
                 x_new = x_rand
-                d_new = d_rand
-            d_goals = np.atleast_1d(space.distance(goals, x_new))
             new_goal = -1
-            snap = np.flatnonzero(unconnected & (d_goals <= tol))
-            if len(snap):
-                new_goal = int(snap[0])
-                if d_goals[new_goal] > 0.0:
-                    x_new = goals[new_goal]
-                    d_new = metric(nodes, x_new)
-                    d_goals = np.atleast_1d(space.distance(goals, x_new))
-            if float(d_new.min()) <= _DUPLICATE:
+            d_goals = None  # distances to the goals, only when some goal is within range
+            targets = _NO_INDEX
+            if float(sq_all[:num_goals].min()) <= range_squared:
+                d_goals = np.sqrt(sq_all[:num_goals])
+                snap = np.flatnonzero(unconnected & (d_goals <= tol))
+                if len(snap):
+                    new_goal = int(snap[0])
+                    if d_goals[new_goal] > 0.0:
+                        x_new = goals[new_goal]
+                        steered = True
+                        sq_all = metric.squared(rows, x_new)
+                        sq_new = sq_all[num_goals:]
+                        duplicate = float(sq_new.min()) <= _DUPLICATE**2
+                        d_goals = np.sqrt(sq_all[:num_goals])
+                targets = np.flatnonzero(unconnected & (d_goals <= range_) & (d_goals > tol))
+            if duplicate:
                 split["nearest"] += clock() - tn
                 continue
-            near = self._near(d_new, n)
-            extra = [i_nearest] if not np.any(near == i_nearest) else []
-            if static:
+            near = self._near(sq_new, n)
+            # Unsteered, the nearest node is the nearest to x_new, in any k-nearest set.
+            check_nearest = steered or not k_nearest_mode or len(near) == 1
+            extra = [i_nearest] if check_nearest and not np.any(near == i_nearest) else []
+            if static and has_connected and d_goals is not None:
                 # Connected goals within range are rewiring candidates too.
                 connected_close = goal_node[(goal_node >= 0) & (d_goals <= range_)]
                 extra.extend(int(i) for i in connected_close if not np.any(near == i))
             if extra:
                 near = np.concatenate([near, np.asarray(extra, dtype=np.intp)])
-            d_near = d_new[near]
-            targets = np.flatnonzero(unconnected & (d_goals <= range_) & (d_goals > tol))
-            if len(targets) and new_goal >= 0:
-                targets = targets[targets != new_goal]
+            d_near = np.sqrt(sq_new[near])
             tk = clock()
             split["nearest"] += tk - tn
 
             # ONE batched check: near_i -> new for every near node, new -> goal.
             m = len(near)
             if static:
+                A = np.empty((m + len(targets), dim))
+                A[:m] = nodes[near]
+                A[m:] = x_new
+                B = np.empty_like(A)
+                B[:m] = x_new
                 if len(targets):
-                    A = np.empty((m + len(targets), dim))
-                    A[:m] = nodes[near]
-                    A[m:] = x_new
-                    B = np.empty_like(A)
-                    B[:m] = x_new
                     B[m:] = goals[targets]
-                else:
-                    A = nodes[near]
-                    B = np.broadcast_to(x_new, A.shape)
                 free = np.asarray(checker.are_edges_free(A, B, t_start, t_start), dtype=bool)
                 free_near = free[:m]
                 free_goal = free[m:]
@@ -584,8 +631,9 @@ class RRTStar:
                 t_a = tree._time[near]
                 t_b = t_a + self._durations(nodes[near], x_new)
                 A = nodes[near]
-                free_near = np.asarray(checker.are_edges_free(
-                    A, np.broadcast_to(x_new, A.shape), t_a, t_b), dtype=bool)
+                B = np.empty_like(A)
+                B[:] = x_new
+                free_near = np.asarray(checker.are_edges_free(A, B, t_a, t_b), dtype=bool)
             tr = clock()
             split["collision"] += tr - tk
             if not free_near.any():
@@ -604,6 +652,7 @@ class RRTStar:
             new = tree.add(x_new, parent, new_cost, new_time, new_goal)
             if new_goal >= 0:
                 goal_node[new_goal] = new
+            changed = new_goal >= 0
             if static:
                 candidates = free_near & (new_cost + d_near < tree._cost[near] - _IMPROVEMENT)
                 candidates[j] = False
@@ -616,10 +665,12 @@ class RRTStar:
                                    if self.velocity_limits is not None else t_start)
                             tree.reparent(i, new, c, t_i)
                             state.rewires += 1
-                if len(targets):
+                            changed = True
+                if len(targets) and free_goal.any():
+                    changed = True
                     self._connect_goals(tree, new, targets[free_goal], goals, d_goals,
                                         goal_node)
-            else:
+            elif d_goals is not None:
                 targets = np.flatnonzero((goal_node < 0) & (d_goals <= range_)
                                          & (d_goals > tol))
                 if len(targets):
@@ -631,12 +682,15 @@ class RRTStar:
                     split["collision"] += clock() - tg
                     self._connect_goals(tree, new, targets[free_goal], goals, d_goals,
                                         goal_node)
+                    changed = changed or bool(free_goal.any())
             split["rewire"] += clock() - tr
-            self._update_best(tree, goal_node, state, iteration)
+            if changed:
+                self._update_best(tree, goal_node, state, iteration)
+                has_connected = bool(np.any(goal_node >= 0))  # verification may remove
 
         state.iterations = iteration
         status = PlannerStatus.SOLVED if state.best_node >= 0 else PlannerStatus.TIMEOUT
-        return self._result(status, state, tree, goal_node, goals_all)
+        return self._result(status, state, tree)
 
     def _connect_goals(self, tree: SearchTree, node: int, targets: np.ndarray,
                        goals: np.ndarray, d_goals: np.ndarray, goal_node: np.ndarray) -> None:
@@ -689,16 +743,16 @@ class RRTStar:
             state.best_node, state.best_cost = -1, math.inf
             return
         state.best_node = best
-        if cost != state.best_cost:
+        changed = abs(cost - state.best_cost) > _IMPROVEMENT or state.best_cost == math.inf
+        state.best_cost = cost  # (float drift below _IMPROVEMENT is not a new entry)
+        if changed:
             now = clock() - state.t0
-            state.best_cost = cost
             state.history.append((now, iteration, cost))
             if state.iterations_to_first is None:
                 state.iterations_to_first = iteration
                 state.time_to_first = now
 
-    def _result(self, status: PlannerStatus, state: _RunState, tree: SearchTree,
-                goal_node: np.ndarray | None, goals_all: np.ndarray) -> PlanResult:
+    def _result(self, status: PlannerStatus, state: _RunState, tree: SearchTree) -> PlanResult:
         dim = self.space.dimension
         path = np.empty((0, dim))
         times = None

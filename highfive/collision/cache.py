@@ -1,0 +1,574 @@
+"""The two-sided cache of configuration space: obstacle regions ("certainly in collision")
+and free-space certificates ("certainly free"), behind one grid index.
+
+Index. Both kinds of entries register in the cells of a grid over (q1, q2) (the base
+position, ``cell`` metres) crossed with ``yaw_bins`` bins of q3 (on S^1), covering a
+bounding box of the entry. A query looks only at the entries of its own cell, so its
+cost depends on how many entries overlap that cell, not on the size of the cache.
+
+Obstacle regions (see :mod:`highfive.collision.regions`) are keyed by obstacle name.
+Regions of a moving obstacle are stored with the obstacle's position when they were
+learned and tested at a query's time after moving the query with the obstacle: a
+planar translation of obstacle and robot together changes no collision, so transport
+is exact. A non-planar displacement (a change of z) makes those regions inapplicable.
+
+Free-space certificates (Bialkowski, Otte, Karaman & Frazzoli, "Efficient collision
+checking in sampling-based motion planning via safety certificates", IJRR 2016). At a
+free configuration s with clearance d_k between robot body k and every obstacle (and
+every other robot body it may collide with), the set
+
+    { q : sum_j R_jk |dq_j| < d_k for every body k,  |dq_j| <= pi/2 on S^1 joints }
+
+is free. Soundness: R_jk (:data:`highfive.collision.kinematics.LEVER_ARMS`) bounds, for
+every configuration, the distance of any point of body k from joint j's axis (1 for the
+prismatic base joints); moving joint j by dq_j moves any point of body k by at most
+R_jk |dq_j|, and the motions add up along the chain (triangle inequality), so no point
+of body k moves as far as its clearance and no contact can start. Self-collision: the
+relative motion of two bodies a < b is caused only by the joints between them, which
+move b's points by at most sum_j R_jb |dq_j|; the certificate uses the smaller of the
+environment and self clearances of each body, so that bound holds for every pair.
+Clearances are capped at the query's influence distance, which only shrinks the set.
+The set is convex in the unwrapped coordinates (the pi/2 cap keeps S^1 differences
+below pi, so the short way is the straight way): an edge with both ends in one
+certificate is free. A moving obstacle that has moved by delta since the certificate
+was made is at least d - delta away: each certificate keeps its clearance to each
+moving obstacle separately and is evaluated at the query's time.
+
+Bounded memory. ``max_regions`` and ``max_certificates`` cap the two kinds; when a cap
+is exceeded, the tenth of the entries with the fewest hits (ties: the oldest) is
+evicted and the index is rebuilt.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from highfive.collision.kinematics import LEVER_ARMS
+from highfive.collision.regions import MAX_ROWS, Region
+from highfive.robot.model import BODY_NAMES, CONTINUOUS, URDF_PATH
+
+TWO_PI = 2 * math.pi
+NB = len(BODY_NAMES)
+
+
+def _wrap(d):
+    return np.where(CONTINUOUS, (d + math.pi) % TWO_PI - math.pi, d)
+
+
+class _Store:
+    """Growable column arrays."""
+
+    def __init__(self, spec: dict[str, tuple[tuple, type, float]]):
+        self.spec = spec
+        self.n = 0
+        self.cap = 0
+        self.cols: dict[str, np.ndarray] = {}
+        self._alloc(64)
+
+    def _alloc(self, cap):
+        for name, (shape, dtype, fill) in self.spec.items():
+            new = np.full((cap, *shape), fill, dtype=dtype)
+            if name in self.cols:
+                new[: self.n] = self.cols[name][: self.n]
+            self.cols[name] = new
+        self.cap = cap
+
+    def append(self, **values) -> int:
+        if self.n == self.cap:
+            self._alloc(self.cap * 2)
+        i = self.n
+        for name, v in values.items():
+            self.cols[name][i] = v
+        self.n += 1
+        return i
+
+    def keep(self, mask: np.ndarray) -> None:
+        idx = np.flatnonzero(mask)
+        for name in self.cols:
+            self.cols[name][: len(idx)] = self.cols[name][idx]
+        self.n = len(idx)
+
+    def __getitem__(self, name):
+        return self.cols[name][: self.n]
+
+
+class _CSR:
+    """Sorted (key, entry) pairs with a start index per key: candidate lookup in numpy."""
+
+    def __init__(self, num_keys: int):
+        self.num_keys = num_keys
+        self.clear()
+
+    def clear(self):
+        self.keys = np.zeros(0, np.int32)
+        self.entries = np.zeros(0, np.int32)
+        self.start = np.zeros(self.num_keys + 1, np.int64)
+
+    def build(self, keys: np.ndarray, entries: np.ndarray):
+        order = np.argsort(keys, kind="stable")
+        self.keys, self.entries = keys[order], entries[order]
+        self.start = np.searchsorted(self.keys, np.arange(self.num_keys + 1)).astype(np.int64)
+
+    def pairs(self, qkeys: np.ndarray):
+        lo, hi = self.start[qkeys], self.start[qkeys + 1]
+        counts = hi - lo
+        total = int(counts.sum())
+        if total == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        qi = np.repeat(np.arange(len(qkeys)), counts)
+        offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+        return qi, self.entries[np.repeat(lo, counts) + offsets].astype(np.int64)
+
+
+class _Grid:
+    """Cells over (q1, q2) x q3-bins holding entry ids.
+
+    Entries whose q3 extent covers the whole circle go to a plain (q1, q2) grid, the
+    others to the (q1, q2, q3-bin) grid, so that neither is filled eight times over.
+    New entries wait in a small pending table that is merged once it grows.
+    """
+
+    def __init__(self, lower, upper, cell: float, yaw_bins: int):
+        self.lo = np.asarray(lower, float)[:2] - 1.0
+        self.cell = cell
+        self.nx = int(math.ceil((upper[0] - lower[0] + 2.0) / cell)) + 1
+        self.ny = int(math.ceil((upper[1] - lower[1] + 2.0) / cell)) + 1
+        self.nb = yaw_bins
+        self.main = [_CSR(self.nx * self.ny), _CSR(self.nx * self.ny * self.nb)]
+        self.pending = [_CSR(self.nx * self.ny), _CSR(self.nx * self.ny * self.nb)]
+        self.clear()
+
+    def clear(self):
+        self._all = [[[], []], [[], []]]  # per grid: key chunks, entry chunks (all pairs)
+        self._pend = [[[], []], [[], []]]
+        self._dirty = [False, False]
+        self._main_size = [0, 0]
+        for g in self.main + self.pending:
+            g.clear()
+
+    def _ij(self, xy):
+        ij = np.floor((np.asarray(xy) - self.lo) / self.cell).astype(int)
+        return np.clip(ij, 0, [self.nx - 1, self.ny - 1])
+
+    def yaw_bin(self, q3):
+        return (np.floor(((np.asarray(q3) + math.pi) % TWO_PI) / TWO_PI * self.nb)
+                .astype(int) % self.nb)
+
+    def insert(self, entry: int, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
+        i0, j0 = self._ij(xy_lo)
+        i1, j1 = self._ij(xy_hi)
+        I, J = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
+        cells = (I * self.ny + J).ravel()
+        if q3_hi - q3_lo >= TWO_PI - TWO_PI / self.nb:
+            g, keys = 0, cells
+        else:
+            b0, b1 = int(self.yaw_bin(q3_lo)), int(self.yaw_bin(q3_hi))
+            bins = (b0 + np.arange((b1 - b0) % self.nb + 1)) % self.nb
+            g, keys = 1, (cells[:, None] * self.nb + bins[None, :]).ravel()
+        keys = keys.astype(np.int32)
+        ent = np.full(len(keys), entry, np.int32)
+        for store in (self._all[g], self._pend[g]):
+            store[0].append(keys)
+            store[1].append(ent)
+        self._dirty[g] = True
+
+    def _refresh(self, g):
+        if not self._dirty[g]:
+            return
+        pend_keys = np.concatenate(self._pend[g][0]) if self._pend[g][0] else np.zeros(0, np.int32)
+        if len(pend_keys) > max(4096, self._main_size[g] // 4):
+            keys = np.concatenate(self._all[g][0])
+            ents = np.concatenate(self._all[g][1])
+            self._all[g] = [[keys], [ents]]
+            self.main[g].build(keys, ents)
+            self._main_size[g] = len(keys)
+            self._pend[g] = [[], []]
+            self.pending[g].clear()
+        else:
+            self.pending[g].build(pend_keys, np.concatenate(self._pend[g][1]))
+        self._dirty[g] = False
+
+    def candidates(self, Q: np.ndarray):
+        """Pairs (query index, entry id) of the entries registered in each query's cell."""
+        ij = self._ij(Q[:, :2])
+        cells = ij[:, 0] * self.ny + ij[:, 1]
+        keys = [cells, cells * self.nb + self.yaw_bin(Q[:, 2])]
+        qs, es = [], []
+        for g in (0, 1):
+            self._refresh(g)
+            for csr in (self.main[g], self.pending[g]):
+                if len(csr.keys):
+                    qi, ei = csr.pairs(keys[g])
+                    qs.append(qi)
+                    es.append(ei)
+        if not qs:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return np.concatenate(qs), np.concatenate(es)
+
+
+class CSpaceCache:
+    """Obstacle regions and free-space certificates of one scene.
+
+    Args:
+        lower, upper: bounds of the configuration space (q1, q2 used for the grid).
+        moving: names of moving obstacles and a function ``position(name, t)`` giving an
+            obstacle's position (3,) or (n, 3) at times t.
+        cell: grid cell size in (q1, q2), metres.
+        yaw_bins: number of q3 bins.
+        max_regions, max_certificates: caps (see the module docstring for eviction).
+    """
+
+    def __init__(self, lower, upper, *, moving=(), position=None, cell: float = 0.25,
+                 yaw_bins: int = 8, max_regions: int = 20000, max_certificates: int = 20000):
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        self.moving = list(moving)
+        self._moving_index = {name: i for i, name in enumerate(self.moving)}
+        self.position = position
+        self.cell, self.yaw_bins = cell, yaw_bins
+        self.max_regions, self.max_certificates = max_regions, max_certificates
+        self.obstacles: list[str] = []
+        self._obstacle_id: dict[str, int] = {}
+        self.regions = _Store({
+            "s": ((7,), float, 0.0), "tau": ((7,), float, np.inf),
+            "A": ((MAX_ROWS, 7), float, 0.0), "b": ((MAX_ROWS,), float, 0.0),
+            "c": ((MAX_ROWS,), float, 1.0), "t_lo": ((), float, 0.0), "t_hi": ((), float, 0.0),
+            "body": ((), np.int16, 0), "obstacle": ((), np.int32, 0),
+            "ref": ((3,), float, 0.0), "moving": ((), bool, False),
+            "hits": ((), np.int64, 0), "born": ((), np.int64, 0),
+            "bbox": ((4,), float, 0.0),
+        })
+        self.certs = _Store({
+            "s": ((7,), float, 0.0), "d": ((NB,), float, 0.0),
+            "d_moving": ((max(1, len(self.moving)), NB), float, np.inf),
+            "ref": ((max(1, len(self.moving)), 3), float, 0.0), "t0": ((), float, 0.0),
+            "hits": ((), np.int64, 0), "born": ((), np.int64, 0),
+        })
+        self._grid = _Grid(self.lower, self.upper, cell, yaw_bins)
+        self._cert_grid = _Grid(self.lower, self.upper, cell, yaw_bins)
+        self._moving_regions: list[int] = []
+        self._planar: set[tuple[int, str]] = set()
+        self._clock = 0
+        self.evicted_regions = 0
+        self.evicted_certificates = 0
+
+    # --- sizes -----------------------------------------------------------------------
+
+    @property
+    def num_regions(self) -> int:
+        return self.regions.n
+
+    @property
+    def num_certificates(self) -> int:
+        return self.certs.n
+
+    def __len__(self) -> int:
+        return self.regions.n
+
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in self.regions.cols.values()) + \
+            sum(a.nbytes for a in self.certs.cols.values())
+
+    def regions_by_obstacle(self) -> dict[str, int]:
+        ids = self.regions["obstacle"]
+        return {self.obstacles[i]: int(n) for i, n in zip(*np.unique(ids, return_counts=True),
+                                                           strict=True)}
+
+    # --- obstacle regions --------------------------------------------------------------
+
+    def _oid(self, name: str) -> int:
+        if name not in self._obstacle_id:
+            self._obstacle_id[name] = len(self.obstacles)
+            self.obstacles.append(name)
+        return self._obstacle_id[name]
+
+    def add_region(self, region: Region, ref=None) -> int:
+        """Add one region; ``ref`` is a moving obstacle's position when it was learned.
+
+        Regions that do not depend on their witness (the yaw-symmetric bodies' planar
+        regions, ``region.null_dim == 5``) are kept once per (body, obstacle): a second
+        one would be the same set. Returns the region's index (-1 if skipped).
+        """
+        moving = region.obstacle in self._moving_index
+        if region.null_dim == 5 and not moving:
+            key = (region.body, region.obstacle)
+            if key in self._planar:
+                return -1
+            self._planar.add(key)
+        bbox = _region_bbox(region)
+        self._clock += 1
+        i = self.regions.append(
+            s=region.s, tau=region.tau, A=region.A, b=region.b, c=region.c, t_lo=region.t_lo,
+            t_hi=region.t_hi, body=region.body, obstacle=self._oid(region.obstacle),
+            ref=np.zeros(3) if ref is None else ref, moving=moving, hits=0, born=self._clock,
+            bbox=bbox)
+        self._index_region(i)
+        if self.regions.n > self.max_regions:
+            self._evict_regions()
+        return i
+
+    def _index_region(self, i):
+        if self.regions["moving"][i]:
+            self._moving_regions.append(i)
+            return
+        s, tau, bbox = self.regions["s"][i], self.regions["tau"][i], self.regions["bbox"][i]
+        half = min(tau[2], math.pi)
+        self._grid.insert(i, bbox[:2], bbox[2:], s[2] - half, s[2] + half)
+
+    def _rebuild_region_index(self):
+        self._grid.clear()
+        self._moving_regions = []
+        self._planar = set()
+        R = self.regions
+        for i in range(R.n):
+            self._index_region(i)
+            if not R["moving"][i] and np.all(np.isinf(R["tau"][i])):
+                self._planar.add((int(R["body"][i]), self.obstacles[int(R["obstacle"][i])]))
+
+    def _evict_regions(self):
+        keep = _keep_mask(self.regions["hits"], self.regions["born"], self.max_regions)
+        self.evicted_regions += int((~keep).sum())
+        self.regions.keep(keep)
+        self._rebuild_region_index()
+
+    def contains(self, Q, t=0.0, *, return_region: bool = False):
+        """True where q lies in a known obstacle region (known collision), for (n, 7) Q.
+
+        ``t`` (scalar or (n,)) is the scene time, used for moving obstacles' regions.
+        With ``return_region``, also the index of one containing region (-1 if none).
+        """
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        n = len(Q)
+        hit = np.zeros(n, dtype=bool)
+        which = np.full(n, -1, dtype=np.int64)
+        if self.regions.n == 0 or n == 0:
+            return (hit, which) if return_region else hit
+        qi, ri = self._grid.candidates(Q)
+        if self._moving_regions:
+            mr = np.asarray(self._moving_regions)
+            qi = np.concatenate([qi, np.repeat(np.arange(n), len(mr))])
+            ri = np.concatenate([ri, np.tile(mr, n)])
+        if len(qi) == 0:
+            return (hit, which) if return_region else hit
+        R = self.regions
+        dq = _wrap(Q[qi] - R["s"][ri])
+        moving = R["moving"][ri]
+        ok = np.ones(len(qi), dtype=bool)
+        if moving.any():
+            tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))[qi[moving]]
+            shift = np.zeros((int(moving.sum()), 3))
+            obst = R["obstacle"][ri[moving]]
+            for oid in np.unique(obst):
+                sel = obst == oid
+                pos = self.position(self.obstacles[oid], tt[sel])
+                shift[sel] = np.atleast_2d(pos) - R["ref"][ri[moving]][sel]
+            dq[moving, 0] -= shift[:, 0]
+            dq[moving, 1] -= shift[:, 1]
+            ok[moving] = np.abs(shift[:, 2]) < 1e-9
+        from highfive.collision.regions import region_test
+
+        # cheap box test first; the rows only for the pairs inside the trust box
+        ok &= np.all(np.abs(dq) <= R["tau"][ri], axis=1)
+        sel = np.flatnonzero(ok)
+        inside = np.zeros(len(qi), dtype=bool)
+        if len(sel):
+            rs = ri[sel]
+            inside[sel] = region_test(dq[sel], R["tau"][rs], R["A"][rs], R["b"][rs], R["c"][rs],
+                                      R["t_lo"][rs], R["t_hi"][rs])
+        if inside.any():
+            hq, hr = qi[inside], ri[inside]
+            hit[hq] = True
+            which[hq] = hr
+            np.add.at(self.regions.cols["hits"], hr, 1)
+        return (hit, which) if return_region else hit
+
+    def drop_obstacle(self, name: str) -> int:
+        """Forget every region of an obstacle (after a motion that is not planar)."""
+        if name not in self._obstacle_id:
+            return 0
+        keep = self.regions["obstacle"] != self._obstacle_id[name]
+        dropped = int((~keep).sum())
+        self.regions.keep(keep)
+        self._rebuild_region_index()
+        return dropped
+
+    def move_obstacle(self, name: str, dx: float, dy: float, dyaw: float = 0.0,
+                      about=(0.0, 0.0)) -> int:
+        """Transport an obstacle's regions exactly under a planar rigid motion.
+
+        The obstacle is rotated by ``dyaw`` about the floor point ``about`` and then
+        translated by (dx, dy). Moving the robot with it (q1, q2 rotated and shifted the
+        same way, q3 + dyaw) changes no collision, so each region maps exactly.
+        """
+        if name not in self._obstacle_id:
+            return 0
+        sel = np.flatnonzero(self.regions["obstacle"] == self._obstacle_id[name])
+        c, s_ = math.cos(dyaw), math.sin(dyaw)
+        Rz = np.array([[c, -s_], [s_, c]])
+        about = np.asarray(about, float)
+        cols = self.regions.cols
+        for i in sel:
+            s = cols["s"][i]
+            s[:2] = about + Rz @ (s[:2] - about) + np.array([dx, dy])
+            s[2] = (s[2] + dyaw + math.pi) % TWO_PI - math.pi
+            # rows act on dq_xy = Rz^T dq'_xy
+            cols["A"][i][:, :2] = cols["A"][i][:, :2] @ Rz.T
+            cols["bbox"][i] = _moved_bbox(cols["bbox"][i], Rz, about, np.array([dx, dy]))
+        self._rebuild_region_index()
+        return len(sel)
+
+    # --- free-space certificates -------------------------------------------------------
+
+    def add_certificate(self, s, d, *, d_moving=None, t0: float = 0.0) -> int:
+        """Record a certificate at free configuration s with per-body clearances d (6,).
+
+        ``d_moving`` (M, 6): clearances to each moving obstacle (their positions at t0).
+        """
+        s = np.asarray(s, float)
+        d = np.asarray(d, float)
+        M = max(1, len(self.moving))
+        dm = np.full((M, NB), np.inf) if d_moving is None else np.asarray(d_moving, float)
+        ref = np.zeros((M, 3))
+        for name, m in self._moving_index.items():
+            ref[m] = self.position(name, t0)
+        self._clock += 1
+        i = self.certs.append(s=s, d=d, d_moving=dm, ref=ref, t0=t0, hits=0, born=self._clock)
+        self._index_cert(i)
+        if self.certs.n > self.max_certificates:
+            keep = _keep_mask(self.certs["hits"], self.certs["born"], self.max_certificates)
+            self.evicted_certificates += int((~keep).sum())
+            self.certs.keep(keep)
+            self._cert_grid.clear()
+            for j in range(self.certs.n):
+                self._index_cert(j)
+        return i
+
+    def _index_cert(self, i):
+        s = self.certs["s"][i]
+        d = np.minimum(self.certs["d"][i], self.certs["d_moving"][i].min(axis=0))
+        r_xy = float(d.min())
+        if r_xy <= 0:
+            return
+        yaw = float(min(np.min(d / np.maximum(LEVER_ARMS[2], 1e-12)), math.pi / 2))
+        self._cert_grid.insert(i, s[:2] - r_xy, s[:2] + r_xy, s[2] - yaw, s[2] + yaw)
+
+    def _cert_slack(self, Q, t, qi, ci):
+        """Normalised slack of configuration Q[qi] in certificate ci (> 0: inside)."""
+        C = self.certs
+        dq = np.abs(_wrap(Q[qi] - C["s"][ci]))
+        cost = dq @ LEVER_ARMS  # (p, 6)
+        d = np.broadcast_to(C["d"][ci], cost.shape).copy()
+        if self.moving:
+            tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))[qi]
+            for name, m in self._moving_index.items():
+                delta = np.linalg.norm(np.atleast_2d(self.position(name, tt)) - C["ref"][ci, m],
+                                       axis=1)
+                d = np.minimum(d, C["d_moving"][ci, m] - delta[:, None])
+        slack = np.min((d - cost) / np.maximum(d, 1e-9), axis=1)
+        slack = np.where(np.all(d > 0, axis=1), slack, -1.0)
+        angles = np.all(np.where(CONTINUOUS, dq <= math.pi / 2, True), axis=1)
+        return np.where(angles, slack, -1.0)
+
+    def certified_free(self, Q, t=0.0, *, return_certificate: bool = False):
+        """True where a certificate covers q (certainly free), for (n, 7) Q at time(s) t."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        n = len(Q)
+        free = np.zeros(n, dtype=bool)
+        best = np.full(n, -1, dtype=np.int64)
+        if self.certs.n == 0 or n == 0:
+            return (free, best) if return_certificate else free
+        qi, ci = self._cert_grid.candidates(Q)
+        if len(qi) == 0:
+            return (free, best) if return_certificate else free
+        slack = self._cert_slack(Q, t, qi, ci)
+        inside = slack > 0
+        if inside.any():
+            # best certificate per query: the one with the largest slack
+            order = np.lexsort((-slack[inside], qi[inside]))
+            qs, cs = qi[inside][order], ci[inside][order]
+            first = np.r_[True, qs[1:] != qs[:-1]]
+            free[qs[first]] = True
+            best[qs[first]] = cs[first]
+            np.add.at(self.certs.cols["hits"], cs[first], 1)
+        return (free, best) if return_certificate else free
+
+    def in_certificate(self, Q, cert_ids, t=0.0) -> np.ndarray:
+        """Is Q[i] inside certificate cert_ids[i] (ids < 0: False)?"""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        cert_ids = np.asarray(cert_ids)
+        out = np.zeros(len(Q), dtype=bool)
+        ok = cert_ids >= 0
+        if ok.any():
+            qi = np.flatnonzero(ok)
+            out[qi] = self._cert_slack(Q, t, qi, cert_ids[ok]) > 0
+        return out
+
+    # --- persistence -------------------------------------------------------------------
+
+    def save(self, path: str | Path, key: str) -> None:
+        """Write the cache to ``path`` (.npz), stamped with ``key`` (model + scene hash)."""
+        import io
+
+        from highfive.util import atomic_write_bytes
+
+        buf = io.BytesIO()
+        arrays = {f"region_{k}": v for k, v in ((k, self.regions[k]) for k in self.regions.cols)}
+        arrays.update({f"cert_{k}": self.certs[k] for k in self.certs.cols})
+        meta = {"key": key, "obstacles": self.obstacles, "moving": self.moving,
+                "cell": self.cell, "yaw_bins": self.yaw_bins}
+        np.savez_compressed(buf, meta=np.array(json.dumps(meta)), **arrays)
+        atomic_write_bytes(path, buf.getvalue())
+
+    def load(self, path: str | Path, key: str) -> None:
+        """Replace the contents with a saved cache; raises ValueError if the key differs."""
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            if meta["key"] != key:
+                raise ValueError(f"{path}: cache was learned for another robot model or scene")
+            self.obstacles = list(meta["obstacles"])
+            self._obstacle_id = {n: i for i, n in enumerate(self.obstacles)}
+            for store, prefix in ((self.regions, "region_"), (self.certs, "cert_")):
+                n = len(data[prefix + "s"])
+                store.n = 0
+                store._alloc(max(64, 1 << max(6, int(n).bit_length())))
+                for k in store.cols:
+                    store.cols[k][:n] = data[prefix + k]
+                store.n = n
+        self._rebuild_region_index()
+        self._cert_grid.clear()
+        for j in range(self.certs.n):
+            self._index_cert(j)
+
+
+def _keep_mask(hits, born, cap) -> np.ndarray:
+    n = len(hits)
+    target = int(cap * 0.9)
+    order = np.lexsort((born, hits))  # fewest hits first, then oldest
+    keep = np.ones(n, dtype=bool)
+    keep[order[: max(0, n - target)]] = False
+    return keep
+
+
+def _region_bbox(region: Region) -> np.ndarray:
+    if region.bbox is None:
+        return np.array([-np.inf, -np.inf, np.inf, np.inf])
+    return np.asarray(region.bbox, float)
+
+
+def _moved_bbox(bbox, Rz, about, shift) -> np.ndarray:
+    corners = np.array([[bbox[0], bbox[1]], [bbox[0], bbox[3]], [bbox[2], bbox[1]],
+                        [bbox[2], bbox[3]]])
+    moved = about + (corners - about) @ Rz.T + shift
+    return np.concatenate([moved.min(axis=0), moved.max(axis=0)])
+
+
+def cache_key(scene_export: dict) -> str:
+    """Hash of the robot model and the scene (what a saved cache is valid for)."""
+    h = hashlib.sha256()
+    h.update(URDF_PATH.read_bytes())
+    h.update(json.dumps(scene_export, sort_keys=True).encode())
+    return h.hexdigest()[:16]

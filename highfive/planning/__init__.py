@@ -1,0 +1,39 @@
+"""Sampling-based motion planning: RRT* and path utilities.
+
+Depends only on numpy and :mod:`highfive.space` (STYLE rule 1): collision checkers
+are used through duck typing, never imported.
+"""
+
+from __future__ import annotations
+
+from highfive.planning.path import (
+    EdgeChecker,
+    path_cost,
+    resample,
+    segment_durations,
+    shortcut,
+    time_parametrize,
+    verify_path,
+)
+from highfive.planning.rrt_star import (
+    PlannerStatus,
+    PlanResult,
+    RRTStar,
+    RRTStarOptions,
+    SearchTree,
+)
+
+__all__ = [
+    "EdgeChecker",
+    "PlanResult",
+    "PlannerStatus",
+    "RRTStar",
+    "RRTStarOptions",
+    "SearchTree",
+    "path_cost",
+    "resample",
+    "segment_durations",
+    "shortcut",
+    "time_parametrize",
+    "verify_path",
+]

@@ -1,0 +1,438 @@
+"""Tests of highfive.planning (RRT* and path utilities) on pure-numpy fake checkers.
+
+The fixture is a wall in the base's (q1, q2) plane, hand-checkable: configurations
+with |q1| < 0.1 are in collision unless |q2 - 0.5| <= 0.4 (the gap); the other
+joints are free. Every returned path is re-verified at 10x finer resolution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from highfive.planning import (
+    PlannerStatus,
+    RRTStar,
+    RRTStarOptions,
+    SearchTree,
+    path_cost,
+    resample,
+    segment_durations,
+    shortcut,
+    time_parametrize,
+    verify_path,
+)
+from highfive.planning.rrt_star import _TreeMetric
+from highfive.space import ConfigurationSpace
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+VMAX = np.array([0.5, 0.5, 1.0, 1.0, 1.0, 1.5, 2.0])
+START = np.array([-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+GOAL = np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+def make_space(edge_step: float = 0.05) -> ConfigurationSpace:
+    return ConfigurationSpace.for_workspace((-3.0, 3.0), (-2.0, 2.0), edge_step=edge_step)
+
+
+class WallChecker:
+    """Exact-at-its-resolution fake: the wall |q1| < 0.1, optionally with a gap.
+
+    ``appears_at_s``: if given, the wall (without gap) only exists for t >= that time
+    (a moving-obstacle scene; the checker then reports ``is_static = False``).
+    ``endpoints_only``: deliberately broken edge check that looks at the two ends
+    only (it misses every wall an edge jumps over).
+    """
+
+    def __init__(self, space: ConfigurationSpace, *, gap: bool = True,
+                 endpoints_only: bool = False, appears_at_s: float | None = None) -> None:
+        self.space = space
+        self.gap = gap
+        self.endpoints_only = endpoints_only
+        self.appears_at_s = appears_at_s
+        self.is_static = appears_at_s is None
+        self.classical_checks = 0
+        self.edge_calls = 0
+        self.config_calls = 0
+
+    def _collides(self, Q: np.ndarray, t) -> np.ndarray:
+        Q = np.atleast_2d(Q)
+        self.classical_checks += len(Q)
+        hit = np.abs(Q[:, 0]) < 0.1
+        if self.gap:
+            hit &= np.abs(Q[:, 1] - 0.5) > 0.4
+        if self.appears_at_s is not None:
+            hit &= np.broadcast_to(np.asarray(t, dtype=float), hit.shape) >= self.appears_at_s
+        return hit
+
+    def is_config_free(self, q, t=0.0) -> bool:
+        return bool(self.are_configs_free(np.asarray(q)[None, :], t)[0])
+
+    def are_configs_free(self, Q, t=0.0) -> np.ndarray:
+        self.config_calls += 1
+        return ~self._collides(np.asarray(Q, dtype=float), t)
+
+    def is_edge_free(self, q_a, q_b, t_a=0.0, t_b=None) -> bool:
+        return bool(self.are_edges_free(np.asarray(q_a)[None], np.asarray(q_b)[None], t_a, t_b)[0])
+
+    def are_edges_free(self, A, B, t_a=0.0, t_b=None) -> np.ndarray:
+        self.edge_calls += 1
+        A = np.atleast_2d(np.asarray(A, dtype=float))
+        B = np.atleast_2d(np.asarray(B, dtype=float))
+        t_a = np.broadcast_to(np.asarray(t_a, dtype=float), (len(A),))
+        t_b = t_a if t_b is None else np.broadcast_to(np.asarray(t_b, dtype=float), (len(A),))
+        if self.endpoints_only:
+            return ~(self._collides(A, t_a) | self._collides(B, t_b))
+        points, edge = self.space.edges_points(A, B)
+        counts = np.bincount(edge, minlength=len(A))
+        first = np.cumsum(counts) - counts
+        s = (np.arange(len(points)) - first[edge]) / (counts[edge] - 1)
+        times = t_a[edge] + s * (t_b - t_a)[edge]
+        hit = self._collides(points, times)
+        return np.bincount(edge, weights=hit, minlength=len(A)) == 0
+
+    @property
+    def stats(self) -> dict:
+        return {"classical_checks": self.classical_checks, "cache_hits": 0, "cache_size": 0,
+                "edge_calls": self.edge_calls}
+
+
+def plan(checker=None, *, seed: int = 0, goals=GOAL, start=START, verifier=None,
+         velocity_limits=None, t_start: float = 0.0, **option_kwargs):
+    space = make_space()
+    checker = checker if checker is not None else WallChecker(space)
+    options = RRTStarOptions(**{"max_iterations": 1500, "time_limit_s": 30.0, **option_kwargs})
+    planner = RRTStar(space, checker, options=options, verifier=verifier,
+                      velocity_limits=velocity_limits)
+    result = planner.plan(start, goals, np.random.default_rng(seed), seed=seed, t_start=t_start)
+    return planner, result
+
+
+def assert_tree_consistent(planner: RRTStar, *, velocity_limits=None) -> None:
+    """cost[child] == cost[parent] + distance, times likewise, children lists exact."""
+    tree = planner.last_tree
+    space = planner.space
+    n = tree.size
+    assert tree.parent[0] == -1 and tree.cost[0] == 0.0
+    child = np.arange(1, n)
+    parent = tree.parent[1:]
+    assert np.all((parent >= 0) & (parent < n))
+    expected = tree.cost[parent] + space.distance(tree.nodes[parent], tree.nodes[child])
+    np.testing.assert_allclose(tree.cost[1:], expected, rtol=0, atol=1e-9)
+    if velocity_limits is not None:
+        dt = segment_durations(space, tree.nodes[parent], tree.nodes[child], velocity_limits)
+        np.testing.assert_allclose(tree.time[1:], tree.time[parent] + dt, rtol=0, atol=1e-9)
+    from_lists = sorted((p, c) for p, kids in enumerate(tree.children) for c in kids)
+    assert from_lists == sorted(zip(parent.tolist(), child.tolist(), strict=True))
+    for i in range(1, n):  # no cycles: every node reaches the root
+        assert tree.path_indices(i)[0] == 0
+
+
+def assert_valid_solution(result, start, goals) -> None:
+    fine = WallChecker(make_space(edge_step=0.005))
+    assert result.status is PlannerStatus.SOLVED
+    assert result.path.shape[1] == 7 and len(result.path) >= 2
+    np.testing.assert_array_equal(result.path[0], start)
+    goals = np.atleast_2d(goals)
+    np.testing.assert_array_equal(result.path[-1], goals[result.goal_index])
+    assert verify_path(fine, result.path)
+    assert result.cost == pytest.approx(path_cost(make_space(), result.path), abs=1e-9)
+
+
+# -- RRT* ------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def gap_run():
+    """A 2000-iteration run on the gap problem (seed 1), shared by several tests."""
+    return plan(seed=1, max_iterations=2000)
+
+
+def test_solves_through_the_gap(gap_run):
+    planner, result = gap_run
+    assert_valid_solution(result, START, GOAL)
+    # The straight line is blocked: the path crosses the wall band inside the gap.
+    dense = resample(planner.space, result.path, 0.01)
+    in_band = np.abs(dense[:, 0]) < 0.1
+    assert in_band.any()
+    assert np.all(np.abs(dense[in_band, 1] - 0.5) <= 0.4)
+    assert result.cost >= 4.0  # no path is shorter than the straight line
+
+
+def test_tree_invariants_and_rewiring(gap_run):
+    planner, result = gap_run
+    assert result.rewires > 0
+    assert result.tree_size == planner.last_tree.size
+    assert_tree_consistent(planner)
+
+
+def test_anytime_cost_is_monotone_and_no_worse_than_first(gap_run):
+    improved = []
+    for seed in (1, 2, 3):
+        _, result = gap_run if seed == 1 else plan(seed=seed, max_iterations=1500)
+        history = result.best_cost_history
+        assert len(history) >= 1
+        costs = [c for _, _, c in history]
+        assert all(b < a for a, b in zip(costs, costs[1:], strict=False))
+        times = [t for t, _, _ in history]
+        iterations = [i for _, i, _ in history]
+        assert times == sorted(times) and iterations == sorted(iterations)
+        assert result.cost == pytest.approx(costs[-1], abs=1e-9) and costs[-1] <= costs[0]
+        assert result.iterations_to_first_solution == iterations[0]
+        assert result.time_to_first_solution_s == times[0]
+        assert result.iterations == (2000 if seed == 1 else 1500)  # anytime: whole budget
+        improved.append(len(history) >= 2)
+    assert any(improved)  # the anytime mode really improves (on some seed)
+
+
+def test_result_bookkeeping(gap_run):
+    _, result = gap_run
+    assert set(result.time_split) == {"sampling", "nearest", "collision", "rewire",
+                                      "verification", "other"}
+    assert sum(result.time_split.values()) == pytest.approx(result.wall_time_s, rel=1e-6)
+    assert result.checker_stats["classical_checks"] > 0
+    assert result.seed == 1
+    assert 0 <= result.rejected_samples < result.iterations
+    assert result.rejected_samples > 0  # the wall rejects some steered edges
+    assert result.verification_failed is False
+
+
+def test_one_batched_edge_call_per_iteration():
+    checker = WallChecker(make_space())
+    _, result = plan(checker, seed=3, max_iterations=400)
+    assert result.status is PlannerStatus.SOLVED
+    assert checker.edge_calls <= result.iterations + 1  # +1: the start -> goal attempt
+    assert checker.config_calls == 1  # start and goals validated once
+
+
+def test_same_seed_same_result():
+    _, a = plan(seed=5, max_iterations=600)
+    _, b = plan(seed=5, max_iterations=600)
+    _, c = plan(seed=6, max_iterations=600)
+    assert a.status is b.status is PlannerStatus.SOLVED
+    np.testing.assert_array_equal(a.path, b.path)
+    assert a.cost == b.cost and a.rewires == b.rewires and a.tree_size == b.tree_size
+    assert [h[1:] for h in a.best_cost_history] == [h[1:] for h in b.best_cost_history]
+    assert not (len(a.path) == len(c.path) and np.array_equal(a.path, c.path))
+
+
+def test_no_solution_times_out_within_budget():
+    space = make_space()
+    budget = 1.0
+    _, result = plan(WallChecker(space, gap=False), max_iterations=10**9, time_limit_s=budget)
+    assert result.status is PlannerStatus.TIMEOUT
+    assert result.wall_time_s < budget + 0.5
+    assert result.path.shape == (0, 7) and result.cost == np.inf
+    assert result.iterations_to_first_solution is None and result.best_cost_history == []
+
+
+def test_invalid_start_and_goal():
+    in_wall = np.array([0.0, -1.0, 0, 0, 0, 0, 0])
+    _, result = plan(start=in_wall)
+    assert result.status is PlannerStatus.INVALID_START
+    assert result.path.shape == (0, 7) and result.iterations == 0
+    _, result = plan(goals=np.stack([in_wall, in_wall + [0.05, 0.5, 0, 0, 0, 0, 0]]))
+    assert result.status is PlannerStatus.INVALID_GOAL
+    assert result.iterations == 0
+
+
+def test_colliding_goals_dropped_and_several_goals():
+    in_wall = np.array([0.0, -1.0, 0, 0, 0, 0, 0])
+    other = np.array([2.0, -1.5, 0.5, 0.3, -0.2, 0.1, 3.0])
+    goals = np.stack([in_wall, GOAL, other])
+    planner, result = plan(goals=goals, seed=2, max_iterations=800)
+    assert result.goal_index in (1, 2)
+    assert_valid_solution(result, START, goals)
+    connected = planner.last_tree.goal[planner.last_tree.goal >= 0]
+    assert len(set(connected.tolist())) == len(connected)  # each goal connected once
+    goal_nodes = np.flatnonzero(planner.last_tree.goal >= 0)
+    assert result.cost == pytest.approx(planner.last_tree.cost[goal_nodes].min())
+
+
+def test_first_solution_mode_stops_at_first():
+    _, result = plan(seed=4, anytime=False)
+    assert result.status is PlannerStatus.SOLVED
+    assert result.iterations == result.iterations_to_first_solution
+    assert len(result.best_cost_history) == 1
+
+
+def test_stop_after_first_solution():
+    _, result = plan(seed=4, max_iterations=10**9, time_limit_s=20.0,
+                     stop_after_first_solution_s=0.3)
+    assert result.status is PlannerStatus.SOLVED
+    assert result.wall_time_s < result.time_to_first_solution_s + 0.3 + 0.5
+
+
+def test_radius_rewiring():
+    planner, result = plan(seed=8, rewire="radius", max_iterations=1500)
+    assert_valid_solution(result, START, GOAL)
+    assert result.rewires > 0
+    assert_tree_consistent(planner)
+
+
+def test_start_next_to_goal_connects_directly():
+    goal = START + np.array([0.3, 0.1, 0.2, 0, 0, 0, 0])
+    _, result = plan(goals=goal, max_iterations=0)
+    assert result.status is PlannerStatus.SOLVED and result.iterations == 0
+    np.testing.assert_array_equal(result.path, np.stack([START, goal]))
+
+
+def test_broken_checker_is_caught_by_the_verifier():
+    """The start -> goal edge (length 2 < range) jumps the wall; the broken checker,
+    which only looks at edge ends, accepts it, so the verifier must reject it."""
+    space = make_space()
+    start, goal = START + [1.0, 0, 0, 0, 0, 0, 0], GOAL - [1.0, 0, 0, 0, 0, 0, 0]
+    exact = WallChecker(make_space(edge_step=0.005))
+    planner, result = plan(WallChecker(space, endpoints_only=True), verifier=exact,
+                           start=start, goals=goal, seed=0, max_iterations=1500)
+    assert result.verification_failed and result.verification_failures >= 1
+    if result.status is PlannerStatus.SOLVED:
+        assert_valid_solution(result, start, goal)
+    assert_tree_consistent(planner)
+    # Without a verifier the same broken checker returns the edge through the wall.
+    _, unverified = plan(WallChecker(space, endpoints_only=True), start=start, goals=goal,
+                         seed=0, max_iterations=1500)
+    assert unverified.status is PlannerStatus.SOLVED
+    assert not verify_path(exact, unverified.path)
+    assert not unverified.verification_failed
+
+
+def test_agreeing_verifier_never_fails():
+    exact = WallChecker(make_space(edge_step=0.005))
+    _, result = plan(seed=9, verifier=exact, max_iterations=800)
+    assert_valid_solution(result, START, GOAL)
+    assert not result.verification_failed and exact.edge_calls >= 1
+
+
+def test_moving_obstacle_times_and_no_rewiring():
+    """A wall (no gap) that appears at t = 12 s: cross before it, edges checked at times."""
+    space = make_space()
+    checker = WallChecker(space, gap=False, appears_at_s=12.0)
+    planner, result = plan(checker, velocity_limits=VMAX, seed=0, max_iterations=3000)
+    assert result.status is PlannerStatus.SOLVED
+    assert result.rewires == 0  # RRT mode for non-static checkers
+    assert_tree_consistent(planner, velocity_limits=VMAX)
+    np.testing.assert_allclose(result.times, time_parametrize(result.path, VMAX, space=space))
+    timed_fine = WallChecker(make_space(edge_step=0.005), gap=False, appears_at_s=12.0)
+    assert verify_path(timed_fine, result.path, result.times)
+    crossing = np.flatnonzero(np.sign(result.path[:-1, 0]) != np.sign(result.path[1:, 0]))
+    assert result.times[crossing[0]] < 12.0
+    # Starting after the wall appeared there is no way through.
+    _, late = plan(WallChecker(space, gap=False, appears_at_s=12.0), velocity_limits=VMAX,
+                   t_start=12.0, max_iterations=10**9, time_limit_s=0.5)
+    assert late.status is PlannerStatus.TIMEOUT
+
+
+def test_moving_obstacle_needs_velocity_limits():
+    with pytest.raises(ValueError, match="velocity_limits"):
+        plan(WallChecker(make_space(), appears_at_s=1.0))
+
+
+def test_static_times_with_velocity_limits(gap_run):
+    planner, result = plan(seed=1, max_iterations=500, velocity_limits=VMAX, t_start=2.0)
+    assert_tree_consistent(planner, velocity_limits=VMAX)
+    np.testing.assert_allclose(
+        result.times, time_parametrize(result.path, VMAX, 2.0, space=planner.space))
+
+
+def test_options_validation():
+    with pytest.raises(ValueError):
+        RRTStarOptions(rewire="nearest")
+    with pytest.raises(ValueError):
+        RRTStarOptions(goal_bias=1.5)
+    defaults = RRTStarOptions()
+    assert defaults.range is None and defaults.max_iterations == 20000
+    assert all(not isinstance(f.default, list | dict | set) for f in dataclasses.fields(defaults))
+    planner = RRTStar(make_space(), WallChecker(make_space()))
+    assert planner.range == pytest.approx(0.2 * make_space().extent)
+
+
+def test_tree_metric_matches_space_distance():
+    rng = np.random.default_rng(0)
+    space = ConfigurationSpace.for_workspace((-3, 3), (-2, 2),
+                                             weights=np.array([1, 2, 0.5, 1, 1, 3, 0.7]))
+    nodes = np.asfortranarray(space.sample(rng, 500) + rng.normal(0, 5, (500, 7)))
+    for q in (space.sample(rng), nodes[3], np.array([0, 0, np.pi, 0, 0, 0, -np.pi])):
+        np.testing.assert_allclose(_TreeMetric(space)(nodes, q), space.distance(nodes, q),
+                                   rtol=0, atol=1e-12)
+
+
+def test_search_tree_reparent_and_remove():
+    tree = SearchTree(2, capacity=2)  # also exercises growth
+    tree.add(np.zeros(2), -1, 0.0, 0.0)
+    a = tree.add(np.array([1.0, 0]), 0, 1.0, 1.0)
+    b = tree.add(np.array([2.0, 0]), a, 2.0, 2.0)
+    c = tree.add(np.array([3.0, 0]), b, 3.0, 3.0)
+    d = tree.add(np.array([0.0, 1.0]), 0, 1.0, 1.0)
+    assert tree.reparent(b, d, 1.5, 1.2) == 2
+    np.testing.assert_allclose(tree.cost, [0, 1, 1.5, 2.5, 1])
+    np.testing.assert_allclose(tree.time, [0, 1, 1.2, 2.2, 1])
+    assert tree.children[a] == [] and tree.children[d] == [b]
+    new_index = tree.remove_subtree(b)
+    assert tree.size == 3 and new_index.tolist() == [0, 1, -1, -1, 2]
+    assert tree.parent.tolist() == [-1, 0, 0] and tree.children == [[1, 2], [], []]
+    assert c == 3  # removed with its parent
+
+
+# -- path utilities ------------------------------------------------------------------
+
+
+def test_path_cost_and_time_parametrize_wrap():
+    space = make_space()
+    path = np.array([[0, 0, 3.0, 0, 0, 0, 0], [0.5, 0, -3.0, 0, 0, 0, 0]])
+    dyaw = 2 * np.pi - 6.0
+    assert path_cost(space, path) == pytest.approx(np.hypot(0.5, dyaw))
+    times = time_parametrize(path, VMAX, 1.0, space=space)
+    # q1 needs 0.5 / 0.5 = 1 s, the yaw only 0.28 s (the short way round)
+    np.testing.assert_allclose(times, [1.0, 2.0])
+    assert path_cost(space, path[:1]) == 0.0
+    np.testing.assert_allclose(time_parametrize(path[:1], VMAX, space=space), [0.0])
+
+
+def test_resample_keeps_vertices_and_bounds_step():
+    space = make_space()
+    path = np.array([[-2, 0, 3.0, 0, 0, 0, 0], [0, 0.5, -3.0, 1, 0, 0, 0], [2, 0, 0, 0, 0, 0, 0]])
+    dense = resample(space, path, 0.1)
+    assert np.all(space.distance(dense[:-1], dense[1:]) <= 0.1 + 1e-12)
+    np.testing.assert_array_equal(dense[0], path[0])
+    np.testing.assert_array_equal(dense[-1], path[-1])
+    assert path_cost(space, dense) == pytest.approx(path_cost(space, path))
+    assert all(np.any(np.all(dense == v, axis=1)) for v in path)
+    assert np.all((dense[:, 2] >= -np.pi) & (dense[:, 2] < np.pi))
+
+
+def test_verify_path():
+    space = make_space()
+    checker = WallChecker(space)
+    assert verify_path(checker, np.stack([START, GOAL])) is False
+    through_gap = np.array([START, [0, 0.5, 0, 0, 0, 0, 0], GOAL])
+    assert verify_path(checker, through_gap) is True
+    assert verify_path(checker, START[None]) is True
+    assert verify_path(checker, np.empty((0, 7))) is False
+
+
+def test_shortcut_shortens_and_stays_free(gap_run):
+    planner, result = gap_run
+    space = planner.space
+    checker = WallChecker(space)
+    dense = resample(space, result.path, 0.3)
+    short = shortcut(space, checker, dense, np.random.default_rng(0), 50)
+    assert path_cost(space, short) <= path_cost(space, dense) + 1e-12
+    np.testing.assert_array_equal(short[0], dense[0])
+    np.testing.assert_array_equal(short[-1], dense[-1])
+    assert verify_path(WallChecker(make_space(edge_step=0.005)), short)
+
+
+# -- layering ----------------------------------------------------------------------------
+
+
+def test_planning_imports_no_heavy_dependencies():
+    code = ("import highfive.planning, sys; "
+            "bad = [m for m in sys.modules if m.startswith(('pydrake', 'cvxpy', 'meshcat', "
+            "'highfive.collision'))]; assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO_ROOT, timeout=60)
