@@ -290,11 +290,11 @@ class CSpaceCache:
         """Add one region; ``ref`` is a moving obstacle's position when it was learned.
 
         Regions that do not depend on their witness (the yaw-symmetric bodies' planar
-        regions, ``region.null_dim == 5``) are kept once per (body, obstacle): a second
+        regions, ``region.planar``) are kept once per (body, obstacle): a second
         one would be the same set. Returns the region's index (-1 if skipped).
         """
         moving = region.obstacle in self._moving_index
-        if region.null_dim == 5 and not moving:
+        if region.planar and not moving:
             key = (region.body, region.obstacle)
             if key in self._planar:
                 return -1

@@ -96,6 +96,12 @@ def body_axis(q: np.ndarray, body: str):
     return p0, u, frames
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (np.cross is slow for single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def point_jacobian(frames, x: np.ndarray, last_joint: int) -> np.ndarray:
     """d x / d q (3, 7) for a point x rigidly attached after joint ``last_joint``."""
     J = np.zeros((3, 7))
@@ -103,7 +109,7 @@ def point_jacobian(frames, x: np.ndarray, last_joint: int) -> np.ndarray:
     J[1, 1] = 1.0
     for j in range(2, last_joint + 1):
         F = frames[JOINT_FRAME[j]]
-        J[:, j] = np.cross(F[:3, 2], x - F[:3, 3])
+        J[:, j] = cross(F[:3, 2], x - F[:3, 3])
     return J
 
 
@@ -111,5 +117,5 @@ def axis_jacobian(frames, u: np.ndarray, last_joint: int) -> np.ndarray:
     """d u / d q (3, 7) of a unit axis attached after joint ``last_joint``."""
     J = np.zeros((3, 7))
     for j in range(2, last_joint + 1):
-        J[:, j] = np.cross(frames[JOINT_FRAME[j]][:3, 2], u)
+        J[:, j] = cross(frames[JOINT_FRAME[j]][:3, 2], u)
     return J

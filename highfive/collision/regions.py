@@ -83,6 +83,7 @@ class Region:
     obstacle: str
     null_dim: int = 0
     bbox: np.ndarray | None = None  # (x_lo, y_lo, x_hi, y_hi) bounding the (q1, q2) extent
+    planar: bool = False  # a yaw-symmetric body's region: the same for every witness
 
     def contains(self, Q: np.ndarray, continuous: np.ndarray) -> np.ndarray:
         """Membership of (n, 7) configurations (reference implementation, not vectorised
@@ -285,7 +286,7 @@ def planar_region(body: int, body_name: str, p: Primitive, s: np.ndarray,
     cvec = np.array(offs) - A[:, :2] @ s[:2]
     Ap, bp, cp_ = _pad(A, np.zeros(len(rows)), cvec)
     tau = np.full(7, np.inf)
-    return Region(s.copy(), tau, Ap, bp, cp_, 0.0, 0.0, body, p.name, 5, bbox)
+    return Region(s.copy(), tau, Ap, bp, cp_, 0.0, 0.0, body, p.name, 5, bbox, True)
 
 
 def linearised_region(body: int, body_name: str, p: Primitive, s: np.ndarray, *,
@@ -337,8 +338,8 @@ def linearised_region(body: int, body_name: str, p: Primitive, s: np.ndarray, *,
     cvec = g - E - G @ x_s + bvec * t_star
     Ap, bp, cp_ = _pad(A, bvec, cvec)
     # joints after the link: free (zero columns already); prismatic: bounded by rows
-    M = np.column_stack([J[:, : last + 1], u])
-    null_dim = int(M.shape[1] - np.linalg.matrix_rank(M, tol=1e-9))
+    # null space of the reduced chain [J_q u] (3 rows): generically of dimension cols - 3
+    null_dim = max(last + 2 - 3, 0)
     # (q1, q2) extent: x_lin must stay in the obstacle's bounding box
     c_o = np.asarray(p.position if position is None else position, dtype=float)
     rho = bounding_radius(p) + r

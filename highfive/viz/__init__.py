@@ -1,0 +1,1 @@
+"""Visualisation: meshcat drawing and recording (:mod:`highfive.viz.meshcat_viz`)."""
