@@ -1,0 +1,275 @@
+"""The comparison's report: paired ratios with bootstrap intervals, summary.md, figures.
+
+Everything here is computed from the result rows (one per scenario, trial, checker
+and mission), so anyone can recompute it from ``results.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from highfive.util import atomic_write_text
+
+METRICS = ("wall_time_s", "classical_checks", "rejected_samples", "path_cost")
+BASELINE = "classical"
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def _value(row: dict, metric: str) -> float | None:
+    v = row.get(metric)
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def paired_ratios(rows: list[dict], scenario: str, checker: str, metric: str, *,
+                  baseline: str = BASELINE, min_mission: int = 0) -> dict[int, list[float]]:
+    """Per trial, the ratios checker/baseline of ``metric`` over its paired missions.
+
+    A pair is the same (scenario, trial, mission) for both checkers; it counts when
+    both values are finite and the baseline's is positive (for ``path_cost``: both
+    missions solved).
+    """
+    index = {(r["trial"], r["mission"], r["checker"]): r for r in rows
+             if r["scenario"] == scenario and r["mission"] >= min_mission}
+    out: dict[int, list[float]] = defaultdict(list)
+    for (trial, mission, name), row in sorted(index.items()):
+        if name != checker:
+            continue
+        base = index.get((trial, mission, baseline))
+        if base is None:
+            continue
+        if metric == "path_cost" and not (row["solved"] and base["solved"]):
+            continue
+        a, b = _value(row, metric), _value(base, metric)
+        if a is None or b is None or b <= 0:
+            continue
+        out[trial].append(a / b)
+    return dict(out)
+
+
+def paired_ratio(rows: list[dict], scenario: str, checker: str, metric: str, *,
+                 baseline: str = BASELINE, min_mission: int = 0,
+                 resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> dict:
+    """Median paired ratio checker/baseline of a metric, with a 95 % bootstrap interval.
+
+    The point estimate is the median of the per-pair ratios (pairs: see
+    :func:`paired_ratios`). The interval resamples trials with replacement (all pairs
+    of a drawn trial together), ``resamples`` times with a generator seeded by
+    ``seed``, and takes the 2.5 and 97.5 percentiles of the resampled medians.
+
+    Returns:
+        ``{"ratio", "lo", "hi", "pairs", "trials"}``; ratio and interval are None
+        when there is no pair.
+    """
+    by_trial = paired_ratios(rows, scenario, checker, metric, baseline=baseline,
+                             min_mission=min_mission)
+    trials = sorted(by_trial)
+    values = [v for t in trials for v in by_trial[t]]
+    if not values:
+        return {"ratio": None, "lo": None, "hi": None, "pairs": 0, "trials": 0}
+    ratio = float(np.median(values))
+    rng = np.random.default_rng(seed)
+    groups = [np.asarray(by_trial[t]) for t in trials]
+    medians = np.empty(resamples)
+    for i in range(resamples):
+        draw = rng.integers(0, len(groups), len(groups))
+        medians[i] = np.median(np.concatenate([groups[j] for j in draw]))
+    lo, hi = np.percentile(medians, [2.5, 97.5])
+    return {"ratio": ratio, "lo": float(lo), "hi": float(hi), "pairs": len(values),
+            "trials": len(trials)}
+
+
+def _median_iqr(values) -> str:
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    if not values:
+        return "n/a"
+    q1, q2, q3 = np.percentile(values, [25, 50, 75])
+    return f"{_fmt(q2)} [{_fmt(q1)}, {_fmt(q3)}]"
+
+
+def _fmt(x: float) -> str:
+    if abs(x) >= 1000:
+        return f"{x:.0f}"
+    if abs(x) >= 10:
+        return f"{x:.1f}"
+    return f"{x:.3g}"
+
+
+def _ordered(names, order) -> list[str]:
+    return sorted(set(names), key=lambda n: (order.index(n) if n in order else len(order), n))
+
+
+CHECKER_ORDER = ["classical", "seed", "cached", "cached-free"]
+
+
+def summary_markdown(rows: list[dict], meta: dict) -> str:
+    """summary.md: per scenario and checker, success, medians [IQR], paired ratios."""
+    lines = ["# Checker comparison", ""]
+    lines += [f"- command: `{meta.get('command', '')}`",
+              f"- started: {meta.get('started', '')}, git {meta.get('git_commit', '')}",
+              f"- host: {meta.get('host', '')}, CPU: {meta.get('cpu', '')}",
+              f"- seed: {meta.get('seed', '')}, peak RSS per worker: "
+              f"{meta.get('peak_rss_mb_max', 0):.0f} MiB",
+              f"- audited collisions (exact re-check at fine resolution): "
+              f"{sum(1 for r in rows if r['audited_collision'])} of "
+              f"{sum(1 for r in rows if r['solved'])} solved missions", "",
+              "Medians with interquartile range over trials and missions; ratios are the "
+              "median of paired ratios checker/classical (same scene, start, goals, planner "
+              "seed) with a 95 % bootstrap interval over trials "
+              f"({BOOTSTRAP_RESAMPLES} resamples). Timings are noisy: compare ratios within "
+              "one run, not absolute times across runs.", ""]
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    for scenario in scenarios:
+        srows = [r for r in rows if r["scenario"] == scenario]
+        checkers = _ordered((r["checker"] for r in srows), CHECKER_ORDER)
+        trials = len({r["trial"] for r in srows})
+        lines += [f"## {scenario} ({trials} trials)", "",
+                  "| checker | success | wall time s | classical checks | rejected samples "
+                  "| path cost | audited collisions |",
+                  "|---|---|---|---|---|---|---|"]
+        for c in checkers:
+            crows = [r for r in srows if r["checker"] == c]
+            solved = sum(1 for r in crows if r["solved"])
+            cols = [_median_iqr([_value(r, m) for r in crows]) for m in METRICS]
+            lines.append(f"| {c} | {solved}/{len(crows)} ({100 * solved / len(crows):.0f} %) | "
+                         + " | ".join(cols)
+                         + f" | {sum(1 for r in crows if r['audited_collision'])} |")
+        lines.append("")
+        others = [c for c in checkers if c != BASELINE]
+        if BASELINE in checkers and others:
+            lines += _ratio_table(srows, scenario, others, 0,
+                                  "Paired ratio checker/classical (95 % CI)")
+            if len({r["mission"] for r in srows}) > 1:
+                lines += _ratio_table(srows, scenario, others, 1,
+                                      "Paired ratio after the first mission (95 % CI)")
+        if len({r["mission"] for r in srows}) > 1:
+            lines += _trend_table(srows, checkers)
+    return "\n".join(lines) + "\n"
+
+
+def _ratio_table(rows, scenario, checkers, min_mission, title) -> list[str]:
+    lines = [f"{title}:", "", "| checker | " + " | ".join(METRICS) + " |",
+             "|---|" + "---|" * len(METRICS)]
+    for c in checkers:
+        cells = []
+        for m in METRICS:
+            r = paired_ratio(rows, scenario, c, m, min_mission=min_mission)
+            cells.append("n/a" if r["ratio"] is None else
+                         f"{r['ratio']:.3f} [{r['lo']:.3f}, {r['hi']:.3f}] (n={r['pairs']})")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def _trend_table(rows, checkers) -> list[str]:
+    missions = sorted({r["mission"] for r in rows})
+    lines = ["Trend over successive missions (median wall time s / classical checks / "
+             "success):", "", "| checker | " + " | ".join(f"mission {i}" for i in missions)
+             + " |", "|---|" + "---|" * len(missions)]
+    for c in checkers:
+        cells = []
+        for i in missions:
+            mrows = [r for r in rows if r["checker"] == c and r["mission"] == i]
+            wt = [v for r in mrows if (v := _value(r, "wall_time_s")) is not None]
+            ck = [v for r in mrows if (v := _value(r, "classical_checks")) is not None]
+            ok = sum(1 for r in mrows if r["solved"])
+            cells.append(f"{_fmt(float(np.median(wt))) if wt else 'n/a'} / "
+                         f"{_fmt(float(np.median(ck))) if ck else 'n/a'} / {ok}/{len(mrows)}")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def write_summary(out_dir: str | Path, rows: list[dict], meta: dict) -> str:
+    text = summary_markdown(rows, meta)
+    atomic_write_text(Path(out_dir) / "summary.md", text)
+    return text
+
+
+def write_figures(out_dir: str | Path, rows: list[dict]) -> list[Path]:
+    """Box plots per metric and checker, mission trends, best cost over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir) / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+
+    def save(fig, name):
+        path = out / name
+        tmp = out / f".{name}.tmp.png"
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        tmp.replace(path)
+        written.append(path)
+
+    for scenario in dict.fromkeys(r["scenario"] for r in rows):
+        srows = [r for r in rows if r["scenario"] == scenario]
+        checkers = _ordered((r["checker"] for r in srows), CHECKER_ORDER)
+        fig, axes = plt.subplots(1, len(METRICS), figsize=(4 * len(METRICS), 3.6))
+        for ax, metric in zip(axes, METRICS, strict=True):
+            data = [[v for r in srows if r["checker"] == c and (v := _value(r, metric)) is not None]
+                    for c in checkers]
+            ax.boxplot([d if d else [np.nan] for d in data])
+            ax.set_xticks(range(1, len(checkers) + 1), checkers, rotation=30)
+            ax.set_title(metric)
+        fig.suptitle(f"{scenario}: per mission and trial")
+        save(fig, f"box_{scenario}.png")
+        missions = sorted({r["mission"] for r in srows})
+        if len(missions) > 1:
+            fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+            for ax, metric in zip(axes, ("wall_time_s", "rejected_samples"), strict=True):
+                for c in checkers:
+                    med = []
+                    for i in missions:
+                        vals = [v for r in srows if r["checker"] == c and r["mission"] == i
+                                and (v := _value(r, metric)) is not None]
+                        med.append(np.median(vals) if vals else np.nan)
+                    ax.plot(missions, med, marker="o", label=c)
+                ax.set_xlabel("mission")
+                ax.set_title(f"median {metric}")
+                ax.set_xticks(missions)
+            axes[0].legend()
+            fig.suptitle(f"{scenario}: trend over successive missions")
+            save(fig, f"missions_{scenario}.png")
+        path = _best_cost_figure(Path(out_dir), srows, checkers, scenario, plt)
+        if path is not None:
+            save(path, f"best_cost_{scenario}.png")
+    return written
+
+
+def _best_cost_figure(out_dir: Path, rows, checkers, scenario, plt):
+    """Best cost over time of the first mission, one line per trial and checker."""
+    histories = {}
+    for row in rows:
+        if row["mission"] != 0 or row["checker"] in histories.get(row["trial"], {}):
+            continue
+        try:
+            data = json.loads((out_dir / row["path_file"]).read_text())
+            history = data.get("best_cost_history") or []
+            points = history[0] if history else []
+        except (OSError, ValueError):
+            continue
+        if points:
+            histories.setdefault(row["trial"], {})[row["checker"]] = points
+    if not histories:
+        return None
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    colours = {c: f"C{i}" for i, c in enumerate(checkers)}
+    for trial, per in sorted(histories.items()):
+        for c, points in per.items():
+            pts = np.asarray(points, dtype=float)
+            ax.step(pts[:, 0], pts[:, 2], where="post", color=colours.get(c, "k"), alpha=0.7,
+                    label=c if trial == min(histories) else None)
+    ax.set_xlabel("time s")
+    ax.set_ylabel("best cost")
+    ax.set_title(f"{scenario}: best cost over time (mission 0)")
+    ax.legend()
+    return fig

@@ -1,0 +1,224 @@
+"""Jobs of the checker comparison and the worker that runs one.
+
+A job is one (scenario, trial, checker): it plans every mission of the scenario in
+order with one checker object (so its cache is carried from mission to mission),
+writes the path file, audits every mission's path with an independent exact checker
+at a fine edge step, and returns one row per mission. Jobs are independent and
+deterministic in their seeds, so they run in any order on any number of processes
+(:func:`run_jobs`: a local process pool, or a Dask cluster).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import resource
+import signal
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+# Edge step of the independent exact audit of every path (C-space metric units).
+AUDIT_EDGE_STEP = 0.01
+# C-space step of the resampling used for the hand's path length.
+HAND_RESAMPLE_STEP = 0.02
+
+ROW_KEYS = (
+    "scenario", "trial", "seed", "checker", "mission", "status", "solved", "wall_time_s",
+    "time_to_first_solution_s", "iterations", "iterations_to_first_solution",
+    "rejected_samples", "classical_checks", "cache_hits", "cache_size", "path_cost",
+    "hand_path_length_m", "path_file", "scene_file", "audited_collision", "peak_rss_mb",
+)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One (scenario, trial, checker) of the comparison.
+
+    Attributes:
+        scenario: the scenario's label in the results (a name or a file's stem).
+        source: what :func:`highfive.scene.get_scenario` loads (a name or a file path).
+        trial: trial index.
+        seed: scene seed and planner seed (base seed + trial; the same for every checker).
+        checker: checker name (:data:`highfive.missions.CHECKER_NAMES`).
+        time_limit_s: planner budget per mission attempt, seconds.
+        out_dir: the results directory (path and scene files are relative to it).
+        scene_file: the scene export of this trial, relative to ``out_dir``.
+    """
+
+    scenario: str
+    source: str
+    trial: int
+    seed: int
+    checker: str
+    time_limit_s: float
+    out_dir: str
+    scene_file: str
+
+    @property
+    def path_file(self) -> str:
+        return f"paths/{self.scenario}-t{self.trial}-{self.checker}.json"
+
+    @property
+    def key(self) -> tuple:
+        return (self.scenario, self.trial, self.checker)
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process, MiB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def hand_path_length(space, path) -> float:
+    """Length in metres of the palm centre's path (edges resampled finely)."""
+    from highfive.planning.path import resample
+    from highfive.robot.model import palm_pose
+
+    path = np.asarray(path, dtype=float)
+    if len(path) < 2:
+        return 0.0
+    dense = resample(space, path, HAND_RESAMPLE_STEP)
+    p, _ = palm_pose(dense)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def _finite_or_none(x):
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def run_job(job: Job) -> list[dict]:
+    """Run one job in this process; one row per mission of the scenario."""
+    from highfive.collision.classical import ClassicalChecker
+    from highfive.missions import make_checker, plan_missions, write_path_json
+    from highfive.planning.path import path_cost, verify_path
+    from highfive.scene import get_scenario
+
+    scenario = get_scenario(job.source, job.seed)
+    checker = make_checker(job.checker, scenario)
+    result = plan_missions(scenario, checker, seed=job.seed, time_limit_s=job.time_limit_s)
+    audit = ClassicalChecker(scenario, edge_step=AUDIT_EDGE_STEP)
+    space = audit.space
+    out = Path(job.out_dir)
+    history = [[list(map(float, h)) for h in (m.result.best_cost_history if m.result else [])]
+               for m in result.missions]
+    write_path_json(out / job.path_file, result, scenario=job.scenario, trial=job.trial,
+                    checker=job.checker, scene_file=job.scene_file,
+                    best_cost_history=history)
+    rows = []
+    previous = {"classical_checks": 0, "cache_hits": 0}
+    for index in range(len(scenario.missions)):
+        m = result.missions[index] if index < len(result.missions) else None
+        r = m.result if m is not None else None
+        stats = (r.checker_stats if r is not None else {}) or {}
+        checks = int(stats.get("classical_checks", previous["classical_checks"]))
+        hits = int(stats.get("cache_hits", previous["cache_hits"]))
+        solved = bool(m is not None and m.solved)
+        audited_collision = False
+        if solved and len(m.path):
+            audited_collision = not verify_path(audit, m.path, m.times)
+        rows.append({
+            "scenario": job.scenario, "trial": job.trial, "seed": job.seed,
+            "checker": job.checker, "mission": index,
+            "status": m.status.value if m is not None else "not_attempted",
+            "solved": solved,
+            "wall_time_s": float(sum(a.wall_time_s for a in m.attempts)) if m else None,
+            "time_to_first_solution_s": _finite_or_none(r.time_to_first_solution_s if r else None),
+            "iterations": int(r.iterations) if r else 0,
+            "iterations_to_first_solution": r.iterations_to_first_solution if r else None,
+            "rejected_samples": int(r.rejected_samples) if r else 0,
+            "classical_checks": checks - previous["classical_checks"],
+            "cache_hits": hits - previous["cache_hits"],
+            "cache_size": int(stats.get("cache_size", 0)),
+            "path_cost": path_cost(space, m.path) if solved else None,
+            "hand_path_length_m": hand_path_length(space, m.path) if solved else None,
+            "path_file": job.path_file, "scene_file": job.scene_file,
+            "audited_collision": bool(audited_collision),
+            "peak_rss_mb": 0.0,
+        })
+        previous = {"classical_checks": checks, "cache_hits": hits}
+    rss = peak_rss_mb()
+    for row in rows:
+        row["peak_rss_mb"] = rss
+    return rows
+
+
+def _worker_init() -> None:
+    """Workers ignore Ctrl-C: the parent handles it and stops them."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ.setdefault("PYTHONWARNINGS", "ignore")
+
+
+def run_jobs(jobs: list[Job], *, workers: int = 1, scheduler: str | None = None
+             ) -> Iterator[tuple[Job, list[dict]]]:
+    """Run jobs; yields (job, rows) as each completes (order: completion).
+
+    Args:
+        jobs: the jobs.
+        workers: local worker processes (ignored with a scheduler).
+        scheduler: ``tcp://HOST:PORT`` of a Dask scheduler, or None for local processes.
+
+    Raises:
+        RuntimeError: a scheduler was given but ``dask.distributed`` is not installed.
+    """
+    if scheduler is not None:
+        yield from _run_dask(jobs, scheduler)
+        return
+    context = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context,
+                               initializer=_worker_init)
+    try:
+        pending = {pool.submit(run_job, job): job for job in jobs}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                job = pending.pop(future)
+                yield job, future.result()
+    except BaseException:
+        _stop(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Cancel what is queued and end this pool's worker processes."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=5)
+
+
+def dask_available() -> bool:
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _run_dask(jobs: list[Job], scheduler) -> Iterator[tuple[Job, list[dict]]]:
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise RuntimeError("--scheduler needs dask.distributed "
+                           "(pip install 'dask[distributed]', the 'cluster' extra)") from None
+    client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+    futures = {client.submit(run_job, job, pure=False): job for job in jobs}
+    for future in as_completed(list(futures)):
+        yield futures[future], future.result()
+
+
+def job_dict(job: Job) -> dict:
+    return asdict(job)
+
+
+ProgressFn = Callable[[Job, list[dict]], None]
