@@ -225,6 +225,10 @@ def _interleaved(fns: dict[str, Callable], n: int, size: int, reps: int) -> dict
     return {k: float(np.median(v)) for k, v in totals.items()}
 
 
+def _batch_fn(fn: Callable, X: np.ndarray) -> Callable:
+    return lambda sl: fn(X[sl])
+
+
 def _ratio(a, b):
     return None if a is None or b is None or b == 0 else a / b
 
@@ -354,7 +358,7 @@ def run_checkers(args, scenario, progress) -> dict:
     out["test_colliding_share"] = float(colliding.mean())
     fns = {"classical": lambda sl: exact.are_configs_free(test[sl])}
     for name, c in checkers.items():
-        fns[name] = (lambda c: lambda sl: c.are_configs_free(test[sl]))(c)
+        fns[name] = _batch_fn(c.are_configs_free, test)
     before = {k: (_stat(c, "classical_checks"), _stat(c, "queries")) for k, c in checkers.items()}
     tcfg = _interleaved(fns, len(test), args.batch, args.reps)
     m = len(test)
@@ -528,6 +532,41 @@ def run_checkers(args, scenario, progress) -> dict:
         out["edge_cached_free_us"] = 1e6 * times["cached_free"] / len(A)
         out["edge_cached_free_ratio"] = _ratio(times["cached_free"], times["classical"])
         out["false_free_edges"] = int(np.sum(verdicts["cached_free"] & ~edge_free))
+        # the real edge mode: learning on (conservative advancement: clearance queries at
+        # every few uncovered points become certificates covering the rest), on fresh edges
+        progress(f"two-sided cache with learning on: {args.edges} fresh edges")
+        A2, B2 = rrt_like_edges(space, rng, pool, args.edges, edge_range)
+        free2 = exact.are_edges_free(A2, B2)
+        got = np.ones(len(A2), bool)
+
+        def learning_fn(sl):
+            got[sl] = fc.are_edges_free(A2[sl], B2[sl])
+
+        if hasattr(fc, "learn"):
+            fc.learn = True
+        k0 = {k: _stat(fc, k) for k in ("classical_checks", "clearance_queries")}
+        e0 = _stat(exact, "classical_checks")
+        t = _interleaved({"classical": lambda sl: exact.are_edges_free(A2[sl], B2[sl]),
+                          "cached_free": learning_fn}, len(A2), args.edge_batch, 1)
+        n_exact = _stat(exact, "classical_checks") - e0
+        d = {k: _stat(fc, k) - v for k, v in k0.items()}
+        out["edge_cached_free_learning_us"] = 1e6 * t["cached_free"] / len(A2)
+        out["edge_classical_us_same_edges"] = 1e6 * t["classical"] / len(A2)
+        out["edge_cached_free_learning_ratio"] = _ratio(t["cached_free"], t["classical"])
+        out["edge_free_learning_queries_per_edge"] = {
+            "classical_point_checks": n_exact / len(A2),
+            "cached_free_point_checks": d["classical_checks"] / len(A2),
+            "cached_free_clearance_queries": d["clearance_queries"] / len(A2)}
+        out["exact_queries_avoided_edges_free_learning"] = (
+            1 - (d["classical_checks"] + d["clearance_queries"]) / n_exact if n_exact else None)
+        out["false_free_edges_learning"] = int(np.sum(got & ~free2))
+        pf2, ef2 = edge_samples(space, A2[free2], B2[free2])[:2]
+        if len(pf2):
+            per_edge = np.ones(int(free2.sum()), bool)
+            np.logical_and.at(per_edge, ef2, fc.cache.certified_free(pf2))
+            out["edge_free_hit_rate_after_learning"] = float(per_edge.mean())
+        fc.learn = False
+        out["certificates_after_learning"] = int(fc.cache.num_certificates)
         # claims: uniform samples and perturbations of known free configurations
         free_pool = np.vstack([train[train_free], edge_samples(space, WA, WB)[0]])
         free_pool = free_pool[exact.are_configs_free(free_pool)] if len(free_pool) else free_pool
@@ -553,9 +592,307 @@ def run_checkers(args, scenario, progress) -> dict:
             "edge_free_hit_rate: share of free RRT-like test edges whose every interpolated "
             "point (edge step) is covered by a certificate, i.e. decided with no exact point "
             "check; edge_free_point_hit_rate: share of those edges' points covered")
+        notes.append(
+            "edge_cached_free_learning_*: the two-sided checker in its real edge mode "
+            "(learning on: clearance queries at every few uncovered points of an edge become "
+            "certificates covering the rest), one pass over fresh edges, side by side with the "
+            "exact checker; clearance queries count as exact queries; "
+            "edge_free_hit_rate_after_learning: share of those free edges then fully covered")
+        notes.append("CachedChecker learns certificates only on edges (are_configs_free does "
+                     "not create them), so free_hit_rate on fresh uniform configurations "
+                     "measures how much of free space the edge-learned certificates cover")
         notes.append("false_free_rate: claimed-free configurations (a quarter uniform, the rest "
                      "Gaussian perturbations, sigma 0.02-0.2, of known free configurations) "
                      "checked with the exact checker")
     out["notes"] = notes
     return out
 
+# ---------------------------------------------------------------------------------------
+# planner
+
+
+def _fine_recheck_linear(exact, path: np.ndarray, step: float = FINE_STEP) -> bool:
+    """Exact check of a path interpolated straight in R^7 (no S^1 wrap, as OMPL moves)."""
+    if len(path) == 0:
+        return False
+    pts = [path[:1]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
+        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        pts.append(a + s * (b - a))
+    P = np.vstack(pts)
+    return all(bool(np.all(exact.are_configs_free(P[sl]))) for sl in _batches(len(P), 2000))
+
+
+def _run_ompl(exact, space, start, goal, time_limit: float, range_: float, threshold: float):
+    """One OMPL RRTstar run, stopped at its first exact solution."""
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_WARN)
+    dim = space.dimension
+    ss_space = ob.RealVectorStateSpace(dim)
+    bounds = ob.RealVectorBounds(dim)
+    for i in range(dim):  # continuous joints: [-pi, pi] (OMPL does not wrap)
+        bounds.setLow(i, float(space.lower[i]))
+        bounds.setHigh(i, float(space.upper[i]))
+    ss_space.setBounds(bounds)
+    ss = og.SimpleSetup(ss_space)
+    calls = [0, 0.0]
+
+    def valid(state) -> bool:
+        t = time.perf_counter()
+        ok = exact.is_config_free(np.fromiter((state[i] for i in range(dim)), float, dim))
+        calls[0] += 1
+        calls[1] += time.perf_counter() - t
+        return ok
+
+    ss.setStateValidityChecker(valid)
+    s_state, g_state = ss_space.allocState(), ss_space.allocState()
+    for i in range(dim):
+        s_state[i] = float(start[i])
+        g_state[i] = float(goal[i])
+    ss.setStartAndGoalStates(s_state, g_state, threshold)
+    si = ss.getSpaceInformation()
+    # the same edge step as our checker (our metric = Euclidean in R^7 with unit weights)
+    si.setStateValidityCheckingResolution(space.edge_step / ss_space.getMaximumExtent())
+    planner = og.RRTstar(si)
+    planner.setRange(range_)
+    ss.setPlanner(planner)
+    objective = ob.PathLengthOptimizationObjective(si)
+    objective.setCostThreshold(ob.Cost(float("inf")))  # any solution satisfies: stop at first
+    ss.setOptimizationObjective(objective)
+    ss.setup()
+    t0 = time.perf_counter()
+    status = ss.solve(time_limit)
+    wall = time.perf_counter() - t0
+    solved = bool(ss.haveExactSolutionPath())
+    out = {"status": str(status), "solved": solved, "wall_time_s": wall,
+           "time_to_first_solution_s": wall if solved else None,
+           "validity_calls": calls[0], "validity_time_s": calls[1],
+           "collision_share": calls[1] / wall if wall > 0 else None}
+    if solved:
+        path = ss.getSolutionPath()
+        Q = np.array([[path.getState(k)[i] for i in range(dim)]
+                      for k in range(path.getStateCount())])
+        out["path_states"] = len(Q)
+        out["cost_r7"] = float(path.length())
+        out["fine_recheck_free"] = _fine_recheck_linear(exact, Q)
+    return out
+
+
+def _summary(runs: list[dict]) -> dict:
+    solved = [r for r in runs if r.get("solved")]
+    ttfs = [r["time_to_first_solution_s"] for r in solved]
+    out = {"runs": len(runs), "solved": len(solved),
+           "solved_rate": len(solved) / len(runs) if runs else None,
+           "median_time_to_first_solution_s": float(np.median(ttfs)) if ttfs else None,
+           "time_to_first_solution_s_q25_q75": (np.percentile(ttfs, [25, 75]).tolist()
+                                                if ttfs else None),
+           "time_to_first_solution_s_min_max": [min(ttfs), max(ttfs)] if ttfs else None}
+    for key in ("iterations_per_s", "classical_checks", "iterations_to_first_solution", "cost",
+                "collision_share", "validity_calls"):
+        vals = [r[key] for r in (solved or runs) if r.get(key) is not None]
+        if vals:
+            out[f"median_{key}"] = float(np.median(vals))
+    shares = [r["time_split_share"] for r in solved if "time_split_share" in r]
+    if shares:
+        out["median_time_split_share"] = {k: float(np.median([s[k] for s in shares]))
+                                          for k in shares[0]}
+    rechecked = [r for r in solved if "fine_recheck_free" in r]
+    out["fine_recheck"] = {"step": FINE_STEP, "checked": len(rechecked),
+                           "collision_free": sum(bool(r["fine_recheck_free"]) for r in rechecked)}
+    return out
+
+
+def _paired(runs_a: list[dict], runs_b: list[dict], key: str) -> dict:
+    ratios = [a[key] / b[key] for a, b in zip(runs_a, runs_b, strict=True)
+              if a.get("solved") and b.get("solved") and a.get(key) and b.get(key)]
+    return {"pairs": len(ratios),
+            "median": float(np.median(ratios)) if ratios else None,
+            "min_max": [min(ratios), max(ratios)] if ratios else None}
+
+
+def run_planner(args, scenario, progress) -> dict:
+    from highfive.collision.cached import CachedChecker
+    from highfive.collision.classical import ClassicalChecker
+    from highfive.planning import RRTStar, RRTStarOptions, verify_path
+    from highfive.robot import VELOCITY_LIMITS, goal_configurations
+
+    if not scenario.missions:
+        raise BadInput(f"{scenario.name}: the scenario has no missions")
+    exact = ClassicalChecker(scenario)
+    space = exact.space
+    fine = ClassicalChecker(scenario, scene_model=exact.model, edge_step=FINE_STEP)
+    verifier = ClassicalChecker(scenario, scene_model=exact.model, edge_step=0.01)
+    start = np.asarray(scenario.robot.start, dtype=float)
+    names = [args.checker] + (["classical"] if args.checker != "classical" else [])
+    range_ = 0.2 * space.extent
+
+    def make(name):
+        sib = ClassicalChecker(scenario, scene_model=exact.model, space=space)
+        if name == "classical":
+            return sib
+        mode = "seed" if name == "seed" else "certified"
+        return CachedChecker(scenario, mode=mode, free_space=name == "cached-free",
+                             classical=sib)
+
+    ompl_ok, ompl_msg = False, None
+    if args.with_ompl:
+        try:
+            import ompl  # noqa: F401
+            from ompl import base, geometric  # noqa: F401
+            ompl_ok = True
+        except ImportError:
+            ompl_msg = "ompl not installed (pip install ompl)"
+            print(f"warning: {ompl_msg}: skipping the OMPL peer", file=sys.stderr)
+
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    runs: dict[str, list[dict]] = {n: [] for n in names}
+    ompl_runs: list[dict] = []
+    goal_info = []
+    for s in seeds:
+        try:
+            goals = goal_configurations(scenario, 0, np.random.default_rng(s), n=args.goals,
+                                        checker=exact)
+        except RuntimeError as error:  # NoGoalError
+            goal_info.append({"seed": s, "error": str(error)})
+            for n in names:
+                runs[n].append({"seed": s, "solved": False, "status": "invalid_goal"})
+            continue
+        goal_info.append({"seed": s, "goals": len(goals)})
+        for name in (names if (s - args.seed) % 2 == 0 else names[::-1]):  # alternate order
+            checker = make(name)
+            static = bool(getattr(checker, "is_static", True))
+            planner = RRTStar(space, checker, verifier=verifier,
+                              options=RRTStarOptions(time_limit_s=args.time_limit, anytime=False),
+                              velocity_limits=None if static else VELOCITY_LIMITS)
+            res = planner.plan(start, goals, np.random.default_rng(s), seed=s)
+            wall = res.wall_time_s
+            rec = {"seed": s, "status": res.status.value, "solved": res.solved,
+                   "time_to_first_solution_s": res.time_to_first_solution_s,
+                   "iterations_to_first_solution": res.iterations_to_first_solution,
+                   "iterations": res.iterations, "wall_time_s": wall,
+                   "iterations_per_s": res.iterations / wall if wall > 0 else None,
+                   "rejected_samples": res.rejected_samples, "rewires": res.rewires,
+                   "tree_size": res.tree_size,
+                   "cost": res.cost if res.solved else None,
+                   "classical_checks": res.checker_stats.get("classical_checks"),
+                   "cache_hits": res.checker_stats.get("cache_hits"),
+                   "time_split_share": {k: v / wall for k, v in res.time_split.items()}
+                   if wall > 0 else {}}
+            if res.solved:
+                rec["fine_recheck_free"] = verify_path(fine, res.path, res.times)
+            runs[name].append(rec)
+            progress(f"seed {s} {name}: {res.status.value}, first solution "
+                     f"{res.time_to_first_solution_s}, {res.iterations} iterations")
+        if ompl_ok:
+            rec = _run_ompl(exact, space, start, goals[0], args.time_limit, range_,
+                            args.ompl_goal_threshold)
+            rec["seed"] = s
+            ompl_runs.append(rec)
+            progress(f"seed {s} ompl: {rec['status']}, {rec['wall_time_s']:.3f} s")
+
+    out: dict[str, Any] = {"command": "planner", "seeds": seeds, "time_limit_s": args.time_limit,
+                           "checker": args.checker, "range": range_, "goals": goal_info,
+                           "edge_step": space.edge_step, "verifier_edge_step": 0.01,
+                           "fine_recheck_step": FINE_STEP}
+    out["results"] = {n: _summary(r) for n, r in runs.items()}
+    out["runs"] = runs
+    if args.checker != "classical":
+        out["paired_vs_classical"] = {
+            "time_to_first_solution_ratio": _paired(runs[args.checker], runs["classical"],
+                                                    "time_to_first_solution_s"),
+            "classical_checks_ratio": _paired(runs[args.checker], runs["classical"],
+                                              "classical_checks"),
+        }
+    if args.with_ompl:
+        if ompl_ok:
+            out["ompl"] = {"available": True, "summary": _summary(ompl_runs), "runs": ompl_runs}
+            ours = out["results"]["classical"].get("median_time_to_first_solution_s")
+            theirs = out["ompl"]["summary"].get("median_time_to_first_solution_s")
+            out["ompl"]["classical_over_ompl_median_ttfs"] = _ratio(ours, theirs)
+            mine = out["results"][args.checker].get("median_time_to_first_solution_s")
+            out["ompl"][f"{args.checker}_over_ompl_median_ttfs"] = _ratio(mine, theirs)
+        else:
+            out["ompl"] = {"available": False, "message": ompl_msg}
+    out["notes"] = [
+        "RRTStar stops at its first verified solution (anytime=False); its verifier is the "
+        "exact checker at edge step 0.01; every solved path is re-checked at edge step 0.005",
+        "our planner gets the mission's IK goal set (--goals); OMPL gets the first goal "
+        "configuration with --ompl-goal-threshold",
+        "our runs use uniform sampling from the same seed for every checker, so the paired "
+        "runs differ only by the checker; cached checkers start cold on every seed; the order of "
+        "the paired runs alternates between seeds",
+        "OMPL: RealVectorStateSpace(7) with our bounds, [-pi, pi] on the continuous joints q3 "
+        "and q7 (OMPL does not wrap them: its paths may turn the long way round; they are "
+        "re-checked as straight lines in R^7); validity = our exact checker's "
+        "is_config_free in a Python callback; motion resolution = our edge step; range = "
+        "0.2 * our space extent; cost threshold inf so it stops at its first solution; "
+        "OMPL's RNG is not seeded from Python (no binding), so its runs are not reproducible",
+    ]
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# entry point
+
+
+def _print_summary(out: dict) -> None:
+    for key, value in out.items():
+        if key in ("runs", "notes", "versions", "machine", "warmup"):
+            continue
+        if isinstance(value, float):
+            print(f"{key}: {value:.4g}")
+        elif isinstance(value, dict):
+            print(f"{key}: {json.dumps(_jsonable(value))}")
+        else:
+            print(f"{key}: {value}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # --help exits 0; errors were reported in one line
+        return EXIT_BAD_INPUT if exit_.code else EXIT_OK
+    _quiet_drake()
+    from highfive.scene import ScenarioError, get_scenario
+
+    try:
+        scenario = get_scenario(args.scenario, args.seed)
+    except (ScenarioError, ValueError, OSError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    progress = _Progress(args.quiet, args.command)
+    try:
+        if args.command == "checkers":
+            result = run_checkers(args, scenario, progress)
+        else:
+            result = run_planner(args, scenario, progress)
+    except BadInput as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = {**_meta(args, scenario), **result}
+    out = _jsonable(out)
+    if args.out:
+        from highfive.util import atomic_write_json
+
+        atomic_write_json(args.out, out)
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        _print_summary(out)
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    code = main()
+    if "ompl" in sys.modules:  # skip nanobind's leak report at interpreter exit
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)

@@ -90,8 +90,9 @@ class ConfigurationSpace:
     def difference(self, a, b) -> np.ndarray:
         """b - a, with continuous joints wrapped to [-pi, pi); broadcasts."""
         d = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
-        if np.any(self.continuous):
-            d = np.where(self.continuous, wrap_angle(d), d)
+        cols = np.flatnonzero(self.continuous)
+        if len(cols):
+            d[..., cols] = wrap_angle(d[..., cols])
         return d
 
     def distance(self, a, b) -> np.ndarray | float:

@@ -56,8 +56,13 @@ TWO_PI = 2 * math.pi
 NB = len(BODY_NAMES)
 
 
+_WRAPPED = np.flatnonzero(CONTINUOUS)
+
+
 def _wrap(d):
-    return np.where(CONTINUOUS, (d + math.pi) % TWO_PI - math.pi, d)
+    """Wrap the continuous joints' columns of d (n, 7) to [-pi, pi), in place."""
+    d[:, _WRAPPED] = (d[:, _WRAPPED] + math.pi) % TWO_PI - math.pi
+    return d
 
 
 class _Store:
@@ -159,6 +164,39 @@ class _Grid:
         return (np.floor(((np.asarray(q3) + math.pi) % TWO_PI) / TWO_PI * self.nb)
                 .astype(int) % self.nb)
 
+    def insert_many(self, entries, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
+        """Register many entries at once (arrays of length n; xy_lo, xy_hi (n, 2))."""
+        entries = np.asarray(entries)
+        if len(entries) == 0:
+            return
+        ij0, ij1 = self._ij(xy_lo), self._ij(xy_hi)
+        full = (np.asarray(q3_hi) - np.asarray(q3_lo)) >= TWO_PI - TWO_PI / self.nb
+        b0 = self.yaw_bin(q3_lo)
+        nbins = np.where(full, 1, (self.yaw_bin(q3_hi) - b0) % self.nb + 1)
+        nx = ij1[:, 0] - ij0[:, 0] + 1
+        ny = ij1[:, 1] - ij0[:, 1] + 1
+        for g in (0, 1):
+            sel = np.flatnonzero(full if g == 0 else ~full)
+            if len(sel) == 0:
+                continue
+            per = nx[sel] * ny[sel] * (1 if g == 0 else nbins[sel])
+            owner = np.repeat(np.arange(len(sel)), per)
+            k = np.arange(per.sum()) - np.repeat(np.cumsum(per) - per, per)
+            o = sel[owner]
+            nb_o = 1 if g == 0 else nbins[o]
+            b = k % nb_o
+            cell = k // nb_o
+            i = ij0[o, 0] + cell // ny[o]
+            j = ij0[o, 1] + cell % ny[o]
+            cells = i * self.ny + j
+            keys = cells if g == 0 else cells * self.nb + (b0[o] + b) % self.nb
+            keys = keys.astype(np.int32)
+            ent = entries[o].astype(np.int32)
+            for store in (self._all[g], self._pend[g]):
+                store[0].append(keys)
+                store[1].append(ent)
+            self._dirty[g] = True
+
     def insert(self, entry: int, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
         i0, j0 = self._ij(xy_lo)
         i1, j1 = self._ij(xy_hi)
@@ -224,7 +262,9 @@ class CSpaceCache:
     """
 
     def __init__(self, lower, upper, *, moving=(), position=None, cell: float = 0.25,
-                 yaw_bins: int = 8, max_regions: int = 20000, max_certificates: int = 20000):
+                 yaw_bins: int = 8, cert_cell: float = 0.1, cert_yaw_bins: int = 16,
+                 max_regions: int = 20000, max_certificates: int = 20000,
+                 robot_pairs=()):
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
         self.moving = list(moving)
         self._moving_index = {name: i for i, name in enumerate(self.moving)}
@@ -242,14 +282,22 @@ class CSpaceCache:
             "hits": ((), np.int64, 0), "born": ((), np.int64, 0),
             "bbox": ((4,), float, 0.0),
         })
+        from highfive.collision.bounds import pair_weights
+
+        self.robot_pairs = [tuple(p) for p in robot_pairs]
+        npairs = max(1, len(self.robot_pairs))
+        self.pair_weights = np.zeros((7, npairs))
+        if self.robot_pairs:
+            self.pair_weights = pair_weights(self.robot_pairs, LEVER_ARMS)
         self.certs = _Store({
             "s": ((7,), float, 0.0), "d": ((NB,), float, 0.0),
+            "d_self": ((npairs,), float, np.inf),
             "d_moving": ((max(1, len(self.moving)), NB), float, np.inf),
             "ref": ((max(1, len(self.moving)), 3), float, 0.0), "t0": ((), float, 0.0),
             "hits": ((), np.int64, 0), "born": ((), np.int64, 0),
         })
         self._grid = _Grid(self.lower, self.upper, cell, yaw_bins)
-        self._cert_grid = _Grid(self.lower, self.upper, cell, yaw_bins)
+        self._cert_grid = _Grid(self.lower, self.upper, cert_cell, cert_yaw_bins)
         self._moving_regions: list[int] = []
         self._planar: set[tuple[int, str]] = set()
         self._clock = 0
@@ -423,10 +471,13 @@ class CSpaceCache:
 
     # --- free-space certificates -------------------------------------------------------
 
-    def add_certificate(self, s, d, *, d_moving=None, t0: float = 0.0) -> int:
+    def add_certificate(self, s, d, *, d_moving=None, d_self=None, t0: float = 0.0) -> int:
         """Record a certificate at free configuration s with per-body clearances d (6,).
 
+        ``d`` is the clearance of each body to the static obstacles, or to everything
+        when ``d_self`` is None (then it must also bound the self clearances).
         ``d_moving`` (M, 6): clearances to each moving obstacle (their positions at t0).
+        ``d_self`` (P,): clearance of each robot pair in ``robot_pairs``.
         """
         s = np.asarray(s, float)
         d = np.asarray(d, float)
@@ -436,7 +487,9 @@ class CSpaceCache:
         for name, m in self._moving_index.items():
             ref[m] = self.position(name, t0)
         self._clock += 1
-        i = self.certs.append(s=s, d=d, d_moving=dm, ref=ref, t0=t0, hits=0, born=self._clock)
+        ds = np.full(max(1, len(self.robot_pairs)), np.inf) if d_self is None else d_self
+        i = self.certs.append(s=s, d=d, d_moving=dm, d_self=ds, ref=ref, t0=t0, hits=0,
+                              born=self._clock)
         self._index_cert(i)
         if self.certs.n > self.max_certificates:
             keep = _keep_mask(self.certs["hits"], self.certs["born"], self.max_certificates)
@@ -446,6 +499,46 @@ class CSpaceCache:
             for j in range(self.certs.n):
                 self._index_cert(j)
         return i
+
+    def add_certificates(self, S, D, *, d_moving=None, d_self=None, t0=0.0) -> None:
+        """Record many certificates at once (S (n, 7), D (n, 6); see add_certificate)."""
+        S = np.atleast_2d(np.asarray(S, float))
+        D = np.atleast_2d(np.asarray(D, float))
+        n = len(S)
+        if n == 0:
+            return
+        M = max(1, len(self.moving))
+        t0 = np.broadcast_to(np.asarray(t0, float), (n,))
+        first = self.certs.n
+        for k in range(n):
+            dm = np.full((M, NB), np.inf) if d_moving is None else d_moving[k]
+            ds = (np.full(max(1, len(self.robot_pairs)), np.inf) if d_self is None
+                  else d_self[k])
+            ref = np.zeros((M, 3))
+            for name, m in self._moving_index.items():
+                ref[m] = self.position(name, t0[k])
+            self._clock += 1
+            self.certs.append(s=S[k], d=D[k], d_moving=dm, d_self=ds, ref=ref, t0=t0[k],
+                              hits=0, born=self._clock)
+        self._index_certs(np.arange(first, self.certs.n))
+        if self.certs.n > self.max_certificates:
+            keep = _keep_mask(self.certs["hits"], self.certs["born"], self.max_certificates)
+            self.evicted_certificates += int((~keep).sum())
+            self.certs.keep(keep)
+            self._cert_grid.clear()
+            self._index_certs(np.arange(self.certs.n))
+
+    def _index_certs(self, ids):
+        if len(ids) == 0:
+            return
+        S = self.certs["s"][ids]
+        d = np.minimum(self.certs["d"][ids], self.certs["d_moving"][ids].min(axis=1))
+        r_xy = d.min(axis=1)
+        ok = r_xy > 0
+        yaw = np.minimum(np.min(d / np.maximum(LEVER_ARMS[2], 1e-12), axis=1), math.pi / 2)
+        ids, S, r_xy, yaw = ids[ok], S[ok], r_xy[ok], yaw[ok]
+        self._cert_grid.insert_many(ids, S[:, :2] - r_xy[:, None], S[:, :2] + r_xy[:, None],
+                                    S[:, 2] - yaw, S[:, 2] + yaw)
 
     def _index_cert(self, i):
         s = self.certs["s"][i]
@@ -470,6 +563,10 @@ class CSpaceCache:
                 d = np.minimum(d, C["d_moving"][ci, m] - delta[:, None])
         slack = np.min((d - cost) / np.maximum(d, 1e-9), axis=1)
         slack = np.where(np.all(d > 0, axis=1), slack, -1.0)
+        if self.robot_pairs:
+            ds = C["d_self"][ci]
+            self_cost = dq @ self.pair_weights
+            slack = np.minimum(slack, np.min((ds - self_cost) / np.maximum(ds, 1e-9), axis=1))
         angles = np.all(np.where(CONTINUOUS, dq <= math.pi / 2, True), axis=1)
         return np.where(angles, slack, -1.0)
 
@@ -540,8 +637,7 @@ class CSpaceCache:
                 store.n = n
         self._rebuild_region_index()
         self._cert_grid.clear()
-        for j in range(self.certs.n):
-            self._index_cert(j)
+        self._index_certs(np.arange(self.certs.n))
 
 
 def _keep_mask(hits, born, cap) -> np.ndarray:

@@ -36,6 +36,10 @@ class CachedChecker:
             checker; see :mod:`highfive.collision.cache`).
         classical: the exact checker to fall back on (built when None).
         influence: clearance queries look this far, metres (caps certificate size).
+        certificate_source: ``padding`` (default: probes are batch checks with every robot
+            pair padded by ``padding`` metres; a clear probe is a certificate with that
+            clearance for every body) or ``clearance`` (per-body clearance queries, larger
+            certificates, but one Python-level Drake call per probe).
         advance_stride: in free-space mode, every this many uncovered points of an edge
             get a clearance query (a certificate) before the remaining ones are checked.
         solver: ``numpy`` (exact closed form) or ``cvxpy`` (Clarabel) for the stroke LP.
@@ -45,6 +49,7 @@ class CachedChecker:
     def __init__(self, scenario: Scenario, mode: str = "certified", *, free_space: bool = False,
                  classical: ClassicalChecker | None = None, edge_step: float = 0.05,
                  influence: float = 0.25, advance_stride: int = 4, solver: str = "numpy",
+                 certificate_source: str = "padding", padding: float = 0.12,
                  max_regions: int = 20000, max_certificates: int = 20000,
                  learn: bool = True):
         if mode not in MODES:
@@ -60,6 +65,10 @@ class CachedChecker:
         self.advance_stride = advance_stride
         self.solver = solver
         self.learn = learn
+        if certificate_source not in ("padding", "clearance"):
+            raise ValueError(f"unknown certificate_source {certificate_source!r}")
+        self.certificate_source = certificate_source
+        self.padding = padding
         self.primitives = {p.name: p for p in resolve(scenario)}
         moving = [p.name for p in self.model.moving]
         self.cache = CSpaceCache(self.space.lower, self.space.upper, moving=moving,
@@ -143,10 +152,27 @@ class CachedChecker:
         free = np.all(d > 0, axis=1)
         if moving is not None:
             free &= np.all(moving > 0, axis=(1, 2))
-        for i in np.flatnonzero(free):
-            self.cache.add_certificate(Q[i], d[i], t0=float(tt[i]),
-                                       d_moving=None if moving is None else moving[i])
+        idx = np.flatnonzero(free)
+        self.cache.add_certificates(Q[idx], d[idx], t0=tt[idx],
+                                    d_moving=None if moving is None else moving[idx])
         return free
+
+    def learn_clear(self, Q, t=0.0) -> np.ndarray:
+        """Padded exact checks at Q: certificates of clearance ``padding`` where clear.
+
+        Returns the clear mask (clear implies free; not clear says nothing).
+        """
+        Q = np.atleast_2d(Q)
+        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+        clear = self.exact.are_configs_clear(Q, tt, padding=self.padding)
+        self._clearance_queries += len(Q)
+        idx = np.flatnonzero(clear)
+        if len(idx):
+            M = len(self.model.moving)
+            d = np.full((len(idx), len(BODY_NAMES)), self.padding)
+            dm = np.full((len(idx), M, len(BODY_NAMES)), self.padding) if M else None
+            self.cache.add_certificates(Q[idx], d, t0=tt[idx], d_moving=dm)
+        return clear
 
     # --- the checker protocol ----------------------------------------------------------
 
@@ -191,31 +217,56 @@ class CachedChecker:
         return self._check_points(points, edge_index, times, len(A))
 
     def _check_points(self, points, edge_index, times, num_edges) -> np.ndarray:
-        self._queries += len(points)
-        hit, known_free = self._lookup(points, times)
+        """Decide edges from their interpolated points: cache first, Drake for the rest.
+
+        Free side (``free_space``): every ``TRACK_STRIDE``-th point of an edge gets a full
+        index lookup; the points in between are tested only against the certificates
+        found for their two neighbouring looked-up points (consecutive points are one
+        edge step apart, so they usually share a certificate). Obstacle side: the
+        points not certified free are looked up in the obstacle regions; one hit
+        decides its edge. The undecided points of undecided edges go to conservative
+        advancement (clearance queries that become certificates, free-space mode) and
+        then to the exact coarse-to-fine check; what it finds is learned.
+        """
+        m = len(points)
+        self._queries += m
         free = np.ones(num_edges, dtype=bool)
-        free[np.unique(edge_index[hit])] = False
-        self._hits += int(hit.sum())
+        known_free = np.zeros(m, dtype=bool)
+        start = time.perf_counter()
+        if self.free_space and self.cache.num_certificates:
+            known_free = self._track_certificates(points, edge_index, times)
+        rest = np.flatnonzero(~known_free)
+        if len(rest) and self.cache.num_regions:
+            hit, which = self.cache.contains(points[rest], times[rest], return_region=True)
+            if hit.any():
+                self._hits += int(hit.sum())
+                np.add.at(self._hits_by_body, self.cache.regions["body"][which[hit]], 1)
+                free[np.unique(edge_index[rest[hit]])] = False
+        self._cache_time += time.perf_counter() - start
         undecided = free[edge_index] & ~known_free
         if self.free_space and self.learn and undecided.any():
             # conservative advancement: clearance queries at every stride-th uncovered point
             idx = np.flatnonzero(undecided)
-            order = np.cumsum(np.r_[True, edge_index[idx][1:] != edge_index[idx][:-1]])
-            first = np.r_[0, np.flatnonzero(np.diff(edge_index[idx])) + 1]
-            local = np.arange(len(idx)) - first[order - 1]
+            first = np.r_[True, edge_index[idx][1:] != edge_index[idx][:-1]]
+            group_start = np.flatnonzero(first)
+            local = np.arange(len(idx)) - np.repeat(group_start, np.diff(np.r_[group_start,
+                                                                               len(idx)]))
             probe = idx[local % self.advance_stride == 0]
-            ok = self.learn_free(points[probe], times[probe])
-            bad = probe[~ok]
-            if len(bad):
-                free[np.unique(edge_index[bad])] = False
-                self.learn_collisions(points[bad], times[bad])
+            if self.certificate_source == "padding":
+                ok = self.learn_clear(points[probe], times[probe])
+            else:
+                ok = self.learn_free(points[probe], times[probe])
+                bad = probe[~ok]
+                if len(bad):
+                    free[np.unique(edge_index[bad])] = False
+                    self.learn_collisions(points[bad], times[bad])
             known_free[probe[ok]] = True
             rest = np.flatnonzero(free[edge_index] & ~known_free)
             if len(rest):
                 start = time.perf_counter()
-                covered = self.cache.certified_free(points[rest], times[rest])
+                known_free[rest] = self._track_certificates(points[rest], edge_index[rest],
+                                                            times[rest])
                 self._cache_time += time.perf_counter() - start
-                known_free[rest[covered]] = True
         self._free_hits += int((known_free & free[edge_index]).sum())
         skip = known_free | ~free[edge_index]
         if (~skip).any():
@@ -224,6 +275,40 @@ class CachedChecker:
             free &= ok_edges
             if self.learn and len(collided):
                 self.learn_collisions(points[collided], times[collided])
+        return free
+
+    TRACK_STRIDE = 6
+
+    def _track_certificates(self, points, edge_index, times) -> np.ndarray:
+        """Certified-free mask of edge points (see :meth:`_check_points`)."""
+        m = len(points)
+        if m == 0:
+            return np.zeros(0, dtype=bool)
+        first = np.r_[True, edge_index[1:] != edge_index[:-1]]
+        last = np.r_[edge_index[1:] != edge_index[:-1], True]
+        group_start = np.flatnonzero(first)
+        local = np.arange(m) - np.repeat(group_start, np.diff(np.r_[group_start, m]))
+        probe = (local % self.TRACK_STRIDE == 0) | last
+        pidx = np.flatnonzero(probe)
+        free = np.zeros(m, dtype=bool)
+        pfree, best = self.cache.certified_free(points[pidx], times[pidx],
+                                                return_certificate=True)
+        free[pidx] = pfree
+        # the looked-up point before and after each point, within its edge
+        prev_probe = np.maximum.accumulate(np.where(probe, np.arange(m), -1))
+        next_probe = np.minimum.accumulate(np.where(probe, np.arange(m), m)[::-1])[::-1]
+        cert_of = np.full(m, -1, dtype=np.int64)
+        cert_of[pidx] = best
+        inner = np.flatnonzero(~probe)
+        if len(inner):
+            before = cert_of[prev_probe[inner]]
+            ok = self.cache.in_certificate(points[inner], before, times[inner])
+            after = cert_of[next_probe[inner]]
+            todo = ~ok & (after >= 0) & (after != before)
+            if todo.any():
+                ok[todo] = self.cache.in_certificate(points[inner[todo]], after[todo],
+                                                     times[inner[todo]])
+            free[inner] = ok
         return free
 
     def is_edge_free(self, q_a, q_b, t_a: float = 0.0, t_b: float | None = None) -> bool:

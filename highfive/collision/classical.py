@@ -119,6 +119,31 @@ class ClassicalChecker:
         self._colliding_checks += int(len(out) - out.sum())
         return out
 
+    def are_configs_clear(self, Q, t=0.0, *, padding: float) -> np.ndarray:
+        """Exact batch check with every robot pair (environment and self) padded.
+
+        True where every robot body is at least ``padding`` metres from every obstacle and
+        from every other robot body it may collide with (implies free). One parallel batch
+        call: a cheap source of uniform-clearance certificates.
+        """
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        if len(Q) == 0:
+            return np.zeros(0, dtype=bool)
+        full = self.model.full_positions(Q, t)
+        start = time.perf_counter()
+        self.checker.SetPaddingAllRobotEnvironmentPairs(padding)
+        self.checker.SetPaddingAllRobotRobotPairs(padding)
+        try:
+            out = np.fromiter(self.checker.CheckConfigsCollisionFree(list(full)), dtype=bool,
+                              count=len(full))
+        finally:
+            self.checker.SetPaddingAllRobotEnvironmentPairs(0.0)
+            self.checker.SetPaddingAllRobotRobotPairs(0.0)
+        self._time += time.perf_counter() - start
+        self._checks += len(Q)
+        self._calls += 1
+        return out
+
     def is_config_free(self, q, t: float = 0.0) -> bool:
         return bool(self.are_configs_free(np.asarray(q, float)[None, :], t)[0])
 

@@ -10,9 +10,9 @@ deterministic in their seeds, so they run in any order on any number of processe
 
 from __future__ import annotations
 
+import logging
 import math
 import multiprocessing
-import os
 import resource
 import signal
 from collections.abc import Callable, Iterator
@@ -152,7 +152,18 @@ def run_job(job: Job) -> list[dict]:
 def _worker_init() -> None:
     """Workers ignore Ctrl-C: the parent handles it and stops them."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    os.environ.setdefault("PYTHONWARNINGS", "ignore")
+    quiet_drake()
+
+
+def quiet_drake() -> None:
+    """Drake's INFO lines (context allocation) would break the progress bar."""
+    try:
+        from pydrake.common import set_log_level
+
+        set_log_level("warn")
+    except ImportError:
+        pass
+    logging.getLogger("drake").setLevel(logging.WARNING)
 
 
 def run_jobs(jobs: list[Job], *, workers: int = 1, scheduler: str | None = None

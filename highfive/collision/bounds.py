@@ -1,0 +1,234 @@
+"""Vectorised lower bounds on the robot's clearance, for free-space certificates.
+
+Each robot body is enclosed in a capsule (a segment with a radius): the base cylinder in
+the capsule of its axis with the base radius, the column and the arm links in the
+capsules of their axes, the hand box in the capsule of its long axis with the radius of
+its cross-section's half-diagonal. Distances from an enclosing shape never exceed the
+true distances, so every number here is a lower bound:
+
+* capsule to box: min over the segment of max_i (|l_i(t)| - h_i) (l: the segment point
+  in the box's frame, h: half sizes), minus the capsule radius. The max of the face
+  distances is at most the Euclidean distance to the box; the minimum over t of a max
+  of affine functions is attained at an end or where two of them cross, so it is
+  computed exactly;
+* capsule to sphere: point-segment distance minus both radii;
+* capsule to cylinder: segment-segment distance to the cylinder's axis minus both
+  radii (the cylinder is inside that capsule);
+* robot pairs: segment-segment distance minus both radii, for exactly the pairs that
+  Drake's checker does not filter.
+
+Pairs whose bounding boxes are at least ``influence`` apart get ``influence`` (their true
+distance is at least that), so only close pairs reach the narrow phase. A positive
+bound for every pair proves the configuration collision-free; with the lever arms it
+gives a certificate (:mod:`highfive.collision.cache`). The bounds are checked against
+Drake's distances in the tests.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from highfive.collision.kinematics import BODY_OUTER_RADIUS
+from highfive.robot.model import BODY_LAST_JOINT, BODY_NAMES, LINK_LENGTHS, dh_frames
+from highfive.scene.geometry import Primitive
+
+NB = len(BODY_NAMES)
+# capsule radius per body (BODY_NAMES order)
+CAPSULE_RADIUS = np.array([BODY_OUTER_RADIUS[b] for b in BODY_NAMES])
+
+
+def robot_segments(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Capsule segments of the six bodies: P0, P1 of shape (n, 6, 3)."""
+    Q = np.atleast_2d(Q)
+    F = dh_frames(Q)
+    n = len(Q)
+    P0 = np.empty((n, NB, 3))
+    P1 = np.empty((n, NB, 3))
+    o = [f[:, :3, 3] for f in F]
+    base_top = o[0]
+    base_bottom = base_top.copy()
+    base_bottom[:, 2] -= LINK_LENGTHS["l0"]
+    P0[:, 0], P1[:, 0] = base_bottom, base_top
+    P0[:, 1], P1[:, 1] = o[0], o[1]  # column
+    P0[:, 2], P1[:, 2] = o[1], o[2]  # upper arm
+    P0[:, 3], P1[:, 3] = o[2], o[3]  # forearm
+    P0[:, 4], P1[:, 4] = o[3], o[4]  # wrist
+    P0[:, 5], P1[:, 5] = o[5], o[6]  # hand (frame 4-II to ee)
+    return P0, P1
+
+
+def segment_segment_distance(p1, q1, p2, q2) -> np.ndarray:
+    """Distance between segments p1-q1 and p2-q2, broadcast over leading axes."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.einsum("...i,...i->...", d1, d1)
+    e = np.einsum("...i,...i->...", d2, d2)
+    f = np.einsum("...i,...i->...", d2, r)
+    c = np.einsum("...i,...i->...", d1, r)
+    b = np.einsum("...i,...i->...", d1, d2)
+    denom = a * e - b * b
+    eps = 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(denom > eps * np.maximum(a * e, eps), np.clip((b * f - c * e) / denom, 0, 1),
+                     0.0)
+        t = np.where(e > eps, (b * s + f) / e, 0.0)
+        s = np.where(t < 0, np.where(a > eps, np.clip(-c / a, 0, 1), 0.0), s)
+        s = np.where(t > 1, np.where(a > eps, np.clip((b - c) / a, 0, 1), 0.0), s)
+    t = np.clip(t, 0.0, 1.0)
+    c1 = p1 + s[..., None] * d1
+    c2 = p2 + t[..., None] * d2
+    return np.linalg.norm(c1 - c2, axis=-1)
+
+
+def point_segment_distance(x, p, q) -> np.ndarray:
+    d = q - p
+    dd = np.einsum("...i,...i->...", d, d)
+    t = np.clip(np.einsum("...i,...i->...", x - p, d) / np.maximum(dd, 1e-18), 0.0, 1.0)
+    return np.linalg.norm(p + t[..., None] * d - x, axis=-1)
+
+
+def segment_box_bound(p, q, center, R, half) -> np.ndarray:
+    """Lower bound on the distance from segment p-q to a box (negative: may intersect).
+
+    p, q: (k, 3); center (k, 3); R (k, 3, 3) box axes as columns; half (k, 3).
+    """
+    la = np.einsum("kji,kj->ki", R, p - center)
+    lb = np.einsum("kji,kj->ki", R, q - center)
+    alpha = np.concatenate([la - half, -la - half], axis=1)  # (k, 6) at t = 0
+    beta = np.concatenate([lb - la, la - lb], axis=1)  # slopes
+    i, j = np.triu_indices(6, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = (alpha[:, j] - alpha[:, i]) / (beta[:, i] - beta[:, j])
+    cross = np.where(np.isfinite(cross) & (cross > 0) & (cross < 1), cross, 0.0)
+    ts = np.concatenate([np.zeros((len(p), 1)), np.ones((len(p), 1)), cross], axis=1)
+    values = np.max(alpha[:, None, :] + ts[:, :, None] * beta[:, None, :], axis=2)
+    return values.min(axis=1)
+
+
+class ClearanceBound:
+    """Lower bounds on per-body clearance against a scene's primitives.
+
+    Args:
+        primitives: the scene's primitives (static and moving).
+        robot_pairs: the robot body pairs (indices into BODY_NAMES, a < b) that the exact
+            checker tests for self-collision.
+        influence: cap on the reported distances, metres.
+    """
+
+    def __init__(self, primitives: list[Primitive], robot_pairs, *, influence: float = 1.0):
+        self.influence = influence
+        self.static = [p for p in primitives if not p.moving]
+        self.moving = [p for p in primitives if p.moving]
+        self.robot_pairs = np.array(sorted(robot_pairs), dtype=int).reshape(-1, 2)
+        self._static = self._pack(self.static)
+
+    @staticmethod
+    def _pack(prims):
+        kinds = {"box": [], "sphere": [], "cylinder": []}
+        for i, p in enumerate(prims):
+            kinds[p.shape].append(i)
+        out = {}
+        for kind, idx in kinds.items():
+            ps = [prims[i] for i in idx]
+            R = np.array([p.rotation() for p in ps]).reshape(-1, 3, 3)
+            c = np.array([p.position for p in ps], dtype=float).reshape(-1, 3)
+            if kind == "box":
+                size = np.array([np.asarray(p.size) / 2 for p in ps]).reshape(-1, 3)
+                ext = np.einsum("kij,kj->ki", np.abs(R), size)
+            elif kind == "sphere":
+                size = np.array([[p.size[0]] for p in ps]).reshape(-1, 1)
+                ext = np.repeat(size, 3, axis=1)
+            else:
+                size = np.array([p.size for p in ps]).reshape(-1, 2)
+                axis = R[:, :, 2] if len(ps) else np.zeros((0, 3))
+                ext = np.abs(axis) * size[:, 1:2] / 2 + size[:, :1]
+            out[kind] = (np.array(idx, dtype=int), c, R, size, ext)
+        return out
+
+    def _narrow(self, kind, p, q, center, R, size, bi):
+        if kind == "box":
+            d = segment_box_bound(p, q, center, R, size)
+        elif kind == "sphere":
+            d = point_segment_distance(center, p, q) - size[:, 0]
+        else:
+            axis = R[:, :, 2] * (size[:, 1:2] / 2)
+            d = segment_segment_distance(p, q, center - axis, center + axis) - size[:, 0]
+        return d - CAPSULE_RADIUS[bi] - 1e-9
+
+    def _env(self, P0, P1, packed, centers=None) -> np.ndarray:
+        """(n, 6) lower bounds against a packed set (centres per configuration if moving).
+
+        Branch and bound: the gap between bounding boxes is itself a lower bound; per
+        (configuration, body) the narrow phase runs on the pair with the smallest gap,
+        then only on pairs whose gap is below the best distance found so far.
+        """
+        n = len(P0)
+        out = np.full((n, NB), self.influence)
+        lo = np.minimum(P0, P1) - CAPSULE_RADIUS[None, :, None]
+        hi = np.maximum(P0, P1) + CAPSULE_RADIUS[None, :, None]
+        for kind, (idx, c, R, size, ext) in packed.items():
+            k = len(idx)
+            if k == 0:
+                continue
+            cc = c[None] if centers is None else centers[:, idx]  # (1|n, k, 3)
+            olo, ohi = cc - ext, cc + ext
+            gap = np.maximum(np.maximum(olo[:, None] - hi[:, :, None],
+                                        lo[:, :, None] - ohi[:, None]), 0.0)
+            gap = np.sqrt(np.einsum("nbki,nbki->nbk", gap, gap))  # (n, 6, k)
+            near = gap < self.influence
+            if not near.any():
+                continue
+
+            def narrow(qi, bi, ki, kind=kind, c=c, cc=cc, R=R, size=size):
+                center = c[ki] if centers is None else cc[qi, ki]
+                return self._narrow(kind, P0[qi, bi], P1[qi, bi], center, R[ki], size[ki], bi)
+
+            # 1. the closest box per (configuration, body)
+            first = np.argmin(np.where(near, gap, np.inf), axis=2)
+            qi, bi = np.nonzero(near.any(axis=2))
+            ki = first[qi, bi]
+            best = np.full((n, NB), self.influence)
+            best[qi, bi] = np.minimum(narrow(qi, bi, ki), self.influence)
+            # 2. the others that could still be closer
+            near[qi, bi, ki] = False
+            near &= gap < best[:, :, None]
+            qi, bi, ki = np.nonzero(near)
+            if len(qi):
+                np.minimum.at(best, (qi, bi), narrow(qi, bi, ki))
+            np.minimum(out, best, out=out)
+        return np.minimum(out, self.influence)
+
+    def __call__(self, Q, t=0.0):
+        """Lower bounds for configurations Q (n, 7) at scene time(s) t.
+
+        Returns:
+            env (n, 6): to the static obstacles; moving (n, M, 6): to each moving
+            obstacle; self_ (n, P): per robot pair in ``robot_pairs``.
+        """
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        P0, P1 = robot_segments(Q)
+        env = self._env(P0, P1, self._static)
+        n = len(Q)
+        moving = np.full((n, len(self.moving), NB), self.influence)
+        if self.moving:
+            tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))
+            for m, p in enumerate(self.moving):
+                packed = self._pack([p])
+                centers = np.atleast_2d(p.position_at(tt)).reshape(n, 1, 3)
+                moving[:, m] = self._env(P0, P1, packed, centers)
+        a, b = self.robot_pairs[:, 0], self.robot_pairs[:, 1]
+        self_ = segment_segment_distance(P0[:, a], P1[:, a], P0[:, b], P1[:, b])
+        self_ = np.minimum(self_ - CAPSULE_RADIUS[a] - CAPSULE_RADIUS[b] - 1e-9, self.influence)
+        return env, moving, self_
+
+
+def pair_weights(robot_pairs, lever_arms: np.ndarray) -> np.ndarray:
+    """(7, P) weights: the joints between bodies a < b, with body b's lever arms.
+
+    Only joints after a's last joint and up to b's move b relative to a.
+    """
+    W = np.zeros((7, len(robot_pairs)))
+    for col, (a, b) in enumerate(robot_pairs):
+        first = BODY_LAST_JOINT[BODY_NAMES[a]] + 1
+        last = BODY_LAST_JOINT[BODY_NAMES[b]]
+        W[first:last + 1, col] = lever_arms[first:last + 1, b]
+    return W

@@ -1,0 +1,93 @@
+"""The benchmark CLI: tiny runs produce the documented JSON keys; bad usage exits 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from highfive.bench import main
+
+CHECKER_KEYS = (
+    "classical_us_per_config", "cached_us_per_config", "cached_hit_us", "cached_miss_overhead_us",
+    "edge_classical_us", "edge_cached_us", "hit_rate", "hit_rate_by_link",
+    "exact_checks_avoided", "false_collision_rate_certified", "false_collision_rate_seed",
+    "claimed_samples", "regions", "build_ms_per_region", "bytes_per_region",
+    "colliding_share_of_exact_time", "scenario", "seed", "samples", "git_commit", "versions",
+    "machine", "free_hit_rate", "edge_free_hit_rate", "false_free_rate", "claimed_free_samples",
+    "two_sided_us_per_config", "notes",
+)
+
+
+def _run(capsys, argv):
+    code = main(argv)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_checkers_json(capsys):
+    code, out, _ = _run(capsys, [
+        "checkers", "--scenario", "arch", "--samples", "300", "--seed", "0", "--free-space",
+        "--json", "--quiet", "--test-samples", "400", "--edges", "60", "--claims", "3000",
+        "--reps", "1", "--link-subsample", "100"])
+    assert code == 0
+    data = json.loads(out)
+    for key in CHECKER_KEYS:
+        assert key in data, key
+    assert set(data["hit_rate_by_link"]) == {"base", "column", "upper_arm", "forearm", "wrist",
+                                             "hand"}
+    assert data["claimed_samples"] > 0 and data["false_collision_rate_certified"] == 0
+    assert data["claimed_free_samples"] > 0 and data["false_free_rate"] == 0
+    assert data["false_free_edges"] == 0 and data["edge_disagreements"]["cached"] == 0
+    assert 0 <= data["colliding_share_of_exact_time"] <= 1
+    assert data["samples"] == 300 and data["scenario"] == "arch"
+
+
+def test_planner_json(capsys):
+    code, out, _ = _run(capsys, ["planner", "--scenario", "arch", "--seed", "0",
+                                 "--time-limit", "5", "--checker", "cached", "--json", "--quiet"])
+    assert code == 0
+    data = json.loads(out)
+    for name in ("cached", "classical"):
+        summary = data["results"][name]
+        for key in ("solved_rate", "median_time_to_first_solution_s", "fine_recheck"):
+            assert key in summary
+        if summary["solved"]:
+            assert "median_time_split_share" in summary
+            assert summary["fine_recheck"]["checked"] == summary["solved"]
+    assert "paired_vs_classical" in data
+    assert data["git_commit"] and data["versions"]
+
+
+@pytest.mark.parametrize("argv", [
+    [],
+    ["nope"],
+    ["checkers"],
+    ["checkers", "--scenario", "arch", "--samples", "0"],
+    ["checkers", "--scenario", "arch", "--samples", "ten"],
+    ["planner", "--scenario", "arch", "--checker", "magic"],
+    ["planner", "--scenario", "arch", "--time-limit", "-1"],
+])
+def test_bad_usage_exits_2(capsys, argv):
+    code, out, err = _run(capsys, argv)
+    assert code == 2
+    assert out == ""
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_bad_scenario_exits_2(capsys, tmp_path):
+    code, _, err = _run(capsys, ["checkers", "--scenario", "no-such-scene", "--samples", "10"])
+    assert code == 2 and err.startswith("error:") and len(err.strip().splitlines()) == 1
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nworkspace: {x: [0, 1], y: [0, 1]}\nbogus_key: 1\n")
+    code, _, err = _run(capsys, ["planner", "--scenario", str(bad)])
+    assert code == 2 and "error:" in err and len(err.strip().splitlines()) == 1
+
+
+def test_module_entry_point_exit_code():
+    proc = subprocess.run([sys.executable, "-m", "highfive.bench", "checkers"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
