@@ -204,10 +204,84 @@ def test_result_bookkeeping(gap_run):
 
 def test_one_batched_edge_call_per_iteration():
     checker = WallChecker(make_space())
-    _, result = plan(checker, seed=3, max_iterations=400)
+    _, result = plan(checker, seed=3, max_iterations=400, delay_collision_checks=False)
     assert result.status is PlannerStatus.SOLVED
     assert checker.edge_calls <= result.iterations + 1  # +1: the start -> goal attempt
     assert checker.config_calls == 1  # start and goals validated once
+
+
+def tree_snapshot(planner: RRTStar) -> dict:
+    tree = planner.last_tree
+    return {"nodes": tree.nodes.copy(), "parent": tree.parent.copy(), "cost": tree.cost.copy(),
+            "time": tree.time.copy(), "goal": tree.goal.copy()}
+
+
+@pytest.mark.parametrize(("seed", "kwargs"), [
+    (1, {}),
+    (2, {"goals": np.stack([GOAL, np.array([2.0, -1.5, 0.5, 0.3, -0.2, 0.1, 3.0])])}),
+    (8, {"rewire": "radius"}),
+    (4, {"velocity_limits": VMAX, "t_start": 1.0, "parent_batch": 1}),
+])
+def test_delayed_collision_checks_grow_the_same_tree(seed, kwargs):
+    """Delayed checking picks the same (cheapest free) parents and rewires the same
+    (improving free) neighbours: the trees are identical, for fewer edge checks."""
+    kwargs = {"max_iterations": 1000, **kwargs}
+    eager_checker, lazy_checker = WallChecker(make_space()), WallChecker(make_space())
+    eager_planner, eager = plan(eager_checker, seed=seed, delay_collision_checks=False, **kwargs)
+    lazy_planner, lazy = plan(lazy_checker, seed=seed, delay_collision_checks=True, **kwargs)
+    a, b = tree_snapshot(eager_planner), tree_snapshot(lazy_planner)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert eager.status is lazy.status is PlannerStatus.SOLVED
+    np.testing.assert_array_equal(eager.path, lazy.path)
+    assert eager.cost == lazy.cost and eager.goal_index == lazy.goal_index
+    assert (eager.rewires, eager.rejected_samples, eager.tree_size) == (
+        lazy.rewires, lazy.rejected_samples, lazy.tree_size)
+    assert eager.rewires > 0 and eager.rejected_samples > 0  # both code paths exercised
+    assert [h[1:] for h in eager.best_cost_history] == [h[1:] for h in lazy.best_cost_history]
+    assert_tree_consistent(lazy_planner, velocity_limits=kwargs.get("velocity_limits"))
+    # Fewer edges (and interpolated points) checked; extra calls only for later batches.
+    assert lazy_checker.classical_checks < 0.9 * eager_checker.classical_checks
+    assert eager_checker.edge_calls <= eager.iterations + 1
+    assert lazy_checker.edge_calls > eager_checker.edge_calls  # next batches were needed
+
+
+def test_delayed_collision_checks_check_fewer_edges():
+    """Count edges: wrap the fake checker's edge query."""
+    counts = {}
+    for delay in (False, True):
+        checker = WallChecker(make_space())
+        edges = []
+        inner = checker.are_edges_free
+
+        def counting(A, B, t_a=0.0, t_b=None, inner=inner, edges=edges):
+            edges.append(len(np.atleast_2d(A)))
+            return inner(A, B, t_a, t_b)
+
+        checker.are_edges_free = counting
+        _, result = plan(checker, seed=3, max_iterations=800, delay_collision_checks=delay)
+        assert result.status is PlannerStatus.SOLVED
+        counts[delay] = (sum(edges), len(edges), result.iterations)
+    eager_edges, eager_calls, iterations = counts[False]
+    lazy_edges, lazy_calls, _ = counts[True]
+    assert lazy_edges < 0.6 * eager_edges
+    assert eager_calls <= iterations + 1
+    # Most iterations still make one call (later batches only when all checked collide).
+    assert lazy_calls < 1.5 * (iterations + 1)
+
+
+def test_delayed_collision_checks_moving_obstacle_unchanged():
+    """Non-static checkers check the whole near set either way (and never rewire)."""
+    runs = []
+    for delay in (False, True):
+        checker = WallChecker(make_space(), gap=False, appears_at_s=12.0)
+        planner, result = plan(checker, velocity_limits=VMAX, seed=0, max_iterations=1500,
+                               delay_collision_checks=delay)
+        runs.append((tree_snapshot(planner), checker.classical_checks, result))
+    (a, checks_a, ra), (b, checks_b, rb) = runs
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert checks_a == checks_b and ra.rewires == rb.rewires == 0
 
 
 def test_same_seed_same_result():
@@ -345,8 +419,11 @@ def test_options_validation():
         RRTStarOptions(rewire="nearest")
     with pytest.raises(ValueError):
         RRTStarOptions(goal_bias=1.5)
+    with pytest.raises(ValueError):
+        RRTStarOptions(parent_batch=0)
     defaults = RRTStarOptions()
     assert defaults.range is None and defaults.max_iterations == 20000
+    assert defaults.delay_collision_checks is True and defaults.parent_batch == 4
     assert all(not isinstance(f.default, list | dict | set) for f in dataclasses.fields(defaults))
     planner = RRTStar(make_space(), WallChecker(make_space()))
     assert planner.range == pytest.approx(0.2 * make_space().extent)

@@ -197,6 +197,61 @@ class ClearanceBound:
             np.minimum(out, best, out=out)
         return np.minimum(out, self.influence)
 
+    def _flat(self, prims):
+        """Obstacles as flat arrays for the compiled kernel."""
+        from highfive.collision.kernels import BOX, CYLINDER, SPHERE
+
+        K = len(prims)
+        kinds = np.zeros(K, np.int64)
+        rot = np.zeros((K, 3, 3))
+        size = np.zeros((K, 3))
+        ext = np.zeros((K, 3))
+        centers = np.zeros((1, K, 3))
+        for k, p in enumerate(prims):
+            R = p.rotation()
+            rot[k] = R
+            centers[0, k] = p.position
+            if p.shape == "box":
+                kinds[k] = BOX
+                size[k] = np.asarray(p.size) / 2
+                ext[k] = np.abs(R) @ size[k]
+            elif p.shape == "sphere":
+                kinds[k] = SPHERE
+                size[k, 0] = p.size[0]
+                ext[k] = p.size[0]
+            else:
+                kinds[k] = CYLINDER
+                size[k, 0], size[k, 1] = p.size[0], p.size[1] / 2
+                ext[k] = np.abs(R[:, 2]) * size[k, 1] + p.size[0]
+        return kinds, centers, rot, size, ext
+
+    def compiled(self, Q, t=0.0):
+        """The same bounds as :meth:`__call__`, from the compiled kernels."""
+        from highfive.collision.kernels import env_bounds, self_bounds
+
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        if not hasattr(self, "_flat_static"):
+            self._flat_static = self._flat(self.static)
+            self._flat_moving = [self._flat([p]) for p in self.moving]
+        P0, P1 = robot_segments(Q)
+        P0 = np.ascontiguousarray(P0)
+        P1 = np.ascontiguousarray(P1)
+        kinds, centers, rot, size, ext = self._flat_static
+        env = env_bounds(P0, P1, CAPSULE_RADIUS, kinds, centers, False, rot, size, ext,
+                         self.influence)
+        n = len(Q)
+        moving = np.full((n, len(self.moving), NB), self.influence)
+        if self.moving:
+            tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))
+            for m, p in enumerate(self.moving):
+                kinds, _, rot, size, ext = self._flat_moving[m]
+                centers = np.ascontiguousarray(np.atleast_2d(p.position_at(tt)).reshape(n, 1, 3))
+                moving[:, m] = env_bounds(P0, P1, CAPSULE_RADIUS, kinds, centers, True, rot,
+                                          size, ext, self.influence)
+        pairs = np.ascontiguousarray(self.robot_pairs.astype(np.int64))
+        self_ = self_bounds(P0, P1, CAPSULE_RADIUS, pairs, self.influence)
+        return env, moving, self_
+
     def __call__(self, Q, t=0.0):
         """Lower bounds for configurations Q (n, 7) at scene time(s) t.
 

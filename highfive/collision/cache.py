@@ -54,6 +54,7 @@ from highfive.robot.model import BODY_NAMES, CONTINUOUS, URDF_PATH
 
 TWO_PI = 2 * math.pi
 NB = len(BODY_NAMES)
+CERT_MARGIN = 1e-6  # metres taken off every clearance before it becomes a certificate
 
 
 _WRAPPED = np.flatnonzero(CONTINUOUS)
@@ -91,6 +92,17 @@ class _Store:
             self.cols[name][i] = v
         self.n += 1
         return i
+
+    def extend(self, **values) -> np.ndarray:
+        """Append rows given as arrays with a leading axis of equal length; their ids."""
+        k = len(next(iter(values.values())))
+        while self.n + k > self.cap:
+            self._alloc(self.cap * 2)
+        for name, v in values.items():
+            self.cols[name][self.n:self.n + k] = v
+        ids = np.arange(self.n, self.n + k)
+        self.n += k
+        return ids
 
     def keep(self, mask: np.ndarray) -> None:
         idx = np.flatnonzero(mask)
@@ -149,8 +161,7 @@ class _Grid:
         self.clear()
 
     def clear(self):
-        self._all = [[[], []], [[], []]]  # per grid: key chunks, entry chunks (all pairs)
-        self._pend = [[[], []], [[], []]]
+        self._pend = [[[], []], [[], []]]  # per grid: key chunks, entry chunks (not merged)
         self._dirty = [False, False]
         self._main_size = [0, 0]
         for g in self.main + self.pending:
@@ -192,9 +203,8 @@ class _Grid:
             keys = cells if g == 0 else cells * self.nb + (b0[o] + b) % self.nb
             keys = keys.astype(np.int32)
             ent = entries[o].astype(np.int32)
-            for store in (self._all[g], self._pend[g]):
-                store[0].append(keys)
-                store[1].append(ent)
+            self._pend[g][0].append(keys)
+            self._pend[g][1].append(ent)
             self._dirty[g] = True
 
     def insert(self, entry: int, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
@@ -210,25 +220,27 @@ class _Grid:
             g, keys = 1, (cells[:, None] * self.nb + bins[None, :]).ravel()
         keys = keys.astype(np.int32)
         ent = np.full(len(keys), entry, np.int32)
-        for store in (self._all[g], self._pend[g]):
-            store[0].append(keys)
-            store[1].append(ent)
+        self._pend[g][0].append(keys)
+        self._pend[g][1].append(ent)
         self._dirty[g] = True
 
     def _refresh(self, g):
         if not self._dirty[g]:
             return
-        pend_keys = np.concatenate(self._pend[g][0]) if self._pend[g][0] else np.zeros(0, np.int32)
-        if len(pend_keys) > max(4096, self._main_size[g] // 4):
-            keys = np.concatenate(self._all[g][0])
-            ents = np.concatenate(self._all[g][1])
-            self._all[g] = [[keys], [ents]]
+        pend_keys = np.concatenate(self._pend[g][0])
+        pend_ents = np.concatenate(self._pend[g][1])
+        if len(pend_keys) > 2048:
+            # merge: the main table is sorted, so a stable sort of main + sorted pending
+            # is a merge of two runs
+            order = np.argsort(pend_keys, kind="stable")
+            keys = np.concatenate([self.main[g].keys, pend_keys[order]])
+            ents = np.concatenate([self.main[g].entries, pend_ents[order]])
             self.main[g].build(keys, ents)
             self._main_size[g] = len(keys)
             self._pend[g] = [[], []]
             self.pending[g].clear()
         else:
-            self.pending[g].build(pend_keys, np.concatenate(self._pend[g][1]))
+            self.pending[g].build(pend_keys, pend_ents)
         self._dirty[g] = False
 
     def candidates(self, Q: np.ndarray):
@@ -244,6 +256,50 @@ class _Grid:
                     qi, ei = csr.pairs(keys[g])
                     qs.append(qi)
                     es.append(ei)
+        if not qs:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return np.concatenate(qs), np.concatenate(es)
+
+
+class _MultiGrid:
+    """Grids of cells 1, 2, 4, ... times ``cell``: an entry goes to the finest level whose
+    cells are at least as large as its (q1, q2) extent, so it occupies at most 3 x 3
+    cells there; a query looks at its own cell on every level."""
+
+    def __init__(self, lower, upper, cell: float, yaw_bins: int, levels: int = 6):
+        self.cell = cell
+        self.levels = [_Grid(lower, upper, cell * 2**k, yaw_bins) for k in range(levels)]
+
+    def clear(self):
+        for g in self.levels:
+            g.clear()
+
+    def _level(self, xy_lo, xy_hi) -> np.ndarray:
+        size = np.max(np.asarray(xy_hi) - np.asarray(xy_lo), axis=-1)
+        level = np.ceil(np.log2(np.maximum(size / self.cell, 1.0))).astype(int)
+        return np.clip(level, 0, len(self.levels) - 1)
+
+    def insert_many(self, entries, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
+        entries = np.asarray(entries)
+        xy_lo, xy_hi = np.atleast_2d(xy_lo), np.atleast_2d(xy_hi)
+        q3_lo, q3_hi = np.atleast_1d(q3_lo), np.atleast_1d(q3_hi)
+        level = self._level(xy_lo, xy_hi)
+        for k in np.unique(level):
+            sel = level == k
+            self.levels[k].insert_many(entries[sel], xy_lo[sel], xy_hi[sel], q3_lo[sel],
+                                       q3_hi[sel])
+
+    def insert(self, entry: int, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
+        self.insert_many(np.array([entry]), np.atleast_2d(xy_lo), np.atleast_2d(xy_hi),
+                         np.atleast_1d(q3_lo), np.atleast_1d(q3_hi))
+
+    def candidates(self, Q: np.ndarray):
+        qs, es = [], []
+        for g in self.levels:
+            qi, ei = g.candidates(Q)
+            if len(qi):
+                qs.append(qi)
+                es.append(ei)
         if not qs:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
         return np.concatenate(qs), np.concatenate(es)
@@ -291,18 +347,21 @@ class CSpaceCache:
             self.pair_weights = pair_weights(self.robot_pairs, LEVER_ARMS)
         self.certs = _Store({
             "s": ((7,), float, 0.0), "d": ((NB,), float, 0.0),
-            "d_self": ((npairs,), float, np.inf),
+            "d_self": ((npairs,), float, np.inf), "r_xy": ((), float, 0.0),
             "d_moving": ((max(1, len(self.moving)), NB), float, np.inf),
             "ref": ((max(1, len(self.moving)), 3), float, 0.0), "t0": ((), float, 0.0),
             "hits": ((), np.int64, 0), "born": ((), np.int64, 0),
         })
-        self._grid = _Grid(self.lower, self.upper, cell, yaw_bins)
-        self._cert_grid = _Grid(self.lower, self.upper, cert_cell, cert_yaw_bins)
+        self._grid = _MultiGrid(self.lower, self.upper, cell, yaw_bins)
+        self._cert_grid = _MultiGrid(self.lower, self.upper, cert_cell, cert_yaw_bins)
         self._moving_regions: list[int] = []
+        self._moving_grids: dict[int, _MultiGrid] = {}
         self._planar: set[tuple[int, str]] = set()
         self._clock = 0
         self.evicted_regions = 0
         self.evicted_certificates = 0
+        self.cert_epoch = 0  # increases whenever certificate ids change (eviction, load)
+        self._indexed_certs = 0  # certificates [0, this) are in the index
 
     # --- sizes -----------------------------------------------------------------------
 
@@ -342,12 +401,14 @@ class CSpaceCache:
         one would be the same set. Returns the region's index (-1 if skipped).
         """
         moving = region.obstacle in self._moving_index
-        if region.planar and not moving:
+        if region.planar:
+            # a moving obstacle's planar regions differ only by where it was: transport
+            # makes them the same set too
             key = (region.body, region.obstacle)
             if key in self._planar:
                 return -1
             self._planar.add(key)
-        bbox = _region_bbox(region)
+        bbox = _region_bbox(region, self.lower, self.upper)
         self._clock += 1
         i = self.regions.append(
             s=region.s, tau=region.tau, A=region.A, b=region.b, c=region.c, t_lo=region.t_lo,
@@ -359,22 +420,36 @@ class CSpaceCache:
             self._evict_regions()
         return i
 
+    def _moving_grid(self, oid: int) -> _MultiGrid:
+        """The index of a moving obstacle's regions, in coordinates relative to it."""
+        grid = self._moving_grids.get(oid)
+        if grid is None:
+            span = self.upper[:2] - self.lower[:2]
+            grid = _MultiGrid(-span - 1.0, span + 1.0, self.cell, self.yaw_bins)
+            self._moving_grids[oid] = grid
+        return grid
+
     def _index_region(self, i):
-        if self.regions["moving"][i]:
-            self._moving_regions.append(i)
-            return
         s, tau, bbox = self.regions["s"][i], self.regions["tau"][i], self.regions["bbox"][i]
         half = min(tau[2], math.pi)
+        if self.regions["moving"][i]:
+            # indexed relative to the obstacle's position when the region was learned
+            ref = self.regions["ref"][i][:2]
+            grid = self._moving_grid(int(self.regions["obstacle"][i]))
+            grid.insert(i, bbox[:2] - ref, bbox[2:] - ref, s[2] - half, s[2] + half)
+            self._moving_regions.append(i)
+            return
         self._grid.insert(i, bbox[:2], bbox[2:], s[2] - half, s[2] + half)
 
     def _rebuild_region_index(self):
         self._grid.clear()
+        self._moving_grids = {}
         self._moving_regions = []
         self._planar = set()
         R = self.regions
         for i in range(R.n):
             self._index_region(i)
-            if not R["moving"][i] and np.all(np.isinf(R["tau"][i])):
+            if np.all(np.isinf(R["tau"][i])):
                 self._planar.add((int(R["body"][i]), self.obstacles[int(R["obstacle"][i])]))
 
     def _evict_regions(self):
@@ -396,10 +471,16 @@ class CSpaceCache:
         if self.regions.n == 0 or n == 0:
             return (hit, which) if return_region else hit
         qi, ri = self._grid.candidates(Q)
-        if self._moving_regions:
-            mr = np.asarray(self._moving_regions)
-            qi = np.concatenate([qi, np.repeat(np.arange(n), len(mr))])
-            ri = np.concatenate([ri, np.tile(mr, n)])
+        if self._moving_grids:
+            tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))
+            qs, rs = [qi], [ri]
+            for oid, grid in self._moving_grids.items():
+                rel = Q.copy()
+                rel[:, :2] -= np.atleast_2d(self.position(self.obstacles[oid], tt))[:, :2]
+                a, b = grid.candidates(rel)
+                qs.append(a)
+                rs.append(b)
+            qi, ri = np.concatenate(qs), np.concatenate(rs)
         if len(qi) == 0:
             return (hit, which) if return_region else hit
         R = self.regions
@@ -433,6 +514,17 @@ class CSpaceCache:
             which[hq] = hr
             np.add.at(self.regions.cols["hits"], hr, 1)
         return (hit, which) if return_region else hit
+
+    def candidates_per_query(self, Q, t=0.0) -> float:
+        """Mean number of obstacle regions the index hands a query (static and moving)."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        total = len(self._grid.candidates(Q)[0])
+        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+        for oid, grid in self._moving_grids.items():
+            rel = Q.copy()
+            rel[:, :2] -= np.atleast_2d(self.position(self.obstacles[oid], tt))[:, :2]
+            total += len(grid.candidates(rel)[0])
+        return total / max(len(Q), 1)
 
     def drop_obstacle(self, name: str) -> int:
         """Forget every region of an obstacle (after a motion that is not planar)."""
@@ -479,54 +571,55 @@ class CSpaceCache:
         ``d_moving`` (M, 6): clearances to each moving obstacle (their positions at t0).
         ``d_self`` (P,): clearance of each robot pair in ``robot_pairs``.
         """
-        s = np.asarray(s, float)
-        d = np.asarray(d, float)
-        M = max(1, len(self.moving))
-        dm = np.full((M, NB), np.inf) if d_moving is None else np.asarray(d_moving, float)
-        ref = np.zeros((M, 3))
-        for name, m in self._moving_index.items():
-            ref[m] = self.position(name, t0)
-        self._clock += 1
-        ds = np.full(max(1, len(self.robot_pairs)), np.inf) if d_self is None else d_self
-        i = self.certs.append(s=s, d=d, d_moving=dm, d_self=ds, ref=ref, t0=t0, hits=0,
-                              born=self._clock)
-        self._index_cert(i)
-        if self.certs.n > self.max_certificates:
-            keep = _keep_mask(self.certs["hits"], self.certs["born"], self.max_certificates)
-            self.evicted_certificates += int((~keep).sum())
-            self.certs.keep(keep)
-            self._cert_grid.clear()
-            for j in range(self.certs.n):
-                self._index_cert(j)
-        return i
+        ids = self.add_certificates(
+            np.asarray(s, float)[None], np.asarray(d, float)[None], t0=t0,
+            d_moving=None if d_moving is None else np.asarray(d_moving, float)[None],
+            d_self=None if d_self is None else np.asarray(d_self, float)[None])
+        return int(ids[0])
 
-    def add_certificates(self, S, D, *, d_moving=None, d_self=None, t0=0.0) -> None:
-        """Record many certificates at once (S (n, 7), D (n, 6); see add_certificate)."""
+    def add_certificates(self, S, D, *, d_moving=None, d_self=None, t0=0.0) -> np.ndarray:
+        """Record many certificates at once (S (n, 7), D (n, 6); see add_certificate).
+
+        Returns their ids. When the cap would be exceeded, the eviction runs first (so
+        the new certificates are never evicted at once) and ``cert_epoch`` increases:
+        ids handed out before are then invalid.
+        """
         S = np.atleast_2d(np.asarray(S, float))
-        D = np.atleast_2d(np.asarray(D, float))
+        # a numerical margin: distances are computed to ~1e-9 m; a contact reported at
+        # +3e-10 must not become a certificate
+        D = np.atleast_2d(np.asarray(D, float)) - CERT_MARGIN
         n = len(S)
         if n == 0:
-            return
+            return np.zeros(0, dtype=np.int64)
+        if self.certs.n + n > self.max_certificates:
+            self._evict_certificates(max(0, self.max_certificates - n))
         M = max(1, len(self.moving))
         t0 = np.broadcast_to(np.asarray(t0, float), (n,))
         first = self.certs.n
-        for k in range(n):
-            dm = np.full((M, NB), np.inf) if d_moving is None else d_moving[k]
-            ds = (np.full(max(1, len(self.robot_pairs)), np.inf) if d_self is None
-                  else d_self[k])
-            ref = np.zeros((M, 3))
-            for name, m in self._moving_index.items():
-                ref[m] = self.position(name, t0[k])
-            self._clock += 1
-            self.certs.append(s=S[k], d=D[k], d_moving=dm, d_self=ds, ref=ref, t0=t0[k],
-                              hits=0, born=self._clock)
-        self._index_certs(np.arange(first, self.certs.n))
-        if self.certs.n > self.max_certificates:
-            keep = _keep_mask(self.certs["hits"], self.certs["born"], self.max_certificates)
-            self.evicted_certificates += int((~keep).sum())
-            self.certs.keep(keep)
-            self._cert_grid.clear()
-            self._index_certs(np.arange(self.certs.n))
+        P = max(1, len(self.robot_pairs))
+        ref = np.zeros((n, M, 3))
+        for name, m in self._moving_index.items():
+            ref[:, m] = np.atleast_2d(self.position(name, t0))
+        dm = (np.full((n, M, NB), np.inf) if d_moving is None
+              else np.asarray(d_moving, float) - CERT_MARGIN)
+        ds = np.full((n, P), np.inf) if d_self is None else np.asarray(d_self, float) - CERT_MARGIN
+        r_xy = np.minimum(np.minimum(D.min(axis=1), dm.reshape(n, -1).min(axis=1)),
+                          ds.min(axis=1))
+        born = self._clock + 1 + np.arange(n)
+        self._clock += n
+        ids = self.certs.extend(s=S, d=D, d_moving=dm, d_self=ds, ref=ref, t0=t0,
+                                hits=np.zeros(n, np.int64), born=born, r_xy=r_xy)
+        assert ids[0] == first
+        # indexed lazily, when certified_free needs the index (edges test known ids)
+        return ids
+
+    def _evict_certificates(self, target: int) -> None:
+        keep = _keep_mask(self.certs["hits"], self.certs["born"], max(target, 0) / 0.9)
+        self.evicted_certificates += int((~keep).sum())
+        self.certs.keep(keep)
+        self._cert_grid.clear()
+        self._indexed_certs = 0
+        self.cert_epoch += 1
 
     def _index_certs(self, ids):
         if len(ids) == 0:
@@ -540,22 +633,25 @@ class CSpaceCache:
         self._cert_grid.insert_many(ids, S[:, :2] - r_xy[:, None], S[:, :2] + r_xy[:, None],
                                     S[:, 2] - yaw, S[:, 2] + yaw)
 
-    def _index_cert(self, i):
-        s = self.certs["s"][i]
-        d = np.minimum(self.certs["d"][i], self.certs["d_moving"][i].min(axis=0))
-        r_xy = float(d.min())
-        if r_xy <= 0:
-            return
-        yaw = float(min(np.min(d / np.maximum(LEVER_ARMS[2], 1e-12)), math.pi / 2))
-        self._cert_grid.insert(i, s[:2] - r_xy, s[:2] + r_xy, s[2] - yaw, s[2] + yaw)
-
     def _cert_slack(self, Q, t, qi, ci):
-        """Normalised slack of configuration Q[qi] in certificate ci (> 0: inside)."""
+        """Normalised slack of configuration Q[qi] in certificate ci (> 0: inside).
+
+        A cheap necessary condition first (every body moves at least |dq1| + |dq2| with
+        the base, so that sum must stay below the smallest clearance ``r_xy``); the full
+        weighted test runs only on the pairs that pass it.
+        """
         C = self.certs
+        out = np.full(len(qi), -1.0)
+        dxy = np.abs(Q[qi, 0] - C["s"][ci, 0]) + np.abs(Q[qi, 1] - C["s"][ci, 1])
+        keep = np.flatnonzero(dxy < C["r_xy"][ci])
+        if len(keep) == 0:
+            return out
+        qi, ci = qi[keep], ci[keep]
         dq = np.abs(_wrap(Q[qi] - C["s"][ci]))
         cost = dq @ LEVER_ARMS  # (p, 6)
-        d = np.broadcast_to(C["d"][ci], cost.shape).copy()
+        d = C["d"][ci]
         if self.moving:
+            d = d.copy()
             tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))[qi]
             for name, m in self._moving_index.items():
                 delta = np.linalg.norm(np.atleast_2d(self.position(name, tt)) - C["ref"][ci, m],
@@ -567,8 +663,9 @@ class CSpaceCache:
             ds = C["d_self"][ci]
             self_cost = dq @ self.pair_weights
             slack = np.minimum(slack, np.min((ds - self_cost) / np.maximum(ds, 1e-9), axis=1))
-        angles = np.all(np.where(CONTINUOUS, dq <= math.pi / 2, True), axis=1)
-        return np.where(angles, slack, -1.0)
+        angles = (dq[:, 2] <= math.pi / 2) & (dq[:, 6] <= math.pi / 2)
+        out[keep] = np.where(angles, slack, -1.0)
+        return out
 
     def certified_free(self, Q, t=0.0, *, return_certificate: bool = False):
         """True where a certificate covers q (certainly free), for (n, 7) Q at time(s) t."""
@@ -578,6 +675,9 @@ class CSpaceCache:
         best = np.full(n, -1, dtype=np.int64)
         if self.certs.n == 0 or n == 0:
             return (free, best) if return_certificate else free
+        if self._indexed_certs < self.certs.n:
+            self._index_certs(np.arange(self._indexed_certs, self.certs.n))
+            self._indexed_certs = self.certs.n
         qi, ci = self._cert_grid.candidates(Q)
         if len(qi) == 0:
             return (free, best) if return_certificate else free
@@ -594,15 +694,30 @@ class CSpaceCache:
         return (free, best) if return_certificate else free
 
     def in_certificate(self, Q, cert_ids, t=0.0) -> np.ndarray:
-        """Is Q[i] inside certificate cert_ids[i] (ids < 0: False)?"""
-        Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        cert_ids = np.asarray(cert_ids)
-        out = np.zeros(len(Q), dtype=bool)
-        ok = cert_ids >= 0
-        if ok.any():
-            qi = np.flatnonzero(ok)
-            out[qi] = self._cert_slack(Q, t, qi, cert_ids[ok]) > 0
-        return out
+        """Is Q[i] inside certificate cert_ids[i] (ids < 0: False)? Compiled kernel."""
+        from highfive.collision.kernels import cert_slack
+
+        Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, dtype=float)))
+        ids = np.ascontiguousarray(np.asarray(cert_ids, dtype=np.int64))
+        if len(Q) == 0 or self.certs.n == 0:
+            return np.zeros(len(Q), dtype=bool)
+        C = self.certs
+        M = len(self.moving)
+        pos = np.zeros((len(Q), M, 3))
+        if M:
+            tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+            for name, m in self._moving_index.items():
+                pos[:, m] = np.atleast_2d(self.position(name, tt))
+        n = C.n
+        DM = C.cols["d_moving"][:n, :M] if M else np.zeros((n, 0, NB))
+        REF = C.cols["ref"][:n, :M] if M else np.zeros((n, 0, 3))
+        pair_w = self.pair_weights if self.robot_pairs else np.zeros((7, 0))
+        DS = C.cols["d_self"][:n] if self.robot_pairs else np.zeros((n, 0))
+        slack = cert_slack(Q, ids, C.cols["s"][:n], C.cols["d"][:n], np.ascontiguousarray(DS),
+                           C.cols["r_xy"][:n], np.ascontiguousarray(DM),
+                           np.ascontiguousarray(REF), pos, LEVER_ARMS,
+                           np.ascontiguousarray(pair_w), CONTINUOUS)
+        return slack > 0
 
     # --- persistence -------------------------------------------------------------------
 
@@ -637,10 +752,14 @@ class CSpaceCache:
                 store.n = n
         self._rebuild_region_index()
         self._cert_grid.clear()
-        self._index_certs(np.arange(self.certs.n))
+        self._indexed_certs = 0
+        self._clock = int(max(self.regions["born"].max(initial=0),
+                              self.certs["born"].max(initial=0)))
+        self.cert_epoch += 1
 
 
 def _keep_mask(hits, born, cap) -> np.ndarray:
+    """Keep the 90 % of ``cap`` entries with the most hits (ties: the newest)."""
     n = len(hits)
     target = int(cap * 0.9)
     order = np.lexsort((born, hits))  # fewest hits first, then oldest
@@ -649,9 +768,10 @@ def _keep_mask(hits, born, cap) -> np.ndarray:
     return keep
 
 
-def _region_bbox(region: Region) -> np.ndarray:
+def _region_bbox(region: Region, lower, upper) -> np.ndarray:
+    """The region's (q1, q2) box; without one, the whole workspace (and a margin)."""
     if region.bbox is None:
-        return np.array([-np.inf, -np.inf, np.inf, np.inf])
+        return np.array([lower[0] - 1.0, lower[1] - 1.0, upper[0] + 1.0, upper[1] + 1.0])
     return np.asarray(region.bbox, float)
 
 

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from highfive.collision.bounds import ClearanceBound
 from highfive.collision.cache import CSpaceCache, cache_key
 from highfive.collision.classical import ClassicalChecker, edge_samples
 from highfive.collision.regions import build_regions
@@ -36,20 +37,31 @@ class CachedChecker:
             checker; see :mod:`highfive.collision.cache`).
         classical: the exact checker to fall back on (built when None).
         influence: clearance queries look this far, metres (caps certificate size).
-        certificate_source: ``padding`` (default: probes are batch checks with every robot
-            pair padded by ``padding`` metres; a clear probe is a certificate with that
-            clearance for every body) or ``clearance`` (per-body clearance queries, larger
-            certificates, but one Python-level Drake call per probe).
+        certificate_source: where probes get their clearance: ``bound`` (default: the
+            vectorised capsule lower bounds of :mod:`highfive.collision.bounds`, no Drake
+            call; a probe whose bound is positive for every pair is free and becomes a
+            certificate), ``clearance`` (Drake's per-body clearance, one Python-level call
+            per probe) or ``padding`` (batch checks with every robot pair padded by
+            ``padding`` metres; a clear probe certifies that clearance for every body).
+        bound_influence: distance cap of the analytic bounds, metres.
         advance_stride: in free-space mode, every this many uncovered points of an edge
-            get a clearance query (a certificate) before the remaining ones are checked.
+            get a clearance probe (a certificate) before the remaining ones are checked
+            exactly (0: no probes; measured slower than the exact check here, since a
+            probe costs about as much as an exact check and covers few points).
+        edge_certificates: certify each edge's two ends once (tree nodes and the new
+            sample; remembered by configuration) and test the edge's points against
+            those two certificates only.
+        track_index: also look uncovered edge points up in the certificate index.
         solver: ``numpy`` (exact closed form) or ``cvxpy`` (Clarabel) for the stroke LP.
         max_regions, max_certificates: cache caps (eviction: fewest hits, then oldest).
     """
 
     def __init__(self, scenario: Scenario, mode: str = "certified", *, free_space: bool = False,
                  classical: ClassicalChecker | None = None, edge_step: float = 0.05,
-                 influence: float = 0.25, advance_stride: int = 4, solver: str = "numpy",
-                 certificate_source: str = "padding", padding: float = 0.12,
+                 influence: float = 0.25, advance_stride: int = 0, solver: str = "numpy",
+                 certificate_source: str = "bound", padding: float = 0.12,
+                 bound_influence: float = 1.0, edge_certificates: bool = True,
+                 track_index: bool = False,
                  max_regions: int = 20000, max_certificates: int = 20000,
                  learn: bool = True):
         if mode not in MODES:
@@ -63,19 +75,37 @@ class CachedChecker:
         self.is_static = self.exact.is_static
         self.influence = influence
         self.advance_stride = advance_stride
+        self.edge_certificates = edge_certificates
+        self.track_index = track_index
         self.solver = solver
         self.learn = learn
-        if certificate_source not in ("padding", "clearance"):
+        if certificate_source not in ("bound", "padding", "clearance"):
             raise ValueError(f"unknown certificate_source {certificate_source!r}")
         self.certificate_source = certificate_source
         self.padding = padding
         self.primitives = {p.name: p for p in resolve(scenario)}
         moving = [p.name for p in self.model.moving]
+        self.robot_pairs = self._robot_pairs()
         self.cache = CSpaceCache(self.space.lower, self.space.upper, moving=moving,
                                  position=self._obstacle_position, max_regions=max_regions,
-                                 max_certificates=max_certificates)
+                                 max_certificates=max_certificates,
+                                 robot_pairs=self.robot_pairs)
+        self.bound = ClearanceBound(list(self.primitives.values()), self.robot_pairs,
+                                    influence=bound_influence)
         self.key = cache_key(export(scenario))
+        self._node_cert: dict[bytes, int] = {}
+        self._node_epoch = 0
+        self._last_ids = np.zeros(0, dtype=np.int64)
         self.reset_stats()
+
+    def _robot_pairs(self) -> list[tuple[int, int]]:
+        """Robot body pairs (a < b, BODY_NAMES indices) the exact checker tests."""
+        plant = self.model.plant
+        index = {n: plant.GetBodyByName(n, self.model.robot_instance).index()
+                 for n in BODY_NAMES}
+        return [(a, b) for a in range(len(BODY_NAMES)) for b in range(a + 1, len(BODY_NAMES))
+                if not self.exact.checker.IsCollisionFilteredBetween(index[BODY_NAMES[a]],
+                                                                     index[BODY_NAMES[b]])]
 
     def _obstacle_position(self, name, t):
         return self.primitives[name].position_at(t)
@@ -91,6 +121,8 @@ class CachedChecker:
         self._regions_built = 0
         self._witnesses = 0
         self._clearance_queries = 0
+        self._bound_queries = 0
+        self._bound_time = 0.0
         self._hits_by_body = np.zeros(len(BODY_NAMES), np.int64)
         self._cache_time = 0.0
 
@@ -109,6 +141,8 @@ class CachedChecker:
             "region_build_time_s": self._build_time,
             "regions_built": self._regions_built,
             "clearance_queries": self._clearance_queries,
+            "bound_queries": self._bound_queries,
+            "bound_time_s": self._bound_time,
             "classical_time_s": ex["classical_time_s"],
             "cache_time_s": self._cache_time,
             "hits_by_body": dict(zip(BODY_NAMES, self._hits_by_body.tolist(), strict=True)),
@@ -148,13 +182,38 @@ class CachedChecker:
         env, self_, moving = self.exact.clearance(Q, tt, influence=self.influence,
                                                   per_moving=True)
         self._clearance_queries += len(Q)
-        d = np.minimum(env, self_)
-        free = np.all(d > 0, axis=1)
+        pairs = np.array(self.robot_pairs, dtype=int).reshape(-1, 2)
+        # a pair's distance is at least each of its bodies' smallest self distance
+        d_self = np.maximum(self_[:, pairs[:, 0]], self_[:, pairs[:, 1]])
+        free = np.all(env > 0, axis=1) & np.all(self_ > 0, axis=1)
         if moving is not None:
             free &= np.all(moving > 0, axis=(1, 2))
         idx = np.flatnonzero(free)
-        self.cache.add_certificates(Q[idx], d[idx], t0=tt[idx],
-                                    d_moving=None if moving is None else moving[idx])
+        ids = self.cache.add_certificates(Q[idx], env[idx], t0=tt[idx], d_self=d_self[idx],
+                                          d_moving=None if moving is None else moving[idx])
+        self._last_ids = np.full(len(Q), -1, dtype=np.int64)
+        self._last_ids[idx] = ids
+        return free
+
+    def learn_bound(self, Q, t=0.0) -> np.ndarray:
+        """Analytic clearance bounds at Q: certificates where every bound is positive.
+
+        Returns the mask of configurations proved free (the others are undecided).
+        """
+        Q = np.atleast_2d(Q)
+        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+        start = time.perf_counter()
+        env, moving, d_self = self.bound.compiled(Q, tt)
+        free = np.all(env > 0, axis=1) & np.all(d_self > 0, axis=1)
+        if moving.shape[1]:
+            free &= np.all(moving > 0, axis=(1, 2))
+        idx = np.flatnonzero(free)
+        ids = self.cache.add_certificates(Q[idx], env[idx], t0=tt[idx], d_self=d_self[idx],
+                                          d_moving=moving[idx] if moving.shape[1] else None)
+        self._last_ids = np.full(len(Q), -1, dtype=np.int64)
+        self._last_ids[idx] = ids
+        self._bound_queries += len(Q)
+        self._bound_time += time.perf_counter() - start
         return free
 
     def learn_clear(self, Q, t=0.0) -> np.ndarray:
@@ -171,8 +230,45 @@ class CachedChecker:
             M = len(self.model.moving)
             d = np.full((len(idx), len(BODY_NAMES)), self.padding)
             dm = np.full((len(idx), M, len(BODY_NAMES)), self.padding) if M else None
-            self.cache.add_certificates(Q[idx], d, t0=tt[idx], d_moving=dm)
+            ids = self.cache.add_certificates(Q[idx], d, t0=tt[idx], d_moving=dm)
+        self._last_ids = np.full(len(Q), -1, dtype=np.int64)
+        if len(idx):
+            self._last_ids[idx] = ids
         return clear
+
+    def certify(self, Q, t=0.0) -> np.ndarray:
+        """Certificates at configurations Q from the configured source; ids (-1: none)."""
+        if self.certificate_source == "bound":
+            self.learn_bound(Q, t)
+        elif self.certificate_source == "padding":
+            self.learn_clear(Q, t)
+        else:
+            self.learn_free(Q, t)
+        return self._last_ids
+
+    def _end_certificates(self, E, t) -> np.ndarray:
+        """Certificate id of each edge end (a tree node or the new sample), made once."""
+        if self.cache.cert_epoch != self._node_epoch:
+            self._node_cert.clear()
+            self._node_epoch = self.cache.cert_epoch
+        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(E),))
+        keys = [row.tobytes() + tt[i].tobytes() for i, row in enumerate(E)]
+        ids = np.array([self._node_cert.get(k, -2) for k in keys], dtype=np.int64)
+        missing = np.flatnonzero(ids == -2)
+        if len(missing):
+            first = {}
+            for i in missing:
+                first.setdefault(keys[i], i)
+            rows = np.array(list(first.values()))
+            epoch = self.cache.cert_epoch
+            new_ids = self.certify(E[rows], tt[rows])
+            if self.cache.cert_epoch != epoch:
+                self._node_cert.clear()
+                self._node_epoch = self.cache.cert_epoch
+            for r, cid in zip(rows, new_ids, strict=True):
+                self._node_cert[keys[r]] = int(cid)
+            ids = np.array([self._node_cert[k] for k in keys], dtype=np.int64)
+        return ids
 
     # --- the checker protocol ----------------------------------------------------------
 
@@ -199,6 +295,12 @@ class CachedChecker:
         self._free_hits += int(free.sum())
         out = free.copy()
         rest = np.flatnonzero(~hit & ~free)
+        if len(rest) and self.free_space and self.learn and self.certificate_source == "bound":
+            tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))[rest]
+            proved = self.learn_bound(Q[rest], tt)
+            out[rest[proved]] = True
+            self._free_hits += int(proved.sum())
+            rest = rest[~proved]
         if len(rest):
             tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))[rest]
             ok = self.exact.are_configs_free(Q[rest], tt)
@@ -214,9 +316,18 @@ class CachedChecker:
         A = np.atleast_2d(np.asarray(A, dtype=float))
         B = np.atleast_2d(np.asarray(B, dtype=float))
         points, edge_index, times = edge_samples(self.space, A, B, t_a, t_b)
-        return self._check_points(points, edge_index, times, len(A))
+        ends = None
+        if self.free_space and self.learn and self.edge_certificates:
+            n = len(A)
+            ta = np.broadcast_to(np.asarray(t_a, dtype=float), (n,))
+            tb = ta if t_b is None else np.broadcast_to(np.asarray(t_b, dtype=float), (n,))
+            start = time.perf_counter()
+            ends = self._end_certificates(np.concatenate([A, B]), np.concatenate([ta, tb]))
+            self._cache_time += time.perf_counter() - start
+            ends = (ends[:n], ends[n:])
+        return self._check_points(points, edge_index, times, len(A), ends)
 
-    def _check_points(self, points, edge_index, times, num_edges) -> np.ndarray:
+    def _check_points(self, points, edge_index, times, num_edges, ends=None) -> np.ndarray:
         """Decide edges from their interpolated points: cache first, Drake for the rest.
 
         Free side (``free_space``): every ``TRACK_STRIDE``-th point of an edge gets a full
@@ -233,8 +344,60 @@ class CachedChecker:
         free = np.ones(num_edges, dtype=bool)
         known_free = np.zeros(m, dtype=bool)
         start = time.perf_counter()
-        if self.free_space and self.cache.num_certificates:
+        if ends is not None:
+            # each point against the certificates of its edge's two ends
+            cert_a, cert_b = ends[0][edge_index], ends[1][edge_index]
+            known_free = self.cache.in_certificate(points, cert_a, times)
+            todo = np.flatnonzero(~known_free & (cert_b >= 0))
+            if len(todo):
+                known_free[todo] = self.cache.in_certificate(points[todo], cert_b[todo],
+                                                             times[todo])
+            if self.track_index:
+                todo = np.flatnonzero(~known_free)
+                if len(todo):
+                    known_free[todo] = self._track_certificates(points[todo], edge_index[todo],
+                                                                times[todo])
+        elif self.free_space and self.cache.num_certificates:
             known_free = self._track_certificates(points, edge_index, times)
+        self._cache_time += time.perf_counter() - start
+        undecided = free[edge_index] & ~known_free
+        if self.free_space and self.learn and self.advance_stride > 0 and undecided.any():
+            # probes: a certificate at every stride-th undecided point of each edge; the
+            # points between two probes are tested against those two certificates only
+            idx = np.flatnonzero(undecided)
+            e = edge_index[idx]
+            first = np.r_[True, e[1:] != e[:-1]]
+            last = np.r_[e[1:] != e[:-1], True]
+            group_start = np.flatnonzero(first)
+            local = np.arange(len(idx)) - np.repeat(group_start, np.diff(np.r_[group_start,
+                                                                               len(idx)]))
+            is_probe = (local % self.advance_stride == 0) | last
+            probe = idx[is_probe]
+            ids = self.certify(points[probe], times[probe])
+            known_free[probe[ids >= 0]] = True
+            if self.certificate_source == "clearance":
+                bad = probe[ids < 0]
+                if len(bad):
+                    free[np.unique(edge_index[bad])] = False
+                    self.learn_collisions(points[bad], times[bad])
+            cert = np.full(len(idx), -1, dtype=np.int64)
+            cert[is_probe] = ids
+            pos = np.arange(len(idx))
+            prev = np.maximum.accumulate(np.where(is_probe, pos, -1))
+            nxt = np.minimum.accumulate(np.where(is_probe, pos, len(idx))[::-1])[::-1]
+            inner = np.flatnonzero(~is_probe)
+            if len(inner):
+                start = time.perf_counter()
+                pts = idx[inner]
+                ok = self.cache.in_certificate(points[pts], cert[prev[inner]], times[pts])
+                after = cert[nxt[inner]]
+                todo = np.flatnonzero(~ok & (after >= 0))
+                if len(todo):
+                    ok[todo] = self.cache.in_certificate(points[pts[todo]], after[todo],
+                                                         times[pts[todo]])
+                known_free[pts[ok]] = True
+                self._cache_time += time.perf_counter() - start
+        start = time.perf_counter()
         rest = np.flatnonzero(~known_free)
         if len(rest) and self.cache.num_regions:
             hit, which = self.cache.contains(points[rest], times[rest], return_region=True)
@@ -243,30 +406,6 @@ class CachedChecker:
                 np.add.at(self._hits_by_body, self.cache.regions["body"][which[hit]], 1)
                 free[np.unique(edge_index[rest[hit]])] = False
         self._cache_time += time.perf_counter() - start
-        undecided = free[edge_index] & ~known_free
-        if self.free_space and self.learn and undecided.any():
-            # conservative advancement: clearance queries at every stride-th uncovered point
-            idx = np.flatnonzero(undecided)
-            first = np.r_[True, edge_index[idx][1:] != edge_index[idx][:-1]]
-            group_start = np.flatnonzero(first)
-            local = np.arange(len(idx)) - np.repeat(group_start, np.diff(np.r_[group_start,
-                                                                               len(idx)]))
-            probe = idx[local % self.advance_stride == 0]
-            if self.certificate_source == "padding":
-                ok = self.learn_clear(points[probe], times[probe])
-            else:
-                ok = self.learn_free(points[probe], times[probe])
-                bad = probe[~ok]
-                if len(bad):
-                    free[np.unique(edge_index[bad])] = False
-                    self.learn_collisions(points[bad], times[bad])
-            known_free[probe[ok]] = True
-            rest = np.flatnonzero(free[edge_index] & ~known_free)
-            if len(rest):
-                start = time.perf_counter()
-                known_free[rest] = self._track_certificates(points[rest], edge_index[rest],
-                                                            times[rest])
-                self._cache_time += time.perf_counter() - start
         self._free_hits += int((known_free & free[edge_index]).sum())
         skip = known_free | ~free[edge_index]
         if (~skip).any():

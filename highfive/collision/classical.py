@@ -47,7 +47,16 @@ class Witness:
 
 
 def default_threads() -> int:
-    return max(1, min(os.cpu_count() or 1, 2))
+    """Drake's batch-check threads: 1 unless HIGHFIVE_DRAKE_THREADS says otherwise.
+
+    Measured here: on a shared 2-core machine, a 2-thread OpenMP batch stalls whenever
+    the other core is busy (6-8x slower per configuration), and parallel trial workers
+    keep both cores busy anyway; one thread per process is the predictable choice.
+    """
+    try:
+        return max(1, int(os.environ.get("HIGHFIVE_DRAKE_THREADS", "1")))
+    except ValueError:
+        return 1
 
 
 def make_space(scenario: Scenario, edge_step: float = 0.05) -> ConfigurationSpace:
@@ -61,7 +70,7 @@ class ClassicalChecker:
     Args:
         scenario: the scene.
         edge_step: largest C-space distance between two checked points on an edge.
-        threads: Drake's implicit context parallelism (default: up to 2 cores).
+        threads: Drake's implicit context parallelism (default: :func:`default_threads`).
         scene_model: a prebuilt model (shares a plant with another checker).
     """
 

@@ -342,22 +342,25 @@ def linearised_region(body: int, body_name: str, p: Primitive, s: np.ndarray, *,
     null_dim = max(last + 2 - 3, 0)
     # (q1, q2) extent: x_lin must stay in the obstacle's bounding box
     c_o = np.asarray(p.position if position is None else position, dtype=float)
-    rho = bounding_radius(p) + r
+    rho = horizontal_extent(p) + r
     tau_f = np.where(np.isfinite(tau), tau, 0.0)
     tau_f[:2] = 0.0
     m = np.abs(J[:2]) @ tau_f + np.abs(u[:2]) * max(t_star - t_lo, t_hi - t_star)
     lo = c_o[:2] - x_s[:2] - rho - m
-    hi = c_o[:2] - x_s[:2] + rho + m
+    hi = c_o[:2] - x_s[:2] + rho + m  # rho: per-axis half extent of the obstacle's box
     bbox = np.concatenate([s[:2] + lo, s[:2] + hi])
     return Region(s.copy(), tau, Ap, bp, cp_, t_lo, t_hi, body, p.name, null_dim, bbox)
 
 
-def bounding_radius(p: Primitive) -> float:
+def horizontal_extent(p: Primitive) -> np.ndarray:
+    """Half extents (x, y) of the primitive's axis-aligned bounding box, metres."""
+    R = p.rotation()
     if p.shape == "box":
-        return float(np.linalg.norm(p.size) / 2)
+        return (np.abs(R) @ (np.asarray(p.size) / 2))[:2]
     if p.shape == "sphere":
-        return float(p.size[0])
-    return float(math.hypot(p.size[0], p.size[1] / 2))
+        return np.full(2, float(p.size[0]))
+    radius, length = p.size
+    return (np.abs(R[:, 2]) * length / 2 + radius)[:2]
 
 
 def build_regions(body: int, body_name: str, p: Primitive, s: np.ndarray, *,

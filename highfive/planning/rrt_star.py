@@ -4,13 +4,28 @@ The planner sees only the space (metric, interpolation, sampling) and a collisio
 checker used through duck typing (``are_configs_free``, ``are_edges_free``,
 ``stats``); it imports neither Drake nor the collision package (STYLE rule 1).
 
-Every iteration hands the checker all the edges it needs in ONE batched
-``are_edges_free`` call: the edge from each node of the near set (nearest included)
-to the new configuration, which serves both for choosing the parent and for
-rewiring (edges are symmetric), plus the edges from the new configuration to every
-not-yet-connected goal within steering range. (With a non-static checker the goal
-edges need the new node's time, known only once its parent is chosen, so they take
-a second call in the iterations that have any.)
+Collision checks are batched. By default (``RRTStarOptions.delay_collision_checks``)
+the planner uses delayed collision checking (OMPL RRTstar delay_cc): the near set
+(nearest included) is sorted by the cost through each node, ``cost[i] + d(i, new)``,
+and the parent is the first node in that order whose edge to the new configuration
+is free, so only a prefix of the near set is checked; after the new node's cost is
+known, only the neighbours it would actually improve (``cost[new] + d < cost[i]``)
+need their edge for rewiring. To keep one ``are_edges_free`` call per iteration in
+the common case, the first call holds the edges of the ``parent_batch`` cheapest
+candidates, those of every neighbour that could be improved even at the lowest
+possible new cost (a superset of the rewiring candidates, so rewiring needs no call
+of its own) and the edges from the new configuration to every not-yet-connected
+goal within steering range; a further call checks the next ``parent_batch``
+candidates only when none of the checked ones is free. Both modes pick the
+cheapest free parent and rewire exactly the improving free neighbours, so they
+grow the same tree from the same random sequence (tested); the delayed one checks
+fewer edges. With ``delay_collision_checks`` False, every iteration hands the
+checker all the edges in ONE call: near_i -> new for every near node (for the
+parent and, edges being symmetric, for rewiring) plus new -> goal.
+
+With a non-static checker there is no rewiring and the near set is checked in one
+call; the goal edges need the new node's time, known only once its parent is
+chosen, so they take a second call in the iterations that have any.
 
 Randomness comes only from the ``rng`` argument; the default sampler draws its
 uniform samples (and the goal-bias coin flips) in blocks of 128, so a run is
@@ -76,6 +91,16 @@ class RRTStarOptions:
             configuration counts as the goal configuration itself (it is then
             replaced by the exact goal). Goals farther away but within ``range`` of
             a new node are connected to it by a collision-checked edge.
+        delay_collision_checks: delayed collision checking (OMPL RRTstar delay_cc):
+            check the near set's edges in increasing order of the cost through each
+            node, stopping at the first free one (the parent), and check for
+            rewiring only the neighbours the new node improves. Same tree as False
+            (same parents and costs for the same random sequence), fewer edge
+            checks; False checks the whole near set in one call per iteration.
+            Only static checkers are affected.
+        parent_batch: with ``delay_collision_checks``, how many candidate parents
+            (cheapest first) each checker call tests; further batches are checked
+            only when every edge checked so far is in collision.
     """
 
     max_iterations: int = 20000
@@ -87,6 +112,8 @@ class RRTStarOptions:
     anytime: bool = True
     stop_after_first_solution_s: float | None = None
     goal_tolerance: float = 1e-6
+    delay_collision_checks: bool = True
+    parent_batch: int = 4
 
     def __post_init__(self) -> None:
         if self.rewire not in ("k_nearest", "radius"):
@@ -103,6 +130,8 @@ class RRTStarOptions:
             raise ValueError("rewire_factor must be positive")
         if self.goal_tolerance < 0:
             raise ValueError("goal_tolerance must be >= 0")
+        if self.parent_batch < 1:
+            raise ValueError("parent_batch must be >= 1")
 
 
 @dataclass
@@ -378,6 +407,14 @@ class RRTStar:
     resolution) before it counts; a path that fails loses the subtree below its
     first failing edge and planning goes on while budget remains.
 
+    Collision checking is delayed by default (delayed collision checking, OMPL
+    RRTstar delay_cc; ``RRTStarOptions.delay_collision_checks``): candidate parents
+    are checked cheapest first, in batches of ``parent_batch``, and rewiring checks
+    only the neighbours the new node improves. This is the same tree as checking the
+    whole near set (the cheapest free parent, the improving free neighbours), for
+    fewer edge checks and, in most iterations, still one checker call (see the
+    module docstring).
+
     Moving obstacles: node times are the time along the tree path at full joint
     speed (see :func:`~highfive.planning.path.time_parametrize`) from ``t_start``,
     and every edge is checked at its times. Rewiring would change the times of a
@@ -530,6 +567,8 @@ class RRTStar:
         range_squared = range_ * range_
         num_goals = len(goals)
         has_connected = bool(np.any(goal_node >= 0))
+        delayed = static and opts.delay_collision_checks
+        parent_batch = opts.parent_batch
         iteration = 0
         while True:
             now = clock() - t0
@@ -614,19 +653,36 @@ class RRTStar:
             tk = clock()
             split["nearest"] += tk - tn
 
-            # ONE batched check: near_i -> new for every near node, new -> goal.
+            # Check the near edges near_i -> new (and new -> goal, static checkers).
             m = len(near)
+            cost_near = tree._cost[near]
+            cost_via = cost_near + d_near
             if static:
-                A = np.empty((m + len(targets), dim))
-                A[:m] = nodes[near]
-                A[m:] = x_new
+                if delayed:
+                    # The parent_batch cheapest candidates, plus every neighbour the new
+                    # node would improve even at its lowest possible cost (a superset of
+                    # the rewiring candidates, whose edges are needed later anyway).
+                    order = np.argsort(cost_via, kind="stable")
+                    lowest = cost_via[order[0]]
+                    ask = np.union1d(order[:parent_batch],
+                                     np.flatnonzero(lowest + d_near < cost_near - _IMPROVEMENT))
+                else:
+                    ask = np.arange(m)
+                a = len(ask)
+                A = np.empty((a + len(targets), dim))
+                A[:a] = nodes[near[ask]]
+                A[a:] = x_new
                 B = np.empty_like(A)
-                B[:m] = x_new
+                B[:a] = x_new
                 if len(targets):
-                    B[m:] = goals[targets]
+                    B[a:] = goals[targets]
                 free = np.asarray(checker.are_edges_free(A, B, t_start, t_start), dtype=bool)
-                free_near = free[:m]
-                free_goal = free[m:]
+                free_goal = free[a:]
+                if delayed:
+                    verdict = np.full(m, -1, dtype=np.int8)  # -1 unknown, 0 in collision, 1 free
+                    verdict[ask] = free[:a]
+                else:
+                    free_near = free[:a]
             else:
                 t_a = tree._time[near]
                 t_b = t_a + self._durations(nodes[near], x_new)
@@ -636,15 +692,35 @@ class RRTStar:
                 free_near = np.asarray(checker.are_edges_free(A, B, t_a, t_b), dtype=bool)
             tr = clock()
             split["collision"] += tr - tk
-            if not free_near.any():
+            late_checks_s = 0.0  # checker time after tr (counted as "collision")
+
+            # Choose the parent: the cheapest node with a free edge to x_new.
+            if delayed:
+                j = -1
+                pos = 0
+                while True:
+                    undecided = np.flatnonzero(verdict[order[pos:]] != 0)
+                    if not len(undecided):
+                        break  # every edge checked and in collision
+                    pos += int(undecided[0])
+                    if verdict[order[pos]] == 1:
+                        j = int(order[pos])
+                        break
+                    rest = order[pos:]
+                    batch = rest[verdict[rest] < 0][:parent_batch]
+                    verdict[batch], dt = self._check_near_static(nodes, near[batch], x_new, t_start)
+                    late_checks_s += dt
+            elif free_near.any():
+                j = int(np.argmin(np.where(free_near, cost_via, np.inf)))
+            else:
+                j = -1
+            if j < 0:
                 state.rejected += 1
-                split["rewire"] += clock() - tr
+                split["collision"] += late_checks_s
+                split["rewire"] += clock() - tr - late_checks_s
                 continue
 
-            # Choose the parent, insert, rewire.
-            cost_via = tree._cost[near] + d_near
-            cost_via[~free_near] = np.inf
-            j = int(np.argmin(cost_via))
+            # Insert, rewire.
             parent = int(near[j])
             new_cost = float(cost_via[j])
             new_time = (float(tree._time[parent] + self._durations(nodes[parent], x_new)[0])
@@ -654,9 +730,19 @@ class RRTStar:
                 goal_node[new_goal] = new
             changed = new_goal >= 0
             if static:
-                candidates = free_near & (new_cost + d_near < tree._cost[near] - _IMPROVEMENT)
+                candidates = new_cost + d_near < cost_near - _IMPROVEMENT
                 candidates[j] = False
                 if candidates.any():
+                    if delayed:
+                        # Normally all known: the first call held a superset of these.
+                        unknown = np.flatnonzero(candidates & (verdict < 0))
+                        if len(unknown):
+                            verdict[unknown], dt = self._check_near_static(
+                                nodes, near[unknown], x_new, t_start)
+                            late_checks_s += dt
+                        candidates &= verdict == 1
+                    else:
+                        candidates &= free_near
                     for k in np.flatnonzero(candidates).tolist():
                         i = int(near[k])
                         c = new_cost + float(d_near[k])
@@ -683,7 +769,8 @@ class RRTStar:
                     self._connect_goals(tree, new, targets[free_goal], goals, d_goals,
                                         goal_node)
                     changed = changed or bool(free_goal.any())
-            split["rewire"] += clock() - tr
+            split["collision"] += late_checks_s
+            split["rewire"] += clock() - tr - late_checks_s
             if changed:
                 self._update_best(tree, goal_node, state, iteration)
                 has_connected = bool(np.any(goal_node >= 0))  # verification may remove
@@ -691,6 +778,20 @@ class RRTStar:
         state.iterations = iteration
         status = PlannerStatus.SOLVED if state.best_node >= 0 else PlannerStatus.TIMEOUT
         return self._result(status, state, tree)
+
+    def _check_near_static(self, nodes: np.ndarray, idx: np.ndarray, x_new: np.ndarray,
+                           t: float) -> tuple[np.ndarray, float]:
+        """One checker call for the static edges ``nodes[idx] -> x_new``.
+
+        Returns:
+            The verdicts (True = free) and the seconds the call took.
+        """
+        tc = time.perf_counter()
+        A = nodes[idx]
+        B = np.empty_like(A)
+        B[:] = x_new
+        free = np.asarray(self.checker.are_edges_free(A, B, t, t), dtype=bool)
+        return free, time.perf_counter() - tc
 
     def _connect_goals(self, tree: SearchTree, node: int, targets: np.ndarray,
                        goals: np.ndarray, d_goals: np.ndarray, goal_node: np.ndarray) -> None:

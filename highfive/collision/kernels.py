@@ -1,0 +1,235 @@
+"""Compiled (numba) inner loops of the cache: clearance lower bounds and certificate tests.
+
+These are line-for-line the computations documented in :mod:`highfive.collision.bounds`
+and :mod:`highfive.collision.cache`, written as loops so that a query costs a few
+hundred nanoseconds instead of a chain of numpy calls; the tests compare them with the
+numpy reference implementations.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+BOX, SPHERE, CYLINDER = 0, 1, 2
+
+
+@njit(cache=True)
+def _seg_seg(p1, q1, p2, q2):
+    """Distance between segments p1-q1 and p2-q2 (Ericson's closest points)."""
+    d1x, d1y, d1z = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
+    d2x, d2y, d2z = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
+    rx, ry, rz = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    c = d1x * rx + d1y * ry + d1z * rz
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    denom = a * e - b * b
+    eps = 1e-12
+    s = 0.0
+    if denom > eps * max(a * e, eps):
+        s = min(max((b * f - c * e) / denom, 0.0), 1.0)
+    t = (b * s + f) / e if e > eps else 0.0
+    if t < 0.0:
+        t = 0.0
+        s = min(max(-c / a, 0.0), 1.0) if a > eps else 0.0
+    elif t > 1.0:
+        t = 1.0
+        s = min(max((b - c) / a, 0.0), 1.0) if a > eps else 0.0
+    dx = rx + s * d1x - t * d2x
+    dy = ry + s * d1y - t * d2y
+    dz = rz + s * d1z - t * d2z
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True)
+def _point_seg(x, p, q):
+    dx, dy, dz = q[0] - p[0], q[1] - p[1], q[2] - p[2]
+    dd = dx * dx + dy * dy + dz * dz
+    t = 0.0
+    if dd > 1e-18:
+        t = ((x[0] - p[0]) * dx + (x[1] - p[1]) * dy + (x[2] - p[2]) * dz) / dd
+        t = min(max(t, 0.0), 1.0)
+    yx = p[0] + t * dx - x[0]
+    yy = p[1] + t * dy - x[1]
+    yz = p[2] + t * dz - x[2]
+    return math.sqrt(yx * yx + yy * yy + yz * yz)
+
+
+@njit(cache=True)
+def _seg_box(p, q, c, R, h, alpha, beta):
+    """min over t of max_i (|l_i(t)| - h_i): exact, at the ends or at a crossing."""
+    for i in range(3):
+        la = R[0, i] * (p[0] - c[0]) + R[1, i] * (p[1] - c[1]) + R[2, i] * (p[2] - c[2])
+        lb = R[0, i] * (q[0] - c[0]) + R[1, i] * (q[1] - c[1]) + R[2, i] * (q[2] - c[2])
+        alpha[i] = la - h[i]
+        beta[i] = lb - la
+        alpha[i + 3] = -la - h[i]
+        beta[i + 3] = la - lb
+    best = np.inf
+    for i in range(-2, 6):
+        for j in range(i + 1, 6):
+            if i == -2:
+                if j != -1:
+                    continue
+                t = 0.0
+            elif i == -1:
+                if j != 0:
+                    continue
+                t = 1.0
+            else:
+                den = beta[i] - beta[j]
+                if abs(den) < 1e-300:
+                    continue
+                t = (alpha[j] - alpha[i]) / den
+                if not (t > 0.0 and t < 1.0):
+                    continue
+            v = -np.inf
+            for k in range(6):
+                w = alpha[k] + beta[k] * t
+                if w > v:
+                    v = w
+            if v < best:
+                best = v
+    return best
+
+
+@njit(cache=True)
+def env_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, influence):
+    """(n, 6) lower bounds on body-obstacle distance (see highfive.collision.bounds).
+
+    Branch and bound over the obstacles: the gap between two axis-aligned bounding
+    boxes is itself a lower bound, so an obstacle whose gap is not below the best bound
+    found so far is skipped.
+    """
+    n = P0.shape[0]
+    nb = P0.shape[1]
+    K = kinds.shape[0]
+    out = np.full((n, nb), influence)
+    alpha = np.empty(6)
+    beta = np.empty(6)
+    a0 = np.empty(3)
+    a1 = np.empty(3)
+    p = np.empty(3)
+    q = np.empty(3)
+    c = np.empty(3)
+    for i in range(n):
+        ci = i if per_config else 0
+        for b in range(nb):
+            r = cap[b]
+            for a in range(3):
+                p[a] = P0[i, b, a]
+                q[a] = P1[i, b, a]
+            lox = min(p[0], q[0]) - r
+            loy = min(p[1], q[1]) - r
+            loz = min(p[2], q[2]) - r
+            hix = max(p[0], q[0]) + r
+            hiy = max(p[1], q[1]) + r
+            hiz = max(p[2], q[2]) + r
+            best = influence
+            for k in range(K):
+                cx = centers[ci, k, 0]
+                cy = centers[ci, k, 1]
+                cz = centers[ci, k, 2]
+                gx = max(cx - ext[k, 0] - hix, lox - cx - ext[k, 0], 0.0)
+                gy = max(cy - ext[k, 1] - hiy, loy - cy - ext[k, 1], 0.0)
+                gz = max(cz - ext[k, 2] - hiz, loz - cz - ext[k, 2], 0.0)
+                if best <= 0.0 or gx * gx + gy * gy + gz * gz >= best * best:
+                    continue
+                c[0] = cx
+                c[1] = cy
+                c[2] = cz
+                kind = kinds[k]
+                if kind == BOX:
+                    d = _seg_box(p, q, c, rot[k], size[k], alpha, beta)
+                elif kind == SPHERE:
+                    d = _point_seg(c, p, q) - size[k, 0]
+                else:
+                    for a in range(3):
+                        a0[a] = c[a] - rot[k, a, 2] * size[k, 1]
+                        a1[a] = c[a] + rot[k, a, 2] * size[k, 1]
+                    d = _seg_seg(p, q, a0, a1) - size[k, 0]
+                d = d - r - 1e-9
+                if d < best:
+                    best = d
+            out[i, b] = best
+    return out
+
+
+@njit(cache=True)
+def self_bounds(P0, P1, cap, pairs, influence):
+    n = P0.shape[0]
+    P = pairs.shape[0]
+    out = np.empty((n, P))
+    for i in range(n):
+        for m in range(P):
+            a = pairs[m, 0]
+            b = pairs[m, 1]
+            d = _seg_seg(P0[i, a], P1[i, a], P0[i, b], P1[i, b]) - cap[a] - cap[b] - 1e-9
+            out[i, m] = min(d, influence)
+    return out
+
+
+@njit(cache=True)
+def cert_slack(Q, ids, S, D, DS, RXY, DM, REF, pos, lever, pair_w, continuous):
+    """Slack of Q[i] in certificate ids[i] (> 0 inside; -1 when ids[i] < 0).
+
+    pos (m, M, 3): each moving obstacle's position at the query's time.
+    """
+    m = Q.shape[0]
+    nb = lever.shape[1]
+    P = pair_w.shape[1]
+    M = pos.shape[1]
+    out = np.full(m, -1.0)
+    dq = np.empty(7)
+    for i in range(m):
+        c = ids[i]
+        if c < 0:
+            continue
+        if abs(Q[i, 0] - S[c, 0]) + abs(Q[i, 1] - S[c, 1]) >= RXY[c]:
+            continue
+        ok = True
+        for j in range(7):
+            x = Q[i, j] - S[c, j]
+            if continuous[j]:
+                x = (x + math.pi) % (2 * math.pi) - math.pi
+                if abs(x) > math.pi / 2:
+                    ok = False
+            dq[j] = abs(x)
+        if not ok:
+            continue
+        slack = np.inf
+        for k in range(nb):
+            d = D[c, k]
+            for mm in range(M):
+                dx = pos[i, mm, 0] - REF[c, mm, 0]
+                dy = pos[i, mm, 1] - REF[c, mm, 1]
+                dz = pos[i, mm, 2] - REF[c, mm, 2]
+                dmov = DM[c, mm, k] - math.sqrt(dx * dx + dy * dy + dz * dz)
+                if dmov < d:
+                    d = dmov
+            if d <= 0:
+                slack = -1.0
+                break
+            cost = 0.0
+            for j in range(7):
+                cost += lever[j, k] * dq[j]
+            v = (d - cost) / d
+            if v < slack:
+                slack = v
+        if slack <= 0:
+            out[i] = min(slack, -1e-12) if slack != -1.0 else -1.0
+            continue
+        for p in range(P):
+            d = DS[c, p]
+            cost = 0.0
+            for j in range(7):
+                cost += pair_w[j, p] * dq[j]
+            v = (d - cost) / max(d, 1e-9)
+            if v < slack:
+                slack = v
+        out[i] = slack
+    return out

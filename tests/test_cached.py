@@ -1,0 +1,772 @@
+"""Tests of the learned C-obstacle: regions, the cache and the cached checker (issue 3).
+
+Hand-checkable fixtures first (a low box that only the base can touch: its C-obstacle
+is the footprint grown by the base radius; a thin wall that one arm link pokes
+through), then soundness measured on random scenes (every claim re-checked by the
+exact checker, with the number of claims counted so that the test cannot pass on
+few), then the checker contract run against every checker, the index, caps,
+persistence and the stroke LP.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from highfive.collision.cache import CSpaceCache
+from highfive.collision.cached import CachedChecker
+from highfive.collision.classical import ClassicalChecker, make_space
+from highfive.collision.regions import (
+    MAX_ROWS,
+    Region,
+    StrokeLP,
+    build_regions,
+    deepest_stroke,
+    deepest_stroke_numpy,
+    region_test,
+)
+from highfive.robot.model import BASE_RADIUS, BODY_NAMES, CONTINUOUS
+from highfive.scene import generate, resolve, scenario_from_dict
+
+TWO_PI = 2 * math.pi
+
+
+# --- fixtures and helpers ----------------------------------------------------------
+
+
+def scene(obstacles, name="fixture", half=2.0):
+    return scenario_from_dict({"name": name, "workspace": {"x": [-half, half], "y": [-half, half]},
+                               "obstacles": obstacles})
+
+
+def wall_scene(y: float):
+    """A thin wall along x (0.04 thick) at height 0.9..2.1: only the arm can reach it."""
+    return scene([{"name": "wall", "shape": "box", "size": [3.0, 0.04, 1.2],
+                   "position": [0.0, y, 1.5]}], name=f"wall{y}")
+
+
+def primitive(scenario, name):
+    return {p.name: p for p in resolve(scenario)}[name]
+
+
+def wrap(d):
+    return np.where(CONTINUOUS, (d + math.pi) % TWO_PI - math.pi, d)
+
+
+def box_distance(xy, centre, half, yaw=0.0):
+    """Distance from planar points to a rotated rectangle (0 inside)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    d = np.asarray(xy, float) - np.asarray(centre, float)
+    local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+    excess = np.maximum(np.abs(local) - np.asarray(half, float), 0.0)
+    return np.hypot(excess[:, 0], excess[:, 1])
+
+
+def random_joints(rng, space, n):
+    """(n, 7) configurations with every joint uniform in the space's bounds."""
+    return space.sample(rng, n)
+
+
+def colliding(exact, rng, n, lo, hi, t=0.0, max_rounds=20, arm=None):
+    """n colliding configurations with the base in the box [lo, hi] (q1, q2)."""
+    out = []
+    got = 0
+    for _ in range(max_rounds):
+        Q = random_joints(rng, exact.space, 4 * n)
+        Q[:, 0] = rng.uniform(lo[0], hi[0], len(Q))
+        Q[:, 1] = rng.uniform(lo[1], hi[1], len(Q))
+        if arm is not None:
+            Q[:, 3:] = arm
+        bad = Q[~exact.are_configs_free(Q, t)]
+        out.append(bad)
+        got += len(bad)
+        if got >= n:
+            break
+    Q = np.concatenate(out)[:n]
+    assert len(Q) == n
+    return Q
+
+
+def brute_contains(cache: CSpaceCache, Q):
+    """Reference membership over every (static) region, without the index."""
+    R = cache.regions
+    hit = np.zeros(len(Q), bool)
+    for i in range(0, len(Q), 200):
+        q = Q[i:i + 200]
+        dq = wrap(q[:, None, :] - R["s"][None])
+        n, m = dq.shape[:2]
+        inside = region_test(dq, np.broadcast_to(R["tau"], (n, m, 7)),
+                             np.broadcast_to(R["A"], (n, m, MAX_ROWS, 7)),
+                             np.broadcast_to(R["b"], (n, m, MAX_ROWS)),
+                             np.broadcast_to(R["c"], (n, m, MAX_ROWS)),
+                             np.broadcast_to(R["t_lo"], (n, m)),
+                             np.broadcast_to(R["t_hi"], (n, m)))
+        hit[i:i + 200] = inside.any(axis=1)
+    return hit
+
+
+def template_region():
+    """A real certified upper-arm region (thin wall), to copy for index/cap tests."""
+    sc = wall_scene(-0.3)
+    q = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    (region,) = build_regions(2, "upper_arm", primitive(sc, "wall"), q)
+    return region
+
+
+def copy_region(r: Region, ds=None, dbbox=(0.0, 0.0), obstacle=None) -> Region:
+    s = r.s.copy() if ds is None else r.s + ds
+    bbox = r.bbox + np.array([dbbox[0], dbbox[1], dbbox[0], dbbox[1]])
+    return Region(s, r.tau.copy(), r.A.copy(), r.b.copy(), r.c.copy(), r.t_lo, r.t_hi, r.body,
+                  obstacle or r.obstacle, r.null_dim, bbox)
+
+
+# --- 1. polytope membership: box + base ----------------------------------------------
+
+HALF = np.array([0.2, 0.3])  # the crate of the box_scenario fixture
+
+
+def test_base_region_lies_inside_the_box_grown_by_the_base_radius(box_scenario, box_checker):
+    rng = np.random.default_rng(1)
+    cc = CachedChecker(box_scenario, classical=box_checker)
+    # arm upright: only the base can touch the low crate
+    learn = colliding(box_checker, rng, 200, (-0.6, -0.7), (0.6, 0.7), arm=np.zeros(4))
+    cc.learn_collisions(learn)
+    assert cc.cache.regions_by_obstacle() == {"crate": 1}  # one planar region, deduplicated
+    assert BODY_NAMES[int(cc.cache.regions["body"][0])] == "base"
+
+    # queries: every other joint random
+    Q = random_joints(rng, cc.space, 20000)
+    Q[:, 0] = rng.uniform(-0.7, 0.7, len(Q))
+    Q[:, 1] = rng.uniform(-0.8, 0.8, len(Q))
+    claimed = cc.cache.contains(Q)
+    dist = box_distance(Q[:, :2], (0, 0), HALF)
+    assert claimed.sum() > 5000
+    assert np.all(dist[claimed] < BASE_RADIUS + 1e-9)
+    # and the region is exact up to the chords: everything 1 cm inside is claimed
+    chord = BASE_RADIUS * (1 - math.cos(math.pi / 12))
+    assert np.all(claimed[dist < BASE_RADIUS - chord - 1e-3])
+
+
+def _ring(offset_side: float, radius: float):
+    """Points around the crate: on the sides at ``offset_side`` from the faces and around
+    the corners at ``radius`` from them."""
+    pts = []
+    for y in np.linspace(-0.3, 0.3, 7):
+        pts += [(0.2 + offset_side, y), (-0.2 - offset_side, y)]
+    for x in np.linspace(-0.2, 0.2, 7):
+        pts += [(x, 0.3 + offset_side), (x, -0.3 - offset_side)]
+    for sx in (1, -1):
+        for sy in (1, -1):
+            for a in np.linspace(0.0, math.pi / 2, 13):
+                pts.append((sx * (0.2 + radius * math.cos(a)), sy * (0.3 + radius * math.sin(a))))
+    return np.array(pts)
+
+
+def test_base_region_points_just_inside_and_just_outside(box_scenario, box_checker):
+    rng = np.random.default_rng(2)
+    (region,) = build_regions(0, "base", primitive(box_scenario, "crate"), np.zeros(7))
+    cache = CSpaceCache(box_checker.space.lower, box_checker.space.upper)
+    cache.add_region(region)
+    # 1 cm inside the chord-inscribed polygon (chords of the r = 0.2 arcs, 30 degrees each)
+    inside = _ring(BASE_RADIUS - 0.01, BASE_RADIUS * math.cos(math.pi / 12) - 0.01)
+    # 1 cm outside the rounded box
+    outside = _ring(BASE_RADIUS + 0.01, BASE_RADIUS + 0.01)
+    for pts, expect in ((inside, True), (outside, False)):
+        Q = random_joints(rng, box_checker.space, len(pts))
+        Q[:, :2] = pts
+        assert np.all(cache.contains(Q) == expect)
+        assert np.all(region.contains(Q, CONTINUOUS) == expect)
+        upright = Q.copy()
+        upright[:, 3:] = 0.0  # the exact checker agrees (arm kept clear of the crate)
+        assert np.all(box_checker.are_configs_free(upright) == (not expect))
+
+
+# --- 2. a single arm link against a thin wall ------------------------------------------
+
+WALL_CASES = [("upper_arm", -0.3), ("forearm", -0.5)]
+
+
+@pytest.mark.parametrize(("body", "wall_y"), WALL_CASES)
+def test_arm_link_region_against_a_thin_wall(body, wall_y):
+    sc = wall_scene(wall_y)
+    exact = ClassicalChecker(sc)
+    q = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])  # arm leaning towards -y
+    assert {w.body for w in exact.witnesses(q)} == {body}
+    k = BODY_NAMES.index(body)
+    (region,) = build_regions(k, body, primitive(sc, "wall"), q)
+    cc = CachedChecker(sc, classical=exact)
+    assert cc.learn_collisions(q) == 1
+    rng = np.random.default_rng(3)
+
+    # just inside: the witness itself; the witness with the joints after the link
+    # randomised (the extruded cut); the witness slid along the wall
+    inside = np.repeat(q[None], 40, axis=0)
+    last = {"upper_arm": 3, "forearm": 4}[body]
+    inside[1:20, last + 1:] = random_joints(rng, exact.space, 19)[:, last + 1:]
+    inside[20:, 0] = np.linspace(-0.6, 0.6, 20)
+    assert np.all(region.contains(inside, CONTINUOUS))
+    assert np.all(cc.cache.contains(inside))
+    assert not exact.are_configs_free(inside).any()
+
+    # across the wall: the claimed part of a line in q2 lies inside the exact C-obstacle
+    line = np.repeat(q[None], 301, axis=0)
+    line[:, 1] = np.linspace(-0.3, 0.3, 301)
+    claimed = cc.cache.contains(line)
+    colliding_ = ~exact.are_configs_free(line)
+    assert claimed[150] and np.all(colliding_[claimed])
+    # just outside: lean the arm back (q4 -> 0) until it clears the wall, then 1 cm more
+    lean = np.repeat(q[None], 201, axis=0)
+    lean[:, 3] = np.linspace(1.0, 0.0, 201)
+    claimed = cc.cache.contains(lean)
+    colliding_ = ~exact.are_configs_free(lean)
+    assert claimed[0] and np.all(colliding_[claimed])
+    first_free = int(np.argmax(~colliding_))
+    assert 0 < first_free < 200
+    out = q.copy()
+    out[3] = lean[first_free, 3] - 0.01
+    assert exact.is_config_free(out) and not cc.cache.contains(out[None])[0]
+    assert not region.contains(out[None], CONTINUOUS)[0]
+
+
+# --- 3-4. soundness on random scenes (certified) and the seed mode's false rate -------
+
+SOUNDNESS_SCENES = [("arch", 1), ("arch", 2), ("rooms", 1), ("rooms", 2), ("missions", 1)]
+SOUNDNESS_REPORT: dict = {}
+
+
+@pytest.fixture(scope="module")
+def learned_scenes():
+    """Per scene: both modes learned from the same colliding samples, and query samples
+    (perturbations of the witnesses, i.e. the region centres, and uniform samples)."""
+    out = []
+    for name, seed in SOUNDNESS_SCENES:
+        sc = generate(name, seed)
+        cert = CachedChecker(sc)
+        seed_cc = CachedChecker(sc, mode="seed", classical=cert.exact)
+        rng = np.random.default_rng(100 + seed)
+        moving = not cert.is_static
+        Q = cert.space.sample(rng, 2500)
+        t = rng.uniform(0.0, 20.0, len(Q)) if moving else np.zeros(len(Q))
+        bad = ~cert.exact.are_configs_free(Q, t)
+        W, tw = Q[bad][:250], t[bad][:250]
+        cert.learn_collisions(W, tw)
+        seed_cc.learn_collisions(W, tw)
+        # queries: witnesses perturbed at two scales, times perturbed, plus uniform samples
+        reps = 16
+        P = np.repeat(W, reps, axis=0)
+        scale = np.where(np.arange(len(P)) % 2 == 0, 0.03, 0.15)[:, None]
+        P = P + rng.normal(size=P.shape) * scale
+        tp = np.repeat(tw, reps) + (rng.uniform(-1.0, 1.0, len(P)) if moving else 0.0)
+        U = cert.space.sample(rng, 2000)
+        tu = rng.uniform(0.0, 20.0, len(U)) if moving else np.zeros(len(U))
+        X, tx = np.concatenate([P, U]), np.concatenate([tp, tu])
+        truth = cert.exact.are_configs_free(X, tx)
+        out.append({"name": f"{name}-{seed}", "cert": cert, "seed": seed_cc, "X": X, "t": tx,
+                    "free": truth, "moving": moving})
+    return out
+
+
+def test_certified_claims_are_collisions_on_random_scenes(learned_scenes):
+    total = 0
+    for case in learned_scenes:
+        claimed = case["cert"].cache.contains(case["X"], case["t"])
+        false = int((claimed & case["free"]).sum())
+        SOUNDNESS_REPORT[case["name"]] = {"claims": int(claimed.sum()), "false": false}
+        assert false == 0, f"{case['name']}: {false} certified claims are free"
+        assert claimed.sum() > 1000, case["name"]
+        total += int(claimed.sum())
+    print(f"\ncertified claims checked: {total}  {SOUNDNESS_REPORT}")
+    assert total >= 10_000
+
+
+def test_the_index_finds_every_region_that_contains_a_query(learned_scenes):
+    for case in learned_scenes:
+        if case["moving"]:
+            continue
+        X = case["X"][::4]
+        assert np.array_equal(case["cert"].cache.contains(X), brute_contains(case["cert"].cache, X))
+
+
+def test_seed_mode_false_collision_rate_is_measured(learned_scenes):
+    claims = false = cert_claims = cert_false = 0
+    for case in learned_scenes:
+        c = case["seed"].cache.contains(case["X"], case["t"])
+        claims += int(c.sum())
+        false += int((c & case["free"]).sum())
+        cc = case["cert"].cache.contains(case["X"], case["t"])
+        cert_claims += int(cc.sum())
+        cert_false += int((cc & case["free"]).sum())
+    seed_rate = false / claims
+    cert_rate = cert_false / cert_claims
+    print(f"\nfalse-collision rate: seed {seed_rate:.4f} ({false}/{claims}), "
+          f"certified {cert_rate:.4f} ({cert_false}/{cert_claims})")
+    assert claims > 1000 and 0.0 <= seed_rate <= 1.0
+    assert cert_rate == 0.0
+
+
+# --- 5. S^1 --------------------------------------------------------------------------
+
+
+def test_region_learned_near_q3_pi_catches_minus_pi_plus_eps():
+    sc = wall_scene(0.3)
+    cc = CachedChecker(sc)
+    eps = 0.005
+    q = np.array([0.0, 0.0, math.pi - eps, 1.0, 0.0, 0.0, 0.0])  # arm leaning towards +y
+    assert [w.body for w in cc.exact.witnesses(q)] == ["upper_arm"]
+    assert cc.learn_collisions(q) == 1
+    assert cc.cache.regions["tau"][0, 2] > 2 * eps
+    q2 = q.copy()
+    q2[2] = -math.pi + eps
+    q3 = q.copy()
+    q3[2] = math.pi + eps  # the same configuration, unwrapped
+    far = q.copy()
+    far[2] = -math.pi + 0.3
+    got = cc.cache.contains(np.array([q, q2, q3, far]))
+    assert got.tolist() == [True, True, True, False]
+    assert not cc.exact.is_config_free(q2)
+
+
+# --- 6. transport under planar motion, drop under other motion, moving obstacles -------
+
+CRATE = {"name": "crate", "shape": "box", "size": [0.3, 0.5, 1.4]}
+START_POSE = (0.6, 0.3, 0.3)  # x, y, yaw
+DX, DY, DYAW = -0.4, 0.5, 0.7
+
+
+def crate_scene(x, y, yaw, extra=()):
+    return scene([{**CRATE, "position": [x, y, 0.7], "rpy": [0.0, 0.0, yaw]}, *extra],
+                 name=f"crate{x:.2f}_{y:.2f}_{yaw:.2f}")
+
+
+@pytest.fixture(scope="module")
+def transported():
+    x, y, yaw = START_POSE
+    a = CachedChecker(crate_scene(x, y, yaw))
+    rng = np.random.default_rng(6)
+    W = colliding(a.exact, rng, 300, (x - 1.0, y - 1.0), (x + 1.0, y + 1.0))
+    a.learn_collisions(W)
+    moved = a.cache.move_obstacle("crate", DX, DY, DYAW, about=(x, y))
+    assert moved == a.cache.num_regions
+    b = CachedChecker(crate_scene(x + DX, y + DY, yaw + DYAW))
+    Wb = colliding(b.exact, rng, 300, (x + DX - 1.0, y + DY - 1.0), (x + DX + 1.0, y + DY + 1.0))
+    b.learn_collisions(Wb)
+    return a, b, rng
+
+
+def test_transported_regions_claim_only_collisions_in_the_moved_scene(transported):
+    a, b, rng = transported
+    S = a.cache.regions["s"]
+    P = np.repeat(S, 20, axis=0) + rng.normal(size=(20 * len(S), 7)) * 0.05
+    x, y = START_POSE[0] + DX, START_POSE[1] + DY
+    U = random_joints(rng, a.space, 4000)
+    U[:, 0] = rng.uniform(x - 1.0, x + 1.0, len(U))
+    U[:, 1] = rng.uniform(y - 1.0, y + 1.0, len(U))
+    X = np.concatenate([P, U])
+    free = b.exact.are_configs_free(X)
+    moved_claims = a.cache.contains(X)
+    scratch_claims = b.cache.contains(X)
+    assert moved_claims.sum() > 2000 and scratch_claims.sum() > 2000
+    assert not (moved_claims & free).any()
+    assert not (scratch_claims & free).any()
+
+
+def test_transport_is_exact(transported):
+    a, b, rng = transported
+    prim_b = primitive(b.scenario, "crate")
+    R = a.cache.regions
+    arm = np.flatnonzero(np.isfinite(R["tau"][:, 2]))
+    assert len(arm) > 20
+    # each moved arm region equals the region built from scratch at the moved witness
+    for i in arm[:40]:
+        k = int(R["body"][i])
+        (fresh,) = build_regions(k, BODY_NAMES[k], prim_b, R["s"][i])
+        np.testing.assert_allclose(R["A"][i], fresh.A, atol=1e-9)
+        np.testing.assert_allclose(R["c"][i], fresh.c, atol=1e-9)
+        np.testing.assert_allclose(R["b"][i], fresh.b, atol=1e-9)
+        np.testing.assert_allclose(R["tau"][i], fresh.tau, rtol=1e-12)
+    # the moved base region and the one learned after the move claim the same points
+    U = random_joints(rng, a.space, 5000)
+    U[:, 0] = rng.uniform(-0.5, 1.0, len(U))
+    U[:, 1] = rng.uniform(0.0, 1.6, len(U))
+    U[:, 3:] = 0.0  # arm upright: only base (and column) regions can claim these
+    assert np.array_equal(a.cache.contains(U), b.cache.contains(U))
+    assert a.cache.contains(U).sum() > 500
+
+
+def test_non_planar_motion_drops_the_obstacles_regions():
+    post = {"name": "post", "shape": "cylinder", "size": [0.15, 1.6], "position": [-0.8, -0.8, 0.8]}
+    cc = CachedChecker(crate_scene(0.6, 0.3, 0.3, extra=[post]))
+    rng = np.random.default_rng(7)
+    cc.learn_collisions(colliding(cc.exact, rng, 300, (-1.5, -1.5), (1.5, 1.5)))
+    before = cc.cache.regions_by_obstacle()
+    assert before.get("crate", 0) > 0 and before.get("post", 0) > 0
+    crate_id = cc.cache.obstacles.index("crate")
+    only_crate = cc.cache.regions["s"][cc.cache.regions["obstacle"] == crate_id]
+    assert cc.cache.drop_obstacle("crate") == before["crate"]
+    assert cc.cache.regions_by_obstacle() == {"post": before["post"]}
+    assert not cc.cache.contains(only_crate).any()  # crate witnesses are far from the post
+
+
+def cart_scene(waypoints):
+    return scene([{"name": "cart", "shape": "box", "size": [0.4, 0.4, 1.2],
+                   "position": list(waypoints[0][1:]), "motion": {"waypoints": waypoints}}],
+                 name="cart")
+
+
+def test_moving_obstacle_regions_move_with_it():
+    cc = CachedChecker(cart_scene([[0.0, 0.0, -0.5, 0.6], [10.0, 0.0, 0.5, 0.6]]))
+    rng = np.random.default_rng(8)
+    W = colliding(cc.exact, rng, 120, (-1.0, -1.5), (1.0, 0.5), t=0.0)
+    cc.learn_collisions(W, 0.0)
+    W = W[cc.cache.contains(W, 0.0)]  # witnesses that gave a region (most do)
+    assert len(W) > 90
+    shift = np.array([0.0, 0.5, 0, 0, 0, 0, 0])  # the cart's displacement at t = 5
+    assert cc.cache.contains(W + shift, 5.0).all()
+    assert not cc.cache.contains(W, 5.0).all()
+    P = np.repeat(W + shift, 12, axis=0) + rng.normal(size=(12 * len(W), 7)) * 0.05
+    U = random_joints(rng, cc.space, 1000)
+    U[:, :2] = rng.uniform(-1.0, 1.0, (len(U), 2))
+    X = np.concatenate([P, U])
+    claimed = cc.cache.contains(X, 5.0)
+    assert claimed.sum() > 600
+    assert not cc.exact.are_configs_free(X[claimed], 5.0).any()
+
+
+def test_vertical_motion_makes_a_moving_obstacles_regions_inapplicable():
+    cc = CachedChecker(cart_scene([[0.0, 0.0, 0.0, 0.6], [10.0, 0.0, 0.0, 1.6]]))
+    rng = np.random.default_rng(9)
+    W = colliding(cc.exact, rng, 100, (-0.8, -0.8), (0.8, 0.8), t=0.0)
+    cc.learn_collisions(W, 0.0)
+    claimed = cc.cache.contains(W, 0.0)
+    assert claimed.sum() > 70
+    assert not cc.cache.contains(W, 5.0).any()
+
+
+# --- 7. the checker contract, run against every checker ---------------------------------
+
+
+def assert_checker_contract(checker, exact: ClassicalChecker, rng) -> None:
+    """The protocol of DESIGN §4, with ``exact`` as the truth."""
+    space = exact.space
+
+    def edges(n):
+        A = space.sample(rng, n)
+        d = rng.normal(size=(n, 7))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        B = space.clip(A + d * rng.uniform(0.3, 1.5, (n, 1)))
+        return A, B
+
+    def dense(A, B):
+        points, idx = space.edges_points(A, B)
+        ok = exact.are_configs_free(points)
+        out = np.ones(len(A), bool)
+        out[idx[~ok]] = False
+        return out
+
+    for _ in range(2):  # cold, then warm (the cache has learned from the first round)
+        A, B = edges(150)
+        got = checker.are_edges_free(A, B)
+        assert got.dtype == bool and got.shape == (150,)
+        assert np.array_equal(got, dense(A, B)), "are_edges_free differs from dense checks"
+        for i in range(4):
+            assert checker.is_edge_free(A[i], B[i]) == got[i]
+
+        Q = space.sample(rng, 800)
+        truth = exact.are_configs_free(Q)
+        before = dict(checker.stats)
+        verdict = checker.are_configs_free(Q)
+        after = dict(checker.stats)
+        assert verdict.dtype == bool and verdict.shape == (800,)
+        assert np.array_equal(verdict, truth), "are_configs_free differs from the exact checker"
+        for key in ("classical_checks", "cache_hits", "cache_size"):
+            assert key in after
+        answered = (after["classical_checks"] - before["classical_checks"]
+                    + after["cache_hits"] - before["cache_hits"])
+        assert answered == len(Q), "classical_checks + cache_hits must count configurations"
+        for i in range(4):
+            single = checker.is_config_free(Q[i])
+            assert isinstance(single, bool) and single == verdict[i]
+    assert after["cache_size"] >= 0
+
+
+CHECKERS = {
+    "classical": lambda sc: ClassicalChecker(sc),
+    "cached": lambda sc: CachedChecker(sc),
+    "cached-free": lambda sc: CachedChecker(sc, free_space=True),
+}
+
+
+@pytest.mark.parametrize("kind", list(CHECKERS))
+def test_checker_contract(kind, arch_scenario, arch_checker):
+    checker = CHECKERS[kind](arch_scenario)
+    assert_checker_contract(checker, arch_checker, np.random.default_rng(11))
+    st = checker.stats
+    if kind == "classical":
+        assert st["cache_size"] == 0 and st["cache_hits"] == 0
+    else:
+        assert st["cache_size"] > 0 and st["cache_hits"] > 0
+
+
+class _ClaimsEverything(CachedChecker):
+    """Broken on purpose: its cache says every configuration is in collision."""
+
+    def _lookup(self, Q, t):
+        return np.ones(len(Q), bool), np.zeros(len(Q), bool)
+
+
+def test_the_contract_catches_a_broken_checker(arch_scenario, arch_checker):
+    broken = _ClaimsEverything(arch_scenario)
+    sample = broken.space.sample(np.random.default_rng(10), 50)
+    assert not broken.are_configs_free(sample).any()  # the fake really is broken
+    with pytest.raises(AssertionError):
+        assert_checker_contract(broken, arch_checker, np.random.default_rng(11))
+
+
+# --- 8. the index ------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def big_cache():
+    """10^4 copies of a real upper-arm region against a 0.3 x 0.3 x 1.4 m box, spread
+    over the arch workspace (random base position and yaw); per-query candidates
+    measured at 10^3 and 10^4 regions on the same queries."""
+    space = make_space(generate("arch", 0))
+    rng = np.random.default_rng(12)
+    small = scene([{"name": "crate", "shape": "box", "size": [0.3, 0.3, 1.4],
+                    "position": [0.0, -0.45, 1.2]}], name="small")
+    q = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    (tmpl,) = build_regions(2, "upper_arm", primitive(small, "crate"), q)
+    cache = CSpaceCache(space.lower, space.upper)
+    means = {}
+    Q = space.sample(rng, 3000)
+    for target in (1000, 10_000):
+        while cache.num_regions < target:
+            off = np.array([rng.uniform(-3, 3), rng.uniform(-2, 2)])
+            ds = np.zeros(7)
+            ds[:2] = off
+            ds[2] = rng.uniform(-math.pi, math.pi)
+            cache.add_region(copy_region(tmpl, ds, off))
+        qi, _ = cache._grid.candidates(Q)
+        means[target] = len(qi) / len(Q)
+    return cache, means, Q, tmpl, rng
+
+
+def test_a_query_looks_at_a_small_share_of_ten_thousand_regions(big_cache):
+    cache, means, Q, _, rng = big_cache
+    print(f"\nmean candidates per query: {means}")
+    assert means[10_000] < 0.2 * 10_000  # not all of them
+    # and the index loses nothing
+    near = cache.regions["s"][rng.integers(0, 10_000, 150)] + rng.normal(size=(150, 7)) * 0.02
+    X = np.concatenate([near, Q[:100]])
+    claimed = cache.contains(X)
+    assert claimed.sum() > 50
+    assert np.array_equal(claimed, brute_contains(cache, X))
+
+
+def test_a_query_looks_at_few_percent_of_ten_thousand_overlapping_regions(big_cache):
+    # The 10^4 copies overlap each other heavily (each covers ~1.7 m^2 of a 24 m^2
+    # workspace), so the candidates a query must see grow with their density; the index
+    # keeps that to the regions whose (q1, q2, q3) boxes really contain the query's cell.
+    _, means, _, _, _ = big_cache
+    assert means[10_000] < 0.05 * 10_000, means
+    assert means[1000] < 0.05 * 1000, means
+
+
+def test_moving_obstacle_regions_are_indexed_too():
+    cc = CachedChecker(cart_scene([[0.0, 0.0, -1.0, 0.6], [20.0, 0.0, 1.0, 0.6]]))
+    rng = np.random.default_rng(13)
+    for t in np.linspace(0.0, 20.0, 9):
+        cc.learn_collisions(colliding(cc.exact, rng, 60, (-0.8, -1.8), (0.8, 1.8), t=t), t)
+    Q = random_joints(rng, cc.space, 2000)
+    per_query = cc.cache.candidates_per_query(Q, rng.uniform(0.0, 20.0, len(Q)))
+    assert per_query < 100, (per_query, cc.cache.num_regions)
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered in cast:RuntimeWarning")
+def test_a_region_without_bbox_is_indexed(arch_checker):
+    space = arch_checker.space
+    r = copy_region(template_region())
+    r.bbox = None  # Region's default: unbounded in (q1, q2)
+    assert r.contains(r.s[None], CONTINUOUS)[0]
+    cache = CSpaceCache(space.lower, space.upper)
+    cache.add_region(r)
+    assert cache.contains(r.s[None])[0]
+
+
+# --- 9. caps and eviction ----------------------------------------------------------------
+
+
+def test_region_cap_evicts_the_least_hit(arch_checker):
+    space = arch_checker.space
+    tmpl = template_region()
+    cap = 20
+    cache = CSpaceCache(space.lower, space.upper, max_regions=cap)
+
+    def region(i):
+        ds = np.zeros(7)
+        ds[2] = -3.0 + 0.25 * i  # disjoint in q3 (tau_3 = 0.025)
+        return copy_region(tmpl, ds)
+
+    for i in range(cap):
+        cache.add_region(region(i))
+    assert cache.num_regions == cap and cache.evicted_regions == 0
+    S = cache.regions["s"].copy()
+    hit, which = cache.contains(S, return_region=True)
+    assert hit.all() and np.array_equal(which, np.arange(cap))  # one region each
+    for i in range(10):  # regions 0..9 get i + 1 more hits; 10..19 keep one
+        cache.contains(np.repeat(S[i][None], i + 1, axis=0))
+
+    def state():
+        ids = np.round((cache.regions["s"][:, 2] + 3.0) / 0.25).astype(int).tolist()
+        return dict(zip(ids, zip(cache.regions["hits"].tolist(), cache.regions["born"].tolist(),
+                                 strict=True), strict=True))
+
+    for i in range(cap, cap + 6):
+        before = state()
+        cache.add_region(region(i))
+        assert cache.num_regions <= cap
+        after = state()
+        before[i] = after.get(i, (0, max(b for _, b in before.values()) + 1))
+        evicted = set(before) - set(after)
+        if evicted:  # fewest hits go first, ties: the oldest
+            worst_kept = min(after.values())
+            assert all(before[j] < worst_kept for j in evicted), (evicted, before, after)
+    assert set(range(10)) <= set(state())  # the hot ones survive
+    assert cache.evicted_regions == cap + 6 - cache.num_regions > 0
+
+
+def test_certificate_cap_evicts_the_least_hit(arch_checker):
+    space = arch_checker.space
+    cap = 20
+    cache = CSpaceCache(space.lower, space.upper, max_certificates=cap)
+    S = np.zeros((cap + 5, 7))
+    S[:, 0] = np.linspace(-2.5, 2.5, cap + 5)  # 0.2 m apart, certificates of radius 0.05
+    for i in range(cap):
+        cache.add_certificate(S[i], np.full(6, 0.05))
+    for i in range(5):
+        cache.certified_free(S[i][None])
+    for i in range(cap, cap + 5):
+        cache.add_certificate(S[i], np.full(6, 0.05))
+        assert cache.num_certificates <= cap
+    kept = set(np.round((cache.certs["s"][:, 0] + 2.5) / (5 / (cap + 4))).astype(int).tolist())
+    assert set(range(5)) <= kept
+    assert cache.evicted_certificates == cap + 5 - len(kept)
+
+
+def test_the_checker_respects_its_region_cap(rooms_scenario):
+    cc = CachedChecker(rooms_scenario, max_regions=50)
+    rng = np.random.default_rng(14)
+    Q = cc.space.sample(rng, 1500)
+    cc.are_configs_free(Q)
+    assert cc.cache.num_regions <= 50 and cc.cache.evicted_regions > 0
+
+
+# --- 10. persistence ---------------------------------------------------------------------
+
+
+def test_save_and_load_give_the_same_verdicts(tmp_path, arch_scenario):
+    rng = np.random.default_rng(15)
+    a = CachedChecker(arch_scenario, free_space=True)
+    A = a.space.sample(rng, 200)
+    a.are_edges_free(A, a.space.clip(A + rng.normal(size=A.shape) * 0.3))
+    a.are_configs_free(a.space.sample(rng, 2000))
+    assert a.cache.num_regions > 50 and a.cache.num_certificates > 50
+    path = tmp_path / "cache.npz"
+    a.save(path)
+    b = CachedChecker(arch_scenario, free_space=True)
+    b.load(path)
+    assert (b.cache.num_regions, b.cache.num_certificates) == \
+        (a.cache.num_regions, a.cache.num_certificates)
+    S = a.cache.regions["s"]
+    C = a.cache.certs["s"]
+    X = np.concatenate([np.repeat(S, 4, axis=0) + rng.normal(size=(4 * len(S), 7)) * 0.05,
+                        np.repeat(C, 4, axis=0) + rng.normal(size=(4 * len(C), 7)) * 0.01,
+                        a.space.sample(rng, 3000)])
+    assert a.cache.contains(X).sum() > 500 and a.cache.certified_free(X).sum() > 100
+    assert np.array_equal(a.cache.contains(X), b.cache.contains(X))
+    assert np.array_equal(a.cache.certified_free(X), b.cache.certified_free(X))
+    other = CachedChecker(generate("arch", 1))
+    with pytest.raises(ValueError):
+        other.load(path)
+
+
+def test_eviction_age_survives_a_reload(tmp_path, arch_checker):
+    space = arch_checker.space
+    tmpl = template_region()
+
+    def region(i):
+        ds = np.zeros(7)
+        ds[2] = -3.0 + 0.25 * i
+        return copy_region(tmpl, ds)
+
+    a = CSpaceCache(space.lower, space.upper, max_regions=10)
+    for i in range(10):
+        a.add_region(region(i))
+    a.save(tmp_path / "c.npz", "k")
+    b = CSpaceCache(space.lower, space.upper, max_regions=10)
+    b.load(tmp_path / "c.npz", "k")
+    b.add_region(region(10))  # the newest, zero hits like all others: the oldest two go
+    kept = set(np.round((b.regions["s"][:, 2] + 3.0) / 0.25).astype(int).tolist())
+    assert 10 in kept and 0 not in kept and 1 not in kept
+
+
+# --- 11. shrunk sampling -----------------------------------------------------------------
+
+
+def test_sample_free_space_never_returns_a_known_collision(rooms_scenario):
+    cc = CachedChecker(rooms_scenario)
+    rng = np.random.default_rng(16)
+    cc.are_configs_free(cc.space.sample(rng, 3000))
+    Q = cc.space.sample(rng, 5000)
+    assert cc.cache.contains(Q).mean() > 0.05  # the cache covers a good share of C
+    S = cc.sample_free_space(rng, 5000)
+    assert S.shape == (5000, 7) and np.all(cc.space.contains(S))
+    assert not cc.cache.contains(S).any()
+    one = cc.sample_free_space(rng)
+    assert one.shape == (7,) and not cc.cache.contains(one[None])[0]
+
+
+# --- 12. the stroke LP: closed form vs cvxpy + Clarabel ----------------------------------
+
+
+def _margin(Gx0, Gu, g, t):
+    return float(np.min(g - Gx0 - Gu * t))
+
+
+def test_stroke_lp_numpy_and_cvxpy_agree():
+    rng = np.random.default_rng(17)
+    lp = StrokeLP(MAX_ROWS)
+    for _ in range(150):
+        m = int(rng.integers(1, MAX_ROWS + 1))
+        Gx0 = rng.normal(size=m)
+        Gu = rng.normal(size=m)
+        if rng.uniform() < 0.2:
+            Gu[: m // 2] = 0.0  # rows independent of the stroke
+        g = rng.normal(size=m) + rng.uniform(0, 2)
+        t_lo = rng.uniform(0.0, 0.2)
+        t_hi = t_lo + rng.uniform(0.0, 0.5)
+        t1, d1 = deepest_stroke_numpy(Gx0, Gu, g, t_lo, t_hi)
+        t2, d2 = lp.solve(Gx0, Gu, g, t_lo, t_hi)
+        assert abs(d1 - d2) < 1e-6
+        assert t_lo - 1e-9 <= t1 <= t_hi + 1e-9
+        assert abs(_margin(Gx0, Gu, g, t1) - d1) < 1e-9
+        assert abs(_margin(Gx0, Gu, g, t2) - d1) < 1e-6
+        # brute force over a fine grid never beats the closed form
+        ts = np.linspace(t_lo, t_hi, 101)
+        assert max(_margin(Gx0, Gu, g, t) for t in ts) <= d1 + 1e-9
+    # an empty stroke interval
+    assert deepest_stroke_numpy(np.zeros(2), np.ones(2), np.ones(2), 1.0, 0.5)[1] == -np.inf
+    assert deepest_stroke(np.zeros(2), np.ones(2), np.ones(2), 1.0, 0.5, solver="cvxpy")[1] \
+        == -np.inf
+
+
+def test_regions_built_with_either_solver_agree():
+    sc = wall_scene(-0.5)
+    prim = primitive(sc, "wall")
+    q = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    (a,) = build_regions(3, "forearm", prim, q, solver="numpy")
+    (b,) = build_regions(3, "forearm", prim, q, solver="cvxpy")
+    np.testing.assert_allclose(a.tau, b.tau, atol=1e-6)
+    np.testing.assert_allclose(a.c, b.c, atol=1e-6)
