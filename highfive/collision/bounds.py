@@ -57,6 +57,24 @@ def robot_segments(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return P0, P1
 
 
+_DH = None
+
+
+def compiled_segments(Q: np.ndarray):
+    """:func:`robot_segments` from the compiled kernel."""
+    global _DH
+    from highfive.collision.kernels import capsule_segments
+    from highfive.robot.model import dh_table
+
+    if _DH is None:
+        rows = dh_table()
+        _DH = (np.array([r.d for r in rows]), np.array([r.theta_offset for r in rows]),
+               np.array([r.r for r in rows]), np.array([r.alpha for r in rows]),
+               np.array([-1 if r.joint is None else r.joint for r in rows], dtype=np.int64))
+    return capsule_segments(np.ascontiguousarray(np.atleast_2d(Q), dtype=float),
+                            LINK_LENGTHS["l0"], *_DH)
+
+
 def segment_segment_distance(p1, q1, p2, q2) -> np.ndarray:
     """Distance between segments p1-q1 and p2-q2, broadcast over leading axes."""
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
@@ -233,9 +251,7 @@ class ClearanceBound:
         if not hasattr(self, "_flat_static"):
             self._flat_static = self._flat(self.static)
             self._flat_moving = [self._flat([p]) for p in self.moving]
-        P0, P1 = robot_segments(Q)
-        P0 = np.ascontiguousarray(P0)
-        P1 = np.ascontiguousarray(P1)
+        P0, P1 = compiled_segments(Q)
         kinds, centers, rot, size, ext = self._flat_static
         env = env_bounds(P0, P1, CAPSULE_RADIUS, kinds, centers, False, rot, size, ext,
                          self.influence)

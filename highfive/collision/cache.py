@@ -319,7 +319,7 @@ class CSpaceCache:
 
     def __init__(self, lower, upper, *, moving=(), position=None, cell: float = 0.25,
                  yaw_bins: int = 8, cert_cell: float = 0.1, cert_yaw_bins: int = 16,
-                 max_regions: int = 20000, max_certificates: int = 20000,
+                 max_regions: int = 20000, max_certificates: int = 100000,
                  robot_pairs=()):
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
         self.moving = list(moving)
@@ -484,35 +484,25 @@ class CSpaceCache:
         if len(qi) == 0:
             return (hit, which) if return_region else hit
         R = self.regions
-        dq = _wrap(Q[qi] - R["s"][ri])
+        shift = np.zeros((len(qi), 3))
         moving = R["moving"][ri]
-        ok = np.ones(len(qi), dtype=bool)
         if moving.any():
             tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))[qi[moving]]
-            shift = np.zeros((int(moving.sum()), 3))
+            mshift = np.zeros((int(moving.sum()), 3))
             obst = R["obstacle"][ri[moving]]
             for oid in np.unique(obst):
                 sel = obst == oid
                 pos = self.position(self.obstacles[oid], tt[sel])
-                shift[sel] = np.atleast_2d(pos) - R["ref"][ri[moving]][sel]
-            dq[moving, 0] -= shift[:, 0]
-            dq[moving, 1] -= shift[:, 1]
-            ok[moving] = np.abs(shift[:, 2]) < 1e-9
-        from highfive.collision.regions import region_test
+                mshift[sel] = np.atleast_2d(pos) - R["ref"][ri[moving]][sel]
+            shift[moving] = mshift
+        from highfive.collision.kernels import region_pairs
 
-        # cheap box test first; the rows only for the pairs inside the trust box
-        ok &= np.all(np.abs(dq) <= R["tau"][ri], axis=1)
-        sel = np.flatnonzero(ok)
-        inside = np.zeros(len(qi), dtype=bool)
-        if len(sel):
-            rs = ri[sel]
-            inside[sel] = region_test(dq[sel], R["tau"][rs], R["A"][rs], R["b"][rs], R["c"][rs],
-                                      R["t_lo"][rs], R["t_hi"][rs])
-        if inside.any():
-            hq, hr = qi[inside], ri[inside]
-            hit[hq] = True
-            which[hq] = hr
-            np.add.at(self.regions.cols["hits"], hr, 1)
+        m = R.n
+        region_pairs(np.ascontiguousarray(Q), qi, ri, shift, R.cols["s"][:m], R.cols["tau"][:m],
+                     R.cols["A"][:m], R.cols["b"][:m], R.cols["c"][:m], R.cols["t_lo"][:m],
+                     R.cols["t_hi"][:m], CONTINUOUS, hit, which)
+        if hit.any():
+            np.add.at(self.regions.cols["hits"], which[hit], 1)
         return (hit, which) if return_region else hit
 
     def candidates_per_query(self, Q, t=0.0) -> float:
@@ -592,7 +582,8 @@ class CSpaceCache:
         if n == 0:
             return np.zeros(0, dtype=np.int64)
         if self.certs.n + n > self.max_certificates:
-            self._evict_certificates(max(0, self.max_certificates - n))
+            # evict a tenth of the cap at once (and room for the newcomers)
+            self._evict_certificates(max(0, int(0.9 * self.max_certificates) - n))
         M = max(1, len(self.moving))
         t0 = np.broadcast_to(np.asarray(t0, float), (n,))
         first = self.certs.n
@@ -614,6 +605,7 @@ class CSpaceCache:
         return ids
 
     def _evict_certificates(self, target: int) -> None:
+        """Keep the ``target`` certificates with the most hits (ties: the newest)."""
         keep = _keep_mask(self.certs["hits"], self.certs["born"], max(target, 0) / 0.9)
         self.evicted_certificates += int((~keep).sum())
         self.certs.keep(keep)

@@ -23,6 +23,22 @@ from highfive.scene.geometry import export, resolve
 from highfive.scene.model import Scenario
 
 MODES = ("certified", "seed")
+_WARM = False
+
+
+def warm_kernels() -> None:
+    """Load (or compile) the numba kernels once per process, outside any timed query."""
+    global _WARM
+    if _WARM:
+        return
+    from highfive.collision import kernels
+    from highfive.collision.bounds import compiled_segments
+
+    P0, P1 = compiled_segments(np.zeros((1, 7)))
+    kernels.env_bounds(P0, P1, np.ones(6), np.zeros(1, np.int64), np.zeros((1, 1, 3)), False,
+                       np.eye(3)[None], np.ones((1, 3)), np.ones((1, 3)), 1.0)
+    kernels.self_bounds(P0, P1, np.ones(6), np.zeros((1, 2), np.int64), 1.0)
+    _WARM = True
 
 
 class CachedChecker:
@@ -58,11 +74,11 @@ class CachedChecker:
 
     def __init__(self, scenario: Scenario, mode: str = "certified", *, free_space: bool = False,
                  classical: ClassicalChecker | None = None, edge_step: float = 0.05,
-                 influence: float = 0.25, advance_stride: int = 0, solver: str = "numpy",
+                 influence: float = 0.25, advance_stride: int = 5, solver: str = "numpy",
                  certificate_source: str = "bound", padding: float = 0.12,
                  bound_influence: float = 1.0, edge_certificates: bool = True,
                  track_index: bool = False,
-                 max_regions: int = 20000, max_certificates: int = 20000,
+                 max_regions: int = 20000, max_certificates: int = 100000,
                  learn: bool = True):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r} (known: {', '.join(MODES)})")
@@ -93,6 +109,7 @@ class CachedChecker:
         self.bound = ClearanceBound(list(self.primitives.values()), self.robot_pairs,
                                     influence=bound_influence)
         self.key = cache_key(export(scenario))
+        warm_kernels()
         self._node_cert: dict[bytes, int] = {}
         self._node_epoch = 0
         self._last_ids = np.zeros(0, dtype=np.int64)
@@ -413,6 +430,9 @@ class CachedChecker:
                 points, edge_index, times, num_edges, skip=skip, return_collisions=True)
             free &= ok_edges
             if self.learn and len(collided):
+                # one witness configuration per colliding edge (the first found)
+                _, first = np.unique(edge_index[collided], return_index=True)
+                collided = collided[first]
                 self.learn_collisions(points[collided], times[collided])
         return free
 

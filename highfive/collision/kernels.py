@@ -233,3 +233,125 @@ def cert_slack(Q, ids, S, D, DS, RXY, DM, REF, pos, lever, pair_w, continuous):
                 slack = v
         out[i] = slack
     return out
+
+
+@njit(cache=True)
+def region_pairs(Q, qi, ri, shift, S, TAU, A, B, C, TLO, THI, continuous, hit, which):
+    """Membership of Q[qi[p]] in region ri[p] (see highfive.collision.regions), in place.
+
+    shift (p, 3): the moving obstacle's displacement since the region was learned (zero
+    for static regions); a vertical displacement makes the region inapplicable. A query
+    already known to be in collision is skipped.
+    """
+    npairs = qi.shape[0]
+    rows = A.shape[1]
+    dq = np.empty(7)
+    for p in range(npairs):
+        i = qi[p]
+        if hit[i]:
+            continue
+        r = ri[p]
+        if abs(shift[p, 2]) >= 1e-9:
+            continue
+        inside = True
+        for j in range(7):
+            x = Q[i, j] - S[r, j]
+            if j < 2:
+                x -= shift[p, j]
+            if continuous[j]:
+                x = (x + math.pi) % (2 * math.pi) - math.pi
+            if abs(x) > TAU[r, j]:
+                inside = False
+                break
+            dq[j] = x
+        if not inside:
+            continue
+        lo = TLO[r]
+        hi = THI[r]
+        for k in range(rows):
+            rhs = C[r, k]
+            for j in range(7):
+                rhs -= A[r, k, j] * dq[j]
+            b = B[r, k]
+            if b > 1e-12:
+                v = rhs / b
+                if v < hi:
+                    hi = v
+            elif b < -1e-12:
+                v = rhs / b
+                if v > lo:
+                    lo = v
+            elif rhs < 0.0:
+                lo = np.inf
+                break
+            if lo > hi:
+                break
+        if lo <= hi:
+            hit[i] = True
+            which[i] = r
+
+
+@njit(cache=True)
+def capsule_segments(Q, l0, d, off, r, alpha, joint):
+    """The six bodies' capsule segments (see highfive.collision.bounds.robot_segments).
+
+    d, off, r, alpha, joint: the DH rows of Table I (joint = -1 for a fixed row).
+    """
+    n = Q.shape[0]
+    P0 = np.empty((n, 6, 3))
+    P1 = np.empty((n, 6, 3))
+    T = np.empty((4, 4))
+    A = np.empty((4, 4))
+    N = np.empty((4, 4))
+    origins = np.empty((7, 3))
+    for i in range(n):
+        for a in range(4):
+            for b in range(4):
+                T[a, b] = 1.0 if a == b else 0.0
+        T[0, 3] = Q[i, 0]
+        T[1, 3] = Q[i, 1]
+        T[2, 3] = l0
+        origins[0, 0] = T[0, 3]
+        origins[0, 1] = T[1, 3]
+        origins[0, 2] = T[2, 3]
+        for row in range(6):
+            th = off[row] + (Q[i, joint[row]] if joint[row] >= 0 else 0.0)
+            ct, st = math.cos(th), math.sin(th)
+            ca, sa = math.cos(alpha[row]), math.sin(alpha[row])
+            A[0, 0] = ct
+            A[0, 1] = -st * ca
+            A[0, 2] = st * sa
+            A[0, 3] = r[row] * ct
+            A[1, 0] = st
+            A[1, 1] = ct * ca
+            A[1, 2] = -ct * sa
+            A[1, 3] = r[row] * st
+            A[2, 0] = 0.0
+            A[2, 1] = sa
+            A[2, 2] = ca
+            A[2, 3] = d[row]
+            A[3, 0] = 0.0
+            A[3, 1] = 0.0
+            A[3, 2] = 0.0
+            A[3, 3] = 1.0
+            for a in range(4):
+                for b in range(4):
+                    s = 0.0
+                    for k in range(4):
+                        s += T[a, k] * A[k, b]
+                    N[a, b] = s
+            for a in range(4):
+                for b in range(4):
+                    T[a, b] = N[a, b]
+            origins[row + 1, 0] = T[0, 3]
+            origins[row + 1, 1] = T[1, 3]
+            origins[row + 1, 2] = T[2, 3]
+        for a in range(3):
+            P0[i, 0, a] = origins[0, a]
+            P1[i, 0, a] = origins[0, a]
+        P0[i, 0, 2] = origins[0, 2] - l0
+        for b, (s0, s1) in enumerate(((0, 1), (1, 2), (2, 3), (3, 4), (5, 6))):
+            for a in range(3):
+                P0[i, b + 1, a] = origins[s0, a]
+                P1[i, b + 1, a] = origins[s1, a]
+    return P0, P1
