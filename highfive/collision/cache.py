@@ -243,8 +243,15 @@ class _Grid:
             self.pending[g].build(pend_keys, pend_ents)
         self._dirty[g] = False
 
+    def empty(self) -> bool:
+        return not (self._dirty[0] or self._dirty[1] or len(self.main[0].keys)
+                    or len(self.main[1].keys) or len(self.pending[0].keys)
+                    or len(self.pending[1].keys))
+
     def candidates(self, Q: np.ndarray):
         """Pairs (query index, entry id) of the entries registered in each query's cell."""
+        if self.empty():
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
         ij = self._ij(Q[:, :2])
         cells = ij[:, 0] * self.ny + ij[:, 1]
         keys = [cells, cells * self.nb + self.yaw_bin(Q[:, 2])]
@@ -296,6 +303,8 @@ class _MultiGrid:
     def candidates(self, Q: np.ndarray):
         qs, es = [], []
         for g in self.levels:
+            if g.empty():
+                continue
             qi, ei = g.candidates(Q)
             if len(qi):
                 qs.append(qi)
@@ -357,6 +366,7 @@ class CSpaceCache:
         self._moving_regions: list[int] = []
         self._moving_grids: dict[int, _MultiGrid] = {}
         self._planar: set[tuple[int, str]] = set()
+        self._unindexed: list[int] = []
         self._clock = 0
         self.evicted_regions = 0
         self.evicted_certificates = 0
@@ -393,7 +403,7 @@ class CSpaceCache:
             self.obstacles.append(name)
         return self._obstacle_id[name]
 
-    def add_region(self, region: Region, ref=None) -> int:
+    def add_region(self, region: Region, ref=None, *, _index: bool = True) -> int:
         """Add one region; ``ref`` is a moving obstacle's position when it was learned.
 
         Regions that do not depend on their witness (the yaw-symmetric bodies' planar
@@ -415,10 +425,38 @@ class CSpaceCache:
             t_hi=region.t_hi, body=region.body, obstacle=self._oid(region.obstacle),
             ref=np.zeros(3) if ref is None else ref, moving=moving, hits=0, born=self._clock,
             bbox=bbox)
+        if not _index:
+            self._unindexed.append(i)
+            return i
         self._index_region(i)
         if self.regions.n > self.max_regions:
             self._evict_regions()
         return i
+
+    def add_regions(self, regions: list[Region], refs=None) -> int:
+        """Add many regions (see :meth:`add_region`); returns how many were kept."""
+        kept = 0
+        for k, region in enumerate(regions):
+            kept += self.add_region(region, None if refs is None else refs[k], _index=False) >= 0
+        if self._unindexed:
+            ids = np.array(self._unindexed)
+            self._unindexed = []
+            self._index_regions(ids)
+        if self.regions.n > self.max_regions:
+            self._evict_regions()
+        return kept
+
+    def _index_regions(self, ids: np.ndarray) -> None:
+        R = self.regions
+        moving = R["moving"][ids]
+        for i in ids[moving]:
+            self._index_region(int(i))
+        static = ids[~moving]
+        if len(static):
+            bbox = R["bbox"][static]
+            half = np.minimum(R["tau"][static, 2], math.pi)
+            s3 = R["s"][static, 2]
+            self._grid.insert_many(static, bbox[:, :2], bbox[:, 2:], s3 - half, s3 + half)
 
     def _moving_grid(self, oid: int) -> _MultiGrid:
         """The index of a moving obstacle's regions, in coordinates relative to it."""

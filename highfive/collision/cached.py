@@ -172,7 +172,7 @@ class CachedChecker:
         Q = np.atleast_2d(Q)
         tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
         start = time.perf_counter()
-        added = 0
+        new_regions, refs = [], []
         for q, ti in zip(Q, tt, strict=True):
             seen = set()
             for w in self.exact.witnesses(q, float(ti)):
@@ -187,7 +187,9 @@ class CachedChecker:
                 k = BODY_NAMES.index(w.body)
                 for region in build_regions(k, w.body, prim, q, mode=self.mode, position=pos,
                                             solver=self.solver):
-                    added += self.cache.add_region(region, ref=pos) >= 0
+                    new_regions.append(region)
+                    refs.append(pos)
+        added = self.cache.add_regions(new_regions, refs)
         self._build_time += time.perf_counter() - start
         self._regions_built += added
         return added
