@@ -29,10 +29,10 @@ from highfive.experiments.runner import ROW_KEYS, Job, dask_available, quiet_dra
 from highfive.missions import CHECKER_NAMES
 from highfive.util import atomic_write_json, atomic_write_text, git_commit, machine, versions
 
-DEFAULT_TRIALS = 5
-DEFAULT_TIME_LIMIT_S = 6.0
+DEFAULT_TRIALS = 10
+DEFAULT_TIME_LIMIT_S = 20.0
 QUICK_TRIALS = 1
-QUICK_TIME_LIMIT_S = 3.0
+QUICK_TIME_LIMIT_S = 8.0
 DEFAULT_OUT = "experiments/results/latest"
 
 
@@ -58,6 +58,9 @@ def parse_args(argv):
                    help="comma-separated checkers (default: all)")
     p.add_argument("--time-limit", type=float,
                    help=f"planner seconds per mission (default {DEFAULT_TIME_LIMIT_S:g})")
+    p.add_argument("--improve", type=float, default=0.0,
+                   help="seconds of anytime improvement after each first solution "
+                        "(default 0: stop at the first solution)")
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a Dask scheduler")
@@ -78,6 +81,8 @@ def build_jobs(args) -> tuple[list[Job], dict]:
         QUICK_TIME_LIMIT_S if args.quick else DEFAULT_TIME_LIMIT_S)
     if not time_limit > 0:
         raise UsageError(f"--time-limit must be > 0 (got {time_limit})")
+    if args.improve < 0:
+        raise UsageError(f"--improve must be >= 0 (got {args.improve})")
     if args.workers < 1:
         raise UsageError(f"--workers must be >= 1 (got {args.workers})")
     checkers = [c.strip() for c in args.checkers.split(",") if c.strip()]
@@ -112,7 +117,7 @@ def build_jobs(args) -> tuple[list[Job], dict]:
             scenes[scene_file] = (source, seed)
             for checker in checkers:
                 jobs.append(Job(label, source, trial, seed, checker, float(time_limit), out,
-                                scene_file))
+                                scene_file, float(args.improve)))
     return jobs, scenes
 
 

@@ -15,7 +15,8 @@ import numpy as np
 
 from highfive.util import atomic_write_text
 
-METRICS = ("wall_time_s", "classical_checks", "rejected_samples", "path_cost")
+METRICS = ("wall_time_s", "time_to_first_solution_s", "classical_checks", "rejected_samples",
+           "path_cost")
 BASELINE = "classical"
 BOOTSTRAP_RESAMPLES = 2000
 
@@ -131,9 +132,9 @@ def summary_markdown(rows: list[dict], meta: dict) -> str:
         checkers = _ordered((r["checker"] for r in srows), CHECKER_ORDER)
         trials = len({r["trial"] for r in srows})
         lines += [f"## {scenario} ({trials} trials)", "",
-                  "| checker | success | wall time s | classical checks | rejected samples "
-                  "| path cost | audited collisions |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| checker | success | wall time s | first solution s | classical checks "
+                  "| rejected samples | path cost | audited collisions |",
+                  "|---|---|---|---|---|---|---|---|"]
         for c in checkers:
             crows = [r for r in srows if r["checker"] == c]
             solved = sum(1 for r in crows if r["solved"])

@@ -48,6 +48,8 @@ class Job:
         time_limit_s: planner budget per mission attempt, seconds.
         out_dir: the results directory (path and scene files are relative to it).
         scene_file: the scene export of this trial, relative to ``out_dir``.
+        improve_s: seconds of anytime improvement after the first solution (0: stop at
+            the first solution, so wall time measures how fast a mission is solved).
     """
 
     scenario: str
@@ -58,6 +60,7 @@ class Job:
     time_limit_s: float
     out_dir: str
     scene_file: str
+    improve_s: float = 0.0
 
     @property
     def path_file(self) -> str:
@@ -102,7 +105,12 @@ def run_job(job: Job) -> list[dict]:
 
     scenario = get_scenario(job.source, job.seed)
     checker = make_checker(job.checker, scenario)
-    result = plan_missions(scenario, checker, seed=job.seed, time_limit_s=job.time_limit_s)
+    from highfive.planning import RRTStarOptions
+
+    options = RRTStarOptions(time_limit_s=job.time_limit_s, anytime=job.improve_s > 0,
+                             stop_after_first_solution_s=job.improve_s or None)
+    result = plan_missions(scenario, checker, seed=job.seed, time_limit_s=job.time_limit_s,
+                           options=options)
     audit = ClassicalChecker(scenario, edge_step=AUDIT_EDGE_STEP)
     space = audit.space
     out = Path(job.out_dir)
