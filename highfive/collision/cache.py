@@ -142,172 +142,125 @@ class _CSR:
         return qi, self.entries[np.repeat(lo, counts) + offsets].astype(np.int64)
 
 
-class _Grid:
-    """Cells over (q1, q2) x q3-bins holding entry ids.
-
-    Entries whose q3 extent covers the whole circle go to a plain (q1, q2) grid, the
-    others to the (q1, q2, q3-bin) grid, so that neither is filled eight times over.
-    New entries wait in a small pending table that is merged once it grows.
-    """
-
-    def __init__(self, lower, upper, cell: float, yaw_bins: int):
-        self.lo = np.asarray(lower, float)[:2] - 1.0
-        self.cell = cell
-        self.nx = int(math.ceil((upper[0] - lower[0] + 2.0) / cell)) + 1
-        self.ny = int(math.ceil((upper[1] - lower[1] + 2.0) / cell)) + 1
-        self.nb = yaw_bins
-        self.main = [_CSR(self.nx * self.ny), _CSR(self.nx * self.ny * self.nb)]
-        self.pending = [_CSR(self.nx * self.ny), _CSR(self.nx * self.ny * self.nb)]
-        self.clear()
-
-    def clear(self):
-        self._pend = [[[], []], [[], []]]  # per grid: key chunks, entry chunks (not merged)
-        self._dirty = [False, False]
-        self._main_size = [0, 0]
-        for g in self.main + self.pending:
-            g.clear()
-
-    def _ij(self, xy):
-        ij = np.floor((np.asarray(xy) - self.lo) / self.cell).astype(int)
-        return np.clip(ij, 0, [self.nx - 1, self.ny - 1])
-
-    def yaw_bin(self, q3):
-        return (np.floor(((np.asarray(q3) + math.pi) % TWO_PI) / TWO_PI * self.nb)
-                .astype(int) % self.nb)
-
-    def insert_many(self, entries, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
-        """Register many entries at once (arrays of length n; xy_lo, xy_hi (n, 2))."""
-        entries = np.asarray(entries)
-        if len(entries) == 0:
-            return
-        ij0, ij1 = self._ij(xy_lo), self._ij(xy_hi)
-        full = (np.asarray(q3_hi) - np.asarray(q3_lo)) >= TWO_PI - TWO_PI / self.nb
-        b0 = self.yaw_bin(q3_lo)
-        nbins = np.where(full, 1, (self.yaw_bin(q3_hi) - b0) % self.nb + 1)
-        nx = ij1[:, 0] - ij0[:, 0] + 1
-        ny = ij1[:, 1] - ij0[:, 1] + 1
-        for g in (0, 1):
-            sel = np.flatnonzero(full if g == 0 else ~full)
-            if len(sel) == 0:
-                continue
-            per = nx[sel] * ny[sel] * (1 if g == 0 else nbins[sel])
-            owner = np.repeat(np.arange(len(sel)), per)
-            k = np.arange(per.sum()) - np.repeat(np.cumsum(per) - per, per)
-            o = sel[owner]
-            nb_o = 1 if g == 0 else nbins[o]
-            b = k % nb_o
-            cell = k // nb_o
-            i = ij0[o, 0] + cell // ny[o]
-            j = ij0[o, 1] + cell % ny[o]
-            cells = i * self.ny + j
-            keys = cells if g == 0 else cells * self.nb + (b0[o] + b) % self.nb
-            keys = keys.astype(np.int32)
-            ent = entries[o].astype(np.int32)
-            self._pend[g][0].append(keys)
-            self._pend[g][1].append(ent)
-            self._dirty[g] = True
-
-    def insert(self, entry: int, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
-        i0, j0 = self._ij(xy_lo)
-        i1, j1 = self._ij(xy_hi)
-        I, J = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
-        cells = (I * self.ny + J).ravel()
-        if q3_hi - q3_lo >= TWO_PI - TWO_PI / self.nb:
-            g, keys = 0, cells
-        else:
-            b0, b1 = int(self.yaw_bin(q3_lo)), int(self.yaw_bin(q3_hi))
-            bins = (b0 + np.arange((b1 - b0) % self.nb + 1)) % self.nb
-            g, keys = 1, (cells[:, None] * self.nb + bins[None, :]).ravel()
-        keys = keys.astype(np.int32)
-        ent = np.full(len(keys), entry, np.int32)
-        self._pend[g][0].append(keys)
-        self._pend[g][1].append(ent)
-        self._dirty[g] = True
-
-    def _refresh(self, g):
-        if not self._dirty[g]:
-            return
-        pend_keys = np.concatenate(self._pend[g][0])
-        pend_ents = np.concatenate(self._pend[g][1])
-        if len(pend_keys) > 2048:
-            # merge: the main table is sorted, so a stable sort of main + sorted pending
-            # is a merge of two runs
-            order = np.argsort(pend_keys, kind="stable")
-            keys = np.concatenate([self.main[g].keys, pend_keys[order]])
-            ents = np.concatenate([self.main[g].entries, pend_ents[order]])
-            self.main[g].build(keys, ents)
-            self._main_size[g] = len(keys)
-            self._pend[g] = [[], []]
-            self.pending[g].clear()
-        else:
-            self.pending[g].build(pend_keys, pend_ents)
-        self._dirty[g] = False
-
-    def empty(self) -> bool:
-        return not (self._dirty[0] or self._dirty[1] or len(self.main[0].keys)
-                    or len(self.main[1].keys) or len(self.pending[0].keys)
-                    or len(self.pending[1].keys))
-
-    def candidates(self, Q: np.ndarray):
-        """Pairs (query index, entry id) of the entries registered in each query's cell."""
-        if self.empty():
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        ij = self._ij(Q[:, :2])
-        cells = ij[:, 0] * self.ny + ij[:, 1]
-        keys = [cells, cells * self.nb + self.yaw_bin(Q[:, 2])]
-        qs, es = [], []
-        for g in (0, 1):
-            self._refresh(g)
-            for csr in (self.main[g], self.pending[g]):
-                if len(csr.keys):
-                    qi, ei = csr.pairs(keys[g])
-                    qs.append(qi)
-                    es.append(ei)
-        if not qs:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        return np.concatenate(qs), np.concatenate(es)
-
-
 class _MultiGrid:
-    """Grids of cells 1, 2, 4, ... times ``cell``: an entry goes to the finest level whose
-    cells are at least as large as its (q1, q2) extent, so it occupies at most 3 x 3
-    cells there; a query looks at its own cell on every level."""
+    """Grids of cells 1, 2, 4, ... times ``cell`` over (q1, q2), each with and without
+    q3 bins, flattened into one key space behind one sorted table.
+
+    An entry goes to the finest level whose cells are at least as large as its (q1, q2)
+    extent, so it occupies at most 3 x 3 cells there; entries whose q3 extent covers the
+    whole circle go to the level's plain (q1, q2) cells, the others to its q3-binned
+    cells. A query looks up its own cell on every level with one table lookup.
+    """
 
     def __init__(self, lower, upper, cell: float, yaw_bins: int, levels: int = 6):
         self.cell = cell
-        self.levels = [_Grid(lower, upper, cell * 2**k, yaw_bins) for k in range(levels)]
+        self.nb = yaw_bins
+        self.lo = np.asarray(lower, float)[:2] - 1.0
+        span = np.asarray(upper, float)[:2] - np.asarray(lower, float)[:2] + 2.0
+        self.sizes = cell * 2.0 ** np.arange(levels)
+        self.nx = (np.ceil(span[0] / self.sizes) + 1).astype(np.int64)
+        self.ny = (np.ceil(span[1] / self.sizes) + 1).astype(np.int64)
+        cells = self.nx * self.ny
+        per_level = cells * (1 + yaw_bins)
+        self.base = np.concatenate([[0], np.cumsum(per_level)[:-1]]).astype(np.int64)
+        self.plain = cells  # keys [base, base + cells) are plain, the rest binned
+        self.main = _CSR(int(per_level.sum()))
+        self.pending = _CSR(int(per_level.sum()))
+        self.clear()
 
     def clear(self):
-        for g in self.levels:
-            g.clear()
+        self._pend_keys: list[np.ndarray] = []
+        self._pend_ents: list[np.ndarray] = []
+        self._dirty = False
+        self.main.clear()
+        self.pending.clear()
+
+    def empty(self) -> bool:
+        return not (self._dirty or len(self.main.keys) or len(self.pending.keys))
 
     def _level(self, xy_lo, xy_hi) -> np.ndarray:
         size = np.max(np.asarray(xy_hi) - np.asarray(xy_lo), axis=-1)
         level = np.ceil(np.log2(np.maximum(size / self.cell, 1.0))).astype(int)
-        return np.clip(level, 0, len(self.levels) - 1)
+        return np.clip(level, 0, len(self.sizes) - 1)
+
+    def _ij(self, xy, level):
+        ij = np.floor((np.asarray(xy) - self.lo) / self.sizes[level][..., None]).astype(np.int64)
+        return (np.clip(ij[..., 0], 0, self.nx[level] - 1),
+                np.clip(ij[..., 1], 0, self.ny[level] - 1))
+
+    def yaw_bin(self, q3):
+        return (np.floor(((np.asarray(q3) + math.pi) % TWO_PI) / TWO_PI * self.nb)
+                .astype(np.int64) % self.nb)
 
     def insert_many(self, entries, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
         entries = np.asarray(entries)
+        if len(entries) == 0:
+            return
         xy_lo, xy_hi = np.atleast_2d(xy_lo), np.atleast_2d(xy_hi)
         q3_lo, q3_hi = np.atleast_1d(q3_lo), np.atleast_1d(q3_hi)
         level = self._level(xy_lo, xy_hi)
-        for k in np.unique(level):
-            sel = level == k
-            self.levels[k].insert_many(entries[sel], xy_lo[sel], xy_hi[sel], q3_lo[sel],
-                                       q3_hi[sel])
+        i0, j0 = self._ij(xy_lo, level)
+        i1, j1 = self._ij(xy_hi, level)
+        full = (q3_hi - q3_lo) >= TWO_PI - TWO_PI / self.nb
+        b0 = self.yaw_bin(q3_lo)
+        nbins = np.where(full, 1, (self.yaw_bin(q3_hi) - b0) % self.nb + 1)
+        nx, ny = i1 - i0 + 1, j1 - j0 + 1
+        per = nx * ny * nbins
+        owner = np.repeat(np.arange(len(entries)), per)
+        k = np.arange(per.sum()) - np.repeat(np.cumsum(per) - per, per)
+        b = k % nbins[owner]
+        cell = k // nbins[owner]
+        lv = level[owner]
+        i = i0[owner] + cell // ny[owner]
+        j = j0[owner] + cell % ny[owner]
+        flat = i * self.ny[lv] + j
+        keys = np.where(full[owner], self.base[lv] + flat,
+                        self.base[lv] + self.plain[lv] + flat * self.nb
+                        + (b0[owner] + b) % self.nb)
+        self._pend_keys.append(keys.astype(np.int32))
+        self._pend_ents.append(entries[owner].astype(np.int32))
+        self._dirty = True
 
     def insert(self, entry: int, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
         self.insert_many(np.array([entry]), np.atleast_2d(xy_lo), np.atleast_2d(xy_hi),
                          np.atleast_1d(q3_lo), np.atleast_1d(q3_hi))
 
+    def _refresh(self):
+        if not self._dirty:
+            return
+        keys = np.concatenate(self._pend_keys)
+        ents = np.concatenate(self._pend_ents)
+        if len(keys) > 2048:
+            # the main table is sorted: a stable sort of main + sorted pending merges runs
+            order = np.argsort(keys, kind="stable")
+            self.main.build(np.concatenate([self.main.keys, keys[order]]),
+                            np.concatenate([self.main.entries, ents[order]]))
+            self._pend_keys, self._pend_ents = [], []
+            self.pending.clear()
+        else:
+            self._pend_keys, self._pend_ents = [keys], [ents]
+            self.pending.build(keys, ents)
+        self._dirty = False
+
     def candidates(self, Q: np.ndarray):
+        """Pairs (query index, entry id) of the entries registered in each query's cells."""
+        if self.empty():
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        self._refresh()
+        L = len(self.sizes)
+        ij = np.floor((Q[:, None, :2] - self.lo) / self.sizes[None, :, None]).astype(np.int64)
+        i = np.clip(ij[..., 0], 0, self.nx[None] - 1)
+        j = np.clip(ij[..., 1], 0, self.ny[None] - 1)
+        flat = i * self.ny[None] + j  # (n, L)
+        bins = self.yaw_bin(Q[:, 2])[:, None]
+        keys = np.concatenate([self.base[None] + flat,
+                               self.base[None] + self.plain[None] + flat * self.nb + bins],
+                              axis=1).ravel()
         qs, es = [], []
-        for g in self.levels:
-            if g.empty():
-                continue
-            qi, ei = g.candidates(Q)
-            if len(qi):
-                qs.append(qi)
+        for csr in (self.main, self.pending):
+            if len(csr.keys):
+                qi, ei = csr.pairs(keys)
+                qs.append(qi // (2 * L))
                 es.append(ei)
         if not qs:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)

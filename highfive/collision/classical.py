@@ -24,6 +24,7 @@ from highfive.space import ConfigurationSpace
 
 # Strides of the coarse-to-fine rounds over an edge's interpolated points.
 _ROUNDS = (8, 4, 2, 1)
+SINGLE_ROUND_POINTS = 16  # at most this many points: check them all in one call
 
 
 @dataclass
@@ -186,7 +187,9 @@ class ClassicalChecker:
             local = np.arange(len(points)) - starts[edge_index]
             last = np.r_[edge_index[1:] != edge_index[:-1], True]
             todo = np.ones(len(points), dtype=bool) if skip is None else ~skip
-            for stride in _ROUNDS:
+            # a Drake call has a fixed cost: few points go in one round
+            rounds = _ROUNDS if todo.sum() > SINGLE_ROUND_POINTS else (1,)
+            for stride in rounds:
                 pick = todo & free[edge_index] & ((local % stride == 0) | last)
                 if not pick.any():
                     continue
