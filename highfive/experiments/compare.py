@@ -24,6 +24,8 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
+import numpy as np
+
 from highfive.experiments.report import write_figures, write_summary
 from highfive.experiments.runner import ROW_KEYS, Job, dask_available, quiet_drake, run_jobs
 from highfive.missions import CHECKER_NAMES
@@ -207,6 +209,14 @@ def _run(args, argv, jobs, scenes) -> int:
     text = write_summary(out, rows, meta)
     try:
         write_figures(out, rows)
+        if any(r["scenario"] == "arch" for r in rows):
+            # the C-space slice of the learned obstacle (python -m highfive.viz.cspace)
+            from highfive.scene import generate
+            from highfive.viz.cspace import slice_figure
+
+            arch = generate("arch", args.seed)
+            slice_figure(arch, (0, 1), np.asarray(arch.robot.start, float),
+                         str(Path(out) / "figures" / "cspace_arch_q1q2.png"), seed=args.seed)
     except ImportError as error:
         print(f"compare: figures skipped: {error}", file=sys.stderr)
     if not args.quiet:
