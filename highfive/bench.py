@@ -147,6 +147,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also run OMPL's RRTstar (pip install ompl) on the same problem")
     p.add_argument("--ompl-goal-threshold", type=_positive_float, default=0.01,
                    help="OMPL goal threshold around the first goal (C-space units)")
+    p.add_argument("--anytime", type=_positive_float, default=None, metavar="S",
+                   help="also run anytime mode for S seconds per seed: our RRT* "
+                        "(anytime=True) and, with --with-ompl, OMPL's RRTstar (not stopped "
+                        "at its first solution); best path cost at S s in our metric")
     return parser
 
 
@@ -682,6 +686,232 @@ def _run_ompl(exact, space, start, goal, time_limit: float, range_: float, thres
     return out
 
 
+ANYTIME_CHECKPOINTS_S = (1.0, 2.0, 5.0)
+
+
+def _checkpoints(limit: float) -> list[float]:
+    """The times (s) at which anytime best costs are reported: 1, 2, 5 (below S) and S."""
+    return [t for t in ANYTIME_CHECKPOINTS_S if t < limit] + [float(limit)]
+
+
+def _executed_cost(space, path: np.ndarray) -> float:
+    """Our metric's length of the motion OMPL executes: straight lines in R^7.
+
+    ``path_cost`` wraps q3 and q7 (the short way); an OMPL segment may turn more than
+    pi on them, so each segment is split into pieces under pi/2 on every joint first
+    (the metric is a weighted norm of the difference, so the pieces add up exactly).
+    """
+    from highfive.planning.path import path_cost
+
+    if len(path) < 2:
+        return 0.0
+    pts = [path[:1]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        n = max(1, math.ceil(float(np.max(np.abs(b - a))) / (0.5 * np.pi)))
+        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        pts.append(a + s * (b - a))
+    return path_cost(space, np.vstack(pts))
+
+
+def _run_ompl_anytime(exact, space, start, goal, time_limit: float, range_: float,
+                      threshold: float, checkpoints: list[float]) -> dict:
+    """One OMPL RRTstar run for the whole ``time_limit`` (never stops at a solution).
+
+    ``solve`` is called once per checkpoint interval on the same planner (RRTstar keeps
+    its tree between calls), so the best cost is read at each checkpoint.
+    """
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_WARN)
+    dim = space.dimension
+    ss_space = ob.RealVectorStateSpace(dim)
+    bounds = ob.RealVectorBounds(dim)
+    for i in range(dim):
+        bounds.setLow(i, float(space.lower[i]))
+        bounds.setHigh(i, float(space.upper[i]))
+    ss_space.setBounds(bounds)
+    ss = og.SimpleSetup(ss_space)
+
+    def valid(state) -> bool:
+        return exact.is_config_free(np.fromiter((state[i] for i in range(dim)), float, dim))
+
+    ss.setStateValidityChecker(valid)
+    s_state, g_state = ss_space.allocState(), ss_space.allocState()
+    for i in range(dim):
+        s_state[i] = float(start[i])
+        g_state[i] = float(goal[i])
+    ss.setStartAndGoalStates(s_state, g_state, threshold)
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(space.edge_step / ss_space.getMaximumExtent())
+    planner = og.RRTstar(si)
+    planner.setRange(range_)
+    ss.setPlanner(planner)
+    objective = ob.PathLengthOptimizationObjective(si)
+    objective.setCostThreshold(ob.Cost(0.0))  # never satisfied: run the whole budget
+    ss.setOptimizationObjective(objective)
+    ss.setup()
+
+    def current():
+        if not ss.haveExactSolutionPath():
+            return None
+        path = ss.getSolutionPath()
+        Q = np.array([[path.getState(k)[i] for i in range(dim)]
+                      for k in range(path.getStateCount())])
+        return Q, float(path.length())
+
+    t0 = time.perf_counter()
+    history, status, done = [], None, 0.0
+    for t in checkpoints:
+        status = ss.solve(max(t - done, 1e-3))
+        done = time.perf_counter() - t0
+        cur = current()
+        history.append({"t_s": t, "elapsed_s": done,
+                        "cost": _executed_cost(space, cur[0]) if cur else None,
+                        "cost_ompl": cur[1] if cur else None})
+    wall = time.perf_counter() - t0
+    cur = current()
+    out = {"status": str(status), "solved": cur is not None, "wall_time_s": wall,
+           "history": history}
+    if cur is not None:
+        Q, own = cur
+        out["path_states"] = len(Q)
+        out["best_cost"] = _executed_cost(space, Q)
+        out["best_cost_ompl"] = own
+        out["goal_gap"] = space.distance(Q[-1], goal)
+        out["fine_recheck_free"] = _fine_recheck_linear(exact, Q)
+    return out
+
+
+def _history_cost_at(history, t: float) -> float:
+    """Best verified cost known at time t from (time_s, iteration, cost) entries (inf if none)."""
+    best = math.inf
+    for time_s, _, cost in history:
+        if time_s <= t:
+            best = cost
+    return best
+
+
+def _median_or_none(values) -> float | None:
+    vals = [float(v) if v is not None else math.inf for v in values]
+    if not vals:
+        return None
+    m = float(np.median(vals))
+    return m if math.isfinite(m) else None
+
+
+def _anytime_summary(runs: list[dict], checkpoints: list[float]) -> dict:
+    solved = [r for r in runs if r.get("solved")]
+    rechecked = [r for r in solved if "fine_recheck_free" in r]
+    costs = [r["best_cost"] for r in solved]
+    out = {"runs": len(runs), "solved": len(solved),
+           "solved_rate": len(solved) / len(runs) if runs else None,
+           "median_best_cost": float(np.median(costs)) if costs else None,
+           "best_cost_min_max": [min(costs), max(costs)] if costs else None,
+           "fine_recheck": {"step": FINE_STEP, "checked": len(rechecked),
+                            "collision_free": sum(bool(r["fine_recheck_free"])
+                                                  for r in rechecked)}}
+    hist = {}
+    for k, t in enumerate(checkpoints):
+        at = [r["history"][k]["cost"] if r.get("history") else None for r in runs]
+        hist[f"{t:g}"] = {"median_best_cost": _median_or_none(at),
+                          "solved": sum(c is not None for c in at)}
+    out["median_best_cost_at_s"] = hist
+    return out
+
+
+def run_anytime(args, scenario, exact, space, start, seed_goals, range_, ompl_ok,
+                progress) -> dict:
+    """Anytime quality: best path cost after ``args.anytime`` s, ours vs OMPL RRTstar."""
+    from highfive.collision.cached import CachedChecker
+    from highfive.collision.classical import ClassicalChecker
+    from highfive.planning import RRTStar, RRTStarOptions, verify_path
+    from highfive.planning.path import path_cost
+    from highfive.robot import VELOCITY_LIMITS
+
+    limit = float(args.anytime)
+    checkpoints = _checkpoints(limit)
+    fine = ClassicalChecker(scenario, scene_model=exact.model, edge_step=FINE_STEP)
+    verifier = ClassicalChecker(scenario, scene_model=exact.model, edge_step=0.01)
+    ours: list[dict] = []
+    theirs: list[dict] = []
+    for s, goals in seed_goals:
+        if goals is None:
+            ours.append({"seed": s, "solved": False, "status": "invalid_goal"})
+            if ompl_ok:
+                theirs.append({"seed": s, "solved": False, "status": "invalid_goal"})
+            continue
+        sib = ClassicalChecker(scenario, scene_model=exact.model, space=space)
+        if args.checker == "classical":
+            checker = sib
+        else:
+            checker = CachedChecker(scenario, mode="seed" if args.checker == "seed"
+                                    else "certified", free_space=args.checker == "cached-free",
+                                    classical=sib)
+        static = bool(getattr(checker, "is_static", True))
+        planner = RRTStar(space, checker, verifier=verifier,
+                          options=RRTStarOptions(time_limit_s=limit, anytime=True,
+                                                 max_iterations=10**9),
+                          velocity_limits=None if static else VELOCITY_LIMITS)
+        res = planner.plan(start, goals, np.random.default_rng(s), seed=s)
+        rec = {"seed": s, "status": res.status.value, "solved": res.solved,
+               "iterations": res.iterations, "wall_time_s": res.wall_time_s,
+               "time_to_first_solution_s": res.time_to_first_solution_s,
+               "tree_size": res.tree_size,
+               "best_cost_history": [[t, i, c] for t, i, c in res.best_cost_history],
+               "history": [{"t_s": t, "cost": (c if math.isfinite(c) else None)}
+                           for t in checkpoints
+                           for c in [_history_cost_at(res.best_cost_history, t)]]}
+        if res.solved:
+            rec["best_cost"] = path_cost(space, res.path)
+            rec["planner_cost"] = res.cost
+            rec["fine_recheck_free"] = verify_path(fine, res.path, res.times)
+        ours.append(rec)
+        progress(f"anytime seed {s} ours: {res.status.value}, best cost "
+                 f"{rec.get('best_cost')}, {res.iterations} iterations")
+        if ompl_ok:
+            orec = _run_ompl_anytime(exact, space, start, goals[0], limit, range_,
+                                     args.ompl_goal_threshold, checkpoints)
+            orec["seed"] = s
+            theirs.append(orec)
+            progress(f"anytime seed {s} ompl: {orec['status']}, best cost "
+                     f"{orec.get('best_cost')} (own {orec.get('best_cost_ompl')})")
+    out: dict[str, Any] = {"time_s": limit, "checkpoints_s": checkpoints,
+                           "checker": args.checker,
+                           "ours": {"summary": _anytime_summary(ours, checkpoints),
+                                    "runs": ours}}
+    if ompl_ok:
+        summ = _anytime_summary(theirs, checkpoints)
+        own = [r["best_cost_ompl"] for r in theirs if r.get("solved")]
+        summ["median_best_cost_ompl_metric"] = float(np.median(own)) if own else None
+        out["ompl"] = {"summary": summ, "runs": theirs}
+        ratios = [a["best_cost"] / b["best_cost"] for a, b in zip(ours, theirs, strict=True)
+                  if a.get("solved") and b.get("solved") and b["best_cost"] > 0]
+        out["paired_best_cost_ratio_ours_over_ompl"] = {
+            "pairs": len(ratios), "per_seed": ratios,
+            "median": float(np.median(ratios)) if ratios else None,
+            "min_max": [min(ratios), max(ratios)] if ratios else None}
+        out["median_best_cost_ratio_ours_over_ompl"] = _ratio(
+            out["ours"]["summary"]["median_best_cost"], summ["median_best_cost"])
+    out["notes"] = [
+        "best_cost: length of the final path in OUR metric (ConfigurationSpace.distance, "
+        "q3/q7 wrapped); OMPL's path is a polyline in R^7 executed straight (no wrap), so its "
+        "cost is our metric's length of that motion (segments split under pi/2 per joint); "
+        "best_cost_ompl is OMPL's own path length in R^7 for reference",
+        "our planner: RRTStarOptions(time_limit_s=S, anytime=True, max_iterations=1e9) with "
+        "the mission's IK goal set; OMPL RRTstar: cost threshold 0 (never satisfied) so it "
+        "runs the whole S; OMPL reaches the first goal within --ompl-goal-threshold "
+        "(goal_gap), ours reaches a goal exactly",
+        "median_best_cost_at_s: median over seeds of the best cost known at t s (an unsolved "
+        "seed counts as inf; None if the median is inf); ours from best_cost_history, "
+        "OMPL's by calling solve once per checkpoint interval on the same planner",
+        "the planners run one after the other on each seed (not interleaved); costs are not "
+        "timings, but machine load changes how many iterations fit in S",
+    ]
+    return out
+
+
 def _summary(runs: list[dict]) -> dict:
     solved = [r for r in runs if r.get("solved")]
     ttfs = [r["time_to_first_solution_s"] for r in solved]
@@ -752,16 +982,19 @@ def run_planner(args, scenario, progress) -> dict:
     runs: dict[str, list[dict]] = {n: [] for n in names}
     ompl_runs: list[dict] = []
     goal_info = []
+    seed_goals: list[tuple[int, Any]] = []
     for s in seeds:
         try:
             goals = goal_configurations(scenario, 0, np.random.default_rng(s), n=args.goals,
                                         checker=exact)
         except RuntimeError as error:  # NoGoalError
             goal_info.append({"seed": s, "error": str(error)})
+            seed_goals.append((s, None))
             for n in names:
                 runs[n].append({"seed": s, "solved": False, "status": "invalid_goal"})
             continue
         goal_info.append({"seed": s, "goals": len(goals)})
+        seed_goals.append((s, goals))
         for name in (names if (s - args.seed) % 2 == 0 else names[::-1]):  # alternate order
             checker = make(name)
             static = bool(getattr(checker, "is_static", True))
@@ -817,6 +1050,9 @@ def run_planner(args, scenario, progress) -> dict:
             out["ompl"][f"{args.checker}_over_ompl_median_ttfs"] = _ratio(mine, theirs)
         else:
             out["ompl"] = {"available": False, "message": ompl_msg}
+    if args.anytime is not None:
+        out["anytime"] = run_anytime(args, scenario, exact, space, start, seed_goals, range_,
+                                     ompl_ok, progress)
     out["notes"] = [
         "RRTStar stops at its first verified solution (anytime=False); its verifier is the "
         "exact checker at edge step 0.01; every solved path is re-checked at edge step 0.005",

@@ -10,6 +10,7 @@ deterministic in their seeds, so they run in any order on any number of processe
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import multiprocessing
@@ -33,6 +34,22 @@ ROW_KEYS = (
     "rejected_samples", "classical_checks", "cache_hits", "cache_size", "path_cost",
     "hand_path_length_m", "path_file", "scene_file", "audited_collision", "peak_rss_mb",
 )
+
+# The reference peer's row name (``--with-ompl``): OMPL's RRTstar, our exact checker.
+OMPL_CHECKER = "ompl-rrtstar"
+# Goal configurations per mission (as highfive.missions.plan_missions' default); OMPL
+# gets the first of them.
+OMPL_N_GOALS = 6
+# OMPL's goal tolerance (C-space metric units), as highfive.bench's default.
+OMPL_GOAL_THRESHOLD = 0.01
+
+
+def ompl_available() -> bool:
+    try:
+        from ompl import base, geometric  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -98,6 +115,8 @@ def _finite_or_none(x):
 
 def run_job(job: Job) -> list[dict]:
     """Run one job in this process; one row per mission of the scenario."""
+    if job.checker == OMPL_CHECKER:
+        return run_ompl_job(job)
     from highfive.collision.classical import ClassicalChecker
     from highfive.missions import make_checker, plan_missions, write_path_json
     from highfive.planning.path import path_cost, verify_path
@@ -151,6 +170,117 @@ def run_job(job: Job) -> list[dict]:
             "peak_rss_mb": 0.0,
         })
         previous = {"classical_checks": checks, "cache_hits": hits}
+    rss = peak_rss_mb()
+    for row in rows:
+        row["peak_rss_mb"] = rss
+    return rows
+
+
+@contextlib.contextmanager
+def _capture_ompl_path(store: list):
+    """Record the solution path highfive.bench._run_ompl passes to its re-check.
+
+    ``_run_ompl`` returns statistics but not the path; it hands the path to
+    ``bench._fine_recheck_linear``, so this wraps that function for the call.
+    """
+    from highfive import bench
+
+    original = bench._fine_recheck_linear
+
+    def recording(exact, path, *a, **k):
+        store.append(np.asarray(path, dtype=float).copy())
+        return original(exact, path, *a, **k)
+
+    bench._fine_recheck_linear = recording
+    try:
+        yield
+    finally:
+        bench._fine_recheck_linear = original
+
+
+def run_ompl_job(job: Job) -> list[dict]:
+    """OMPL's RRTstar (highfive.bench._run_ompl) on every mission of the scenario.
+
+    Same scene and seed as the checkers' jobs of the trial; mission i's goal is the
+    first IK goal configuration drawn with ``mission_rng(seed, i)`` (as
+    highfive.missions does); the validity checker is our exact ClassicalChecker; OMPL
+    stops at its first solution within ``time_limit_s``. Missions run in order from
+    OMPL's own previous end configuration (its own chain; the first from the robot's
+    start). OMPL's sampler is not seeded from Python. OMPL checks configurations
+    without time, so moving obstacles are seen at t = 0.
+    """
+    from highfive import bench
+    from highfive.collision.classical import ClassicalChecker
+    from highfive.missions import make_checker, mission_rng
+    from highfive.planning.path import path_cost, time_parametrize
+    from highfive.robot.ik import NoGoalError, goal_configurations
+    from highfive.robot.model import VELOCITY_LIMITS
+    from highfive.scene import get_scenario
+    from highfive.util import atomic_write_json
+
+    scenario = get_scenario(job.source, job.seed)
+    exact = make_checker("classical", scenario)
+    space = exact.space
+    audit = ClassicalChecker(scenario, edge_step=AUDIT_EDGE_STEP)
+    range_ = 0.2 * space.extent  # as highfive.bench's planner comparison
+    q = np.asarray(scenario.robot.start, dtype=float).copy()
+    t = 0.0
+    rows, missions, paths, times = [], [], [], []
+    failed = False
+    for index in range(len(scenario.missions)):
+        row = {"scenario": job.scenario, "trial": job.trial, "seed": job.seed,
+               "checker": OMPL_CHECKER, "mission": index, "status": "not_attempted",
+               "solved": False, "wall_time_s": None, "time_to_first_solution_s": None,
+               "iterations": 0, "iterations_to_first_solution": None, "rejected_samples": None,
+               "classical_checks": 0, "cache_hits": 0, "cache_size": 0, "path_cost": None,
+               "hand_path_length_m": None, "path_file": job.path_file,
+               "scene_file": job.scene_file, "audited_collision": False, "peak_rss_mb": 0.0}
+        rows.append(row)
+        if failed:
+            continue
+        try:
+            goals = goal_configurations(scenario, index, mission_rng(job.seed, index),
+                                        OMPL_N_GOALS, checker=exact, t=t)
+        except NoGoalError as error:
+            row["status"] = "invalid_goal"
+            missions.append({"mission": index, "status": "invalid_goal", "error": str(error)})
+            failed = True
+            continue
+        captured: list[np.ndarray] = []
+        with _capture_ompl_path(captured):
+            rec = bench._run_ompl(exact, space, q, goals[0], job.time_limit_s, range_,
+                                  OMPL_GOAL_THRESHOLD)
+        solved = bool(rec["solved"]) and bool(captured)
+        row.update({"status": "solved" if solved else rec["status"], "solved": solved,
+                    "wall_time_s": rec["wall_time_s"],
+                    "time_to_first_solution_s": rec["time_to_first_solution_s"],
+                    "classical_checks": int(rec["validity_calls"])})
+        missions.append({"mission": index, "status": row["status"],
+                         "ompl_status": rec["status"], "goal": goals[0].tolist(),
+                         "start": q.tolist()})
+        if not solved:
+            failed = True
+            continue
+        path = captured[-1]
+        seg_times = time_parametrize(path, VELOCITY_LIMITS, t, space=space)
+        row["path_cost"] = path_cost(space, path)
+        row["hand_path_length_m"] = hand_path_length(space, path)
+        # OMPL moves straight in R^7 (no wrap of continuous joints): audit that motion
+        row["audited_collision"] = not bench._fine_recheck_linear(audit, path, AUDIT_EDGE_STEP)
+        paths.append(path if not paths else path[1:])
+        times.append(seg_times if not times else seg_times[1:])
+        q, t = path[-1].copy(), float(seg_times[-1])
+    all_path = np.vstack(paths) if paths else np.zeros((0, 7))
+    all_times = np.concatenate(times) if times else np.zeros(0)
+    atomic_write_json(Path(job.out_dir) / job.path_file, {
+        "path": all_path.tolist(), "times": all_times.tolist(),
+        "status": "solved" if rows and all(r["solved"] for r in rows) else next(
+            r["status"] for r in rows if not r["solved"]),
+        "solved": bool(rows) and all(r["solved"] for r in rows),
+        "seed": job.seed, "num_missions": len(rows), "missions": missions,
+        "scenario": job.scenario, "trial": job.trial, "checker": OMPL_CHECKER,
+        "scene_file": job.scene_file, "ompl_seeded": False,
+        "interpolation": "straight lines in R^7 (OMPL's RealVectorStateSpace, no wrap)"})
     rss = peak_rss_mb()
     for row in rows:
         row["peak_rss_mb"] = rss
