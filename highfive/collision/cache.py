@@ -461,17 +461,7 @@ class CSpaceCache:
         which = np.full(n, -1, dtype=np.int64)
         if self.regions.n == 0 or n == 0:
             return (hit, which) if return_region else hit
-        qi, ri = self._grid.candidates(Q)
-        if self._moving_grids:
-            tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))
-            qs, rs = [qi], [ri]
-            for oid, grid in self._moving_grids.items():
-                rel = Q.copy()
-                rel[:, :2] -= np.atleast_2d(self.position(self.obstacles[oid], tt))[:, :2]
-                a, b = grid.candidates(rel)
-                qs.append(a)
-                rs.append(b)
-            qi, ri = np.concatenate(qs), np.concatenate(rs)
+        qi, ri = self._region_candidates(Q, t)
         if len(qi) == 0:
             return (hit, which) if return_region else hit
         R = self.regions
@@ -496,16 +486,26 @@ class CSpaceCache:
             np.add.at(self.regions.cols["hits"], which[hit], 1)
         return (hit, which) if return_region else hit
 
-    def candidates_per_query(self, Q, t=0.0) -> float:
-        """Mean number of obstacle regions the index hands a query (static and moving)."""
-        Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        total = len(self._grid.candidates(Q)[0])
+    def _region_candidates(self, Q, t):
+        """(query, region) pairs from the static index and, moved with each moving
+        obstacle to the query's time, from that obstacle's own index."""
+        qi, ri = self._grid.candidates(Q)
+        if not self._moving_grids:
+            return qi, ri
         tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+        qs, rs = [qi], [ri]
         for oid, grid in self._moving_grids.items():
             rel = Q.copy()
             rel[:, :2] -= np.atleast_2d(self.position(self.obstacles[oid], tt))[:, :2]
-            total += len(grid.candidates(rel)[0])
-        return total / max(len(Q), 1)
+            a, b = grid.candidates(rel)
+            qs.append(a)
+            rs.append(b)
+        return np.concatenate(qs), np.concatenate(rs)
+
+    def candidates_per_query(self, Q, t=0.0) -> float:
+        """Mean number of obstacle regions the index hands a query (static and moving)."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        return len(self._region_candidates(Q, t)[0]) / max(len(Q), 1)
 
     def drop_obstacle(self, name: str) -> int:
         """Forget every region of an obstacle (after a motion that is not planar)."""
