@@ -37,6 +37,14 @@ across runs).
     on the same problem. Every solved path is re-checked with the exact checker at
     edge step 0.005.
 
+    ``--anytime S`` adds an ``anytime`` section: per seed, our RRT* in anytime mode
+    (``RRTStarOptions(time_limit_s=S, anytime=True)``) and, with ``--with-ompl``,
+    OMPL's RRTstar for S seconds (cost threshold 0: it never stops at a solution).
+    Reported per planner: the best path cost at S s in OUR metric (OMPL's R^7 path
+    measured as the straight motion it executes; OMPL's own length for reference),
+    the solved rate, the fine re-check of the final paths and the median best cost at
+    1, 2, 5 and S s; plus the paired per-seed ratio ours / OMPL of the best cost.
+
 Exit status: 0 after a run, 2 for bad usage or a bad scenario (one line on stderr).
 """
 
@@ -628,8 +636,12 @@ def _fine_recheck_linear(exact, path: np.ndarray, step: float = FINE_STEP) -> bo
     return all(bool(np.all(exact.are_configs_free(P[sl]))) for sl in _batches(len(P), 2000))
 
 
-def _run_ompl(exact, space, start, goal, time_limit: float, range_: float, threshold: float):
-    """One OMPL RRTstar run, stopped at its first exact solution."""
+def _run_ompl(exact, space, start, goal, time_limit: float, range_: float, threshold: float,
+              *, return_path: bool = False):
+    """One OMPL RRTstar run, stopped at its first exact solution.
+
+    With ``return_path``, the solution's states (R^7, as OMPL moves) are in ``"path"``.
+    """
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
@@ -683,6 +695,8 @@ def _run_ompl(exact, space, start, goal, time_limit: float, range_: float, thres
         out["path_states"] = len(Q)
         out["cost_r7"] = float(path.length())
         out["fine_recheck_free"] = _fine_recheck_linear(exact, Q)
+        if return_path:
+            out["path"] = Q
     return out
 
 

@@ -91,3 +91,52 @@ def test_module_entry_point_exit_code():
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
+
+
+def test_planner_anytime_json(capsys):
+    try:
+        import ompl  # noqa: F401
+        from ompl import base, geometric  # noqa: F401
+        with_ompl = True
+    except ImportError:
+        with_ompl = False
+    argv = ["planner", "--scenario", "arch", "--seed", "0", "--seeds", "1", "--time-limit", "5",
+            "--anytime", "2", "--json", "--quiet"] + (["--with-ompl"] if with_ompl else [])
+    code, out, _ = _run(capsys, argv)
+    assert code == 0
+    data = json.loads(out)["anytime"]
+    assert data["time_s"] == 2 and data["checkpoints_s"] == [1, 2]
+    peers = ["ours"] + (["ompl"] if with_ompl else [])
+    for peer in peers:
+        summary = data[peer]["summary"]
+        for key in ("solved_rate", "median_best_cost", "fine_recheck", "median_best_cost_at_s"):
+            assert key in summary, (peer, key)
+        assert set(summary["median_best_cost_at_s"]) == {"1", "2"}
+        assert summary["fine_recheck"]["checked"] == summary["solved"]
+        run = data[peer]["runs"][0]
+        if run["solved"]:
+            assert run["best_cost"] > 0 and run["fine_recheck_free"]
+    assert "best_cost_history" in data["ours"]["runs"][0]
+    if with_ompl:
+        assert "median_best_cost_ompl_metric" in data["ompl"]["summary"]
+        paired = data["paired_best_cost_ratio_ours_over_ompl"]
+        assert {"pairs", "per_seed", "median", "min_max"} <= set(paired)
+    else:
+        assert "ompl" not in data
+
+
+def test_anytime_executed_cost_unwraps():
+    import numpy as np
+
+    from highfive.bench import _executed_cost
+    from highfive.planning.path import path_cost
+    from highfive.space import ConfigurationSpace
+
+    space = ConfigurationSpace.for_workspace((-2.0, 2.0), (-2.0, 2.0))
+    a = np.zeros(7)
+    b = a.copy()
+    j = int(np.flatnonzero(space.continuous)[0])
+    a[j], b[j] = -3.0, 3.0  # 6 rad straight in R^7, 0.28 rad the short way
+    w = float(space.weights[j])
+    assert path_cost(space, np.stack([a, b])) < 1.0 * w
+    assert abs(_executed_cost(space, np.stack([a, b])) - 6.0 * w) < 1e-9

@@ -46,6 +46,138 @@ def test_files_and_schema(quick_run):
     assert not list(out.rglob("*.tmp"))  # atomic writes leave no temporaries
 
 
+def parse_benchmark_log(text: str) -> list[dict]:
+    """A small reader of OMPL's benchmark log format (as ompl_benchmark_statistics.py)."""
+    lines = text.splitlines()
+    pos = 0
+
+    def take(suffix=None, prefix=None):
+        nonlocal pos
+        line = lines[pos]
+        pos += 1
+        if suffix is not None:
+            assert line.endswith(suffix), (line, suffix)
+        if prefix is not None:
+            assert line.startswith(prefix), (line, prefix)
+        return line
+
+    def multiline():
+        take(prefix="<<<|")
+        while take() != "|>>>":
+            pass
+
+    experiments = []
+    while pos < len(lines):
+        exp = {"version": take(prefix="highfive version ")}
+        exp["name"] = take(prefix="Experiment ")[len("Experiment "):]
+        take(prefix="Running on ")
+        take(prefix="Starting at ")
+        multiline()
+        multiline()
+        exp["seed"] = int(take(suffix=" is the random seed").split()[0])
+        exp["time_limit"] = float(take(suffix=" seconds per run").split()[0])
+        float(take(suffix=" MB per run").split()[0])
+        if lines[pos].endswith(" runs per planner"):
+            exp["runs_per_planner"] = int(take().split()[0])
+        float(take(suffix=" seconds spent to collect the data").split()[0])
+        for _ in range(int(take(suffix=" enum types").split()[0])):
+            take()
+        exp["planners"] = {}
+        for _ in range(int(take(suffix=" planners").split()[0])):
+            name = take()
+            for _ in range(int(take(suffix=" common properties").split()[0])):
+                take()
+            props = []
+            for _ in range(int(take(suffix=" properties for each run").split()[0])):
+                *words, kind = take().split()
+                assert kind in ("REAL", "INTEGER", "BOOLEAN")
+                props.append(("_".join(words), kind))
+            runs = []
+            for _ in range(int(take(suffix=" runs").split()[0])):
+                line = take(suffix="; ")
+                values = line.split("; ")[:-1]
+                assert len(values) == len(props)
+                runs.append(dict(zip((p for p, _ in props), values, strict=True)))
+            assert take() == "."
+            exp["planners"][name] = runs
+        experiments.append(exp)
+    return experiments
+
+
+def test_benchmark_log(quick_run):
+    out, data = quick_run
+    rows = data["trials"]
+    experiments = parse_benchmark_log((out / "results.log").read_text())
+    assert [e["name"] for e in experiments] == ["arch"]
+    assert parse_benchmark_log((out / "results-arch.log").read_text()) == experiments
+    exp = experiments[0]
+    assert exp["time_limit"] == pytest.approx(3.0) and exp["seed"] == 0
+    planners = exp["planners"]
+    assert set(planners) == {"geometric_RRTstar_classical", "geometric_RRTstar_cached_free"}
+    assert sum(len(runs) for runs in planners.values()) == len(rows)
+    assert exp["runs_per_planner"] == 1
+    classical = next(r for r in rows if r["checker"] == "classical")
+    run = planners["geometric_RRTstar_classical"][0]
+    assert run["solved"] == ("1" if classical["solved"] else "0")
+    assert int(run["classical_checks"]) == classical["classical_checks"]
+    assert int(run["graph_states"]) == classical["iterations"]
+    assert float(run["time"]) == pytest.approx(classical["wall_time_s"])
+
+
+def test_with_ompl(tmp_path):
+    pytest.importorskip("ompl")
+    from highfive.collision.classical import ClassicalChecker
+    from highfive.experiments.runner import AUDIT_EDGE_STEP, OMPL_CHECKER
+    from highfive.scene import get_scenario
+
+    out = tmp_path / "ompl"
+    rc = compare.main(["--trials", "1", "--scenario", "arch", "--checkers", "classical",
+                       "--time-limit", "5", "--workers", "1", "--with-ompl",
+                       "--out", str(out), "--quiet"])
+    assert rc == 0
+    data = json.loads((out / "results.json").read_text())
+    assert data["meta"]["ompl_seeded"] is False
+    rows = data["trials"]
+    assert [r["checker"] for r in rows] == ["classical", OMPL_CHECKER]
+    ompl = rows[1]
+    assert set(ROW_KEYS) <= set(ompl)
+    assert ompl["seed"] == rows[0]["seed"] and ompl["scene_file"] == rows[0]["scene_file"]
+    assert ompl["solved"] == (ompl["status"] == "solved")
+    assert ompl["classical_checks"] > 0
+    path_data = json.loads((out / ompl["path_file"]).read_text())
+    assert {"path", "times"} <= set(path_data)
+    if ompl["solved"]:
+        from highfive import bench
+
+        path = np.asarray(path_data["path"])
+        assert len(path) >= 2 and len(path_data["times"]) == len(path)
+        scenario = get_scenario("arch", ompl["seed"])
+        assert np.allclose(path[0], scenario.robot.start)
+        assert ompl["path_cost"] > 0
+        exact = ClassicalChecker(scenario, edge_step=AUDIT_EDGE_STEP)
+        # OMPL checks edges only at our planner's edge step (no fine verifier), so its
+        # path may collide under the audit: the row must report that honestly
+        assert ompl["audited_collision"] == (
+            not bench._fine_recheck_linear(exact, path, AUDIT_EDGE_STEP))
+    else:
+        assert ompl["audited_collision"] is False
+    summary = (out / "summary.md").read_text()
+    assert f"| {OMPL_CHECKER} |" in summary and "not seedable" in summary
+    exp = parse_benchmark_log((out / "results.log").read_text())[0]
+    assert set(exp["planners"]) == {"geometric_RRTstar_classical", "geometric_RRTstar"}
+
+
+def test_with_ompl_missing(tmp_path, capsys, monkeypatch):
+    from highfive.experiments import runner
+
+    monkeypatch.setattr(compare, "ompl_available", lambda: False)
+    assert runner.OMPL_CHECKER == "ompl-rrtstar"
+    assert compare.main(["--with-ompl", "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("--with-ompl: ompl not installed (pip install ompl)")
+    assert "\n" not in err
+
+
 def test_pairing(quick_run):
     _, data = quick_run
     rows = data["trials"]

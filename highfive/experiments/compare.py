@@ -8,7 +8,9 @@ iterations a time-limited planner manages, of course vary from run to run).
 
 Outputs in ``--out`` (default ``experiments/results/latest``), each written atomically
 and rewritten after every job: results.json, results.csv, paths/, scenes/,
-summary.md and figures/.
+summary.md, figures/, and results.log (OMPL's benchmark log format; also one
+results-SCENARIO.log per scenario). ``--with-ompl`` adds the reference peer
+``ompl-rrtstar``: OMPL's RRTstar with our exact checker (not seedable from Python).
 """
 
 from __future__ import annotations
@@ -26,8 +28,16 @@ from pathlib import Path
 
 import numpy as np
 
-from highfive.experiments.report import write_figures, write_summary
-from highfive.experiments.runner import ROW_KEYS, Job, dask_available, quiet_drake, run_jobs
+from highfive.experiments.report import write_benchmark_logs, write_figures, write_summary
+from highfive.experiments.runner import (
+    OMPL_CHECKER,
+    ROW_KEYS,
+    Job,
+    dask_available,
+    ompl_available,
+    quiet_drake,
+    run_jobs,
+)
 from highfive.missions import CHECKER_NAMES
 from highfive.util import atomic_write_json, atomic_write_text, git_commit, machine, versions
 
@@ -68,6 +78,9 @@ def parse_args(argv):
     p.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a Dask scheduler")
     p.add_argument("--out", default=DEFAULT_OUT)
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--with-ompl", action="store_true",
+                   help=f"add the reference peer {OMPL_CHECKER}: OMPL's RRTstar with our "
+                        "exact checker (pip install ompl)")
     return p.parse_args(argv)
 
 
@@ -89,6 +102,8 @@ def build_jobs(args) -> tuple[list[Job], dict]:
         raise UsageError(f"--workers must be >= 1 (got {args.workers})")
     checkers = [c.strip() for c in args.checkers.split(",") if c.strip()]
     bad = [c for c in checkers if c not in CHECKER_NAMES]
+    if args.with_ompl and not ompl_available():
+        raise UsageError("--with-ompl: ompl not installed (pip install ompl)")
     if bad or not checkers:
         raise UsageError(f"unknown checker {', '.join(bad) or '(none)'} "
                          f"(known: {', '.join(CHECKER_NAMES)})")
@@ -110,6 +125,8 @@ def build_jobs(args) -> tuple[list[Job], dict]:
         if not scenario.missions:
             raise UsageError(f"bad scenario file {file}: no missions")
         sources.append((label, str(Path(file).resolve())))
+    if args.with_ompl:
+        checkers.append(OMPL_CHECKER)
     out = str(Path(args.out).resolve())
     jobs, scenes = [], {}
     for label, source in sources:
@@ -124,7 +141,7 @@ def build_jobs(args) -> tuple[list[Job], dict]:
 
 
 def _sort_key(row):
-    order = list(CHECKER_NAMES)
+    order = [*CHECKER_NAMES, OMPL_CHECKER]
     return (row["scenario"], row["trial"], order.index(row["checker"]), row["mission"])
 
 
@@ -138,6 +155,7 @@ def write_results(out: Path, meta: dict, rows: list[dict]) -> None:
     for row in rows:
         writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in ROW_KEYS})
     atomic_write_text(out / "results.csv", buf.getvalue())
+    write_benchmark_logs(out, rows, meta)
 
 
 class Progress:
@@ -196,7 +214,11 @@ def _run(args, argv, jobs, scenes) -> int:
             "git_commit": git_commit(), "versions": versions(), "host": host["host"],
             "cpu": host["cpu"], "cores": host["cores"],
             "started": datetime.now(UTC).isoformat(timespec="seconds"), "seed": args.seed,
-            "workers": args.workers, "jobs": len(jobs)}
+            "workers": args.workers, "jobs": len(jobs),
+            "time_limit_s": jobs[0].time_limit_s if jobs else None}
+    if args.with_ompl:
+        meta["ompl_seeded"] = False  # OMPL's RNG cannot be seeded from Python
+        meta["ompl_missions"] = "own chain: each mission from OMPL's previous end"
     rows: list[dict] = []
     progress = Progress(len(jobs), args.quiet)
     write_results(out, meta, rows)

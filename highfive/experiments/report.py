@@ -107,7 +107,8 @@ def _ordered(names, order) -> list[str]:
     return sorted(set(names), key=lambda n: (order.index(n) if n in order else len(order), n))
 
 
-CHECKER_ORDER = ["classical", "seed", "cached", "cached-free"]
+CHECKER_ORDER = ["classical", "seed", "cached", "cached-free", "ompl-rrtstar"]
+OMPL_ROW = "ompl-rrtstar"
 
 
 def summary_markdown(rows: list[dict], meta: dict) -> str:
@@ -126,6 +127,20 @@ def summary_markdown(rows: list[dict], meta: dict) -> str:
               "seed) with a 95 % bootstrap interval over trials "
               f"({BOOTSTRAP_RESAMPLES} resamples). Timings are noisy: compare ratios within "
               "one run, not absolute times across runs.", ""]
+    if any(r["checker"] == OMPL_ROW for r in rows):
+        lines += ["`ompl-rrtstar` is the reference peer: OMPL's RRTstar with our exact "
+                  "ClassicalChecker as its validity checker, the first IK goal configuration "
+                  "of each mission (same rng as ours), stopped at its first solution. OMPL is "
+                  "not seedable from Python (meta `ompl_seeded`: "
+                  f"{str(meta.get('ompl_seeded', False)).lower()}), so its runs are not "
+                  "reproducible. It runs the missions in its own chain (each from its own "
+                  "previous end), so after the first mission its start differs from ours and "
+                  "its paired ratios there compare the same missions, not identical "
+                  "problems; its classical checks are OMPL's validity calls and its "
+                  "rejected samples are not reported. OMPL checks edges at our planner's "
+                  "edge step only, without the exact fine verifier our planner applies to "
+                  "every solution, so its paths can fail the audit (counted above as "
+                  "audited collisions).", ""]
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     for scenario in scenarios:
         srows = [r for r in rows if r["scenario"] == scenario]
@@ -184,6 +199,86 @@ def _trend_table(rows, checkers) -> list[str]:
                          f"{_fmt(float(np.median(ck))) if ck else 'n/a'} / {ok}/{len(mrows)}")
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
     return lines + [""]
+
+
+LOG_PROPERTIES = (("time", "REAL", "wall_time_s"), ("solved", "BOOLEAN", "solved"),
+                  ("graph states", "INTEGER", "iterations"),
+                  ("solution length", "REAL", "path_cost"),
+                  ("classical checks", "INTEGER", "classical_checks"))
+
+
+def log_planner_name(checker: str) -> str:
+    """Planner name in results.log: OMPL's RRTstar is ``geometric_RRTstar``."""
+    if checker == OMPL_ROW:
+        return "geometric_RRTstar"
+    return "geometric_RRTstar_" + checker.replace("-", "_")
+
+
+def _log_value(row: dict, key: str, kind: str) -> str:
+    v = row.get(key)
+    if kind == "BOOLEAN":
+        return "1" if v else "0"
+    if v is None:
+        return ""  # ompl_benchmark_statistics.py reads an empty field as NULL
+    if kind == "INTEGER":
+        return str(int(v))
+    v = float(v)
+    return repr(v) if math.isfinite(v) else "inf"
+
+
+def benchmark_log(rows: list[dict], meta: dict, scenario: str) -> str:
+    """One experiment (a scenario) in OMPL's benchmark log format.
+
+    The format ompl_benchmark_statistics.py (and so Planner Arena) reads: a header,
+    then per planner its name, common properties, run property names with types, the
+    runs (values separated by ``"; "``, each line ending in ``"; "``) and a ``.``.
+    A run is one (trial, mission) row.
+    """
+    srows = [r for r in rows if r["scenario"] == scenario]
+    checkers = _ordered((r["checker"] for r in srows), CHECKER_ORDER)
+    runs = {c: [r for r in srows if r["checker"] == c] for c in checkers}
+    counts = {len(v) for v in runs.values()}
+    total = sum(_value(r, "wall_time_s") or 0.0 for r in srows)
+    lines = [f"highfive version {meta.get('git_commit') or 'unknown'}",
+             f"Experiment {scenario}",
+             f"Running on {meta.get('host', 'unknown')}",
+             f"Starting at {meta.get('started', '')}",
+             "<<<|", f"{meta.get('command', '')}", "|>>>",
+             "<<<|", f"{meta.get('cpu', '')}", "|>>>",
+             f"{int(meta.get('seed', 0))} is the random seed",
+             f"{float(meta.get('time_limit_s', 0.0))!r} seconds per run",
+             "0.0 MB per run"]
+    if len(counts) == 1:
+        lines.append(f"{counts.pop()} runs per planner")
+    lines += [f"{total!r} seconds spent to collect the data", "0 enum types",
+              f"{len(checkers)} planners"]
+    for c in checkers:
+        lines += [log_planner_name(c), "0 common properties",
+                  f"{len(LOG_PROPERTIES)} properties for each run"]
+        lines += [f"{name} {kind}" for name, kind, _ in LOG_PROPERTIES]
+        lines.append(f"{len(runs[c])} runs")
+        for r in sorted(runs[c], key=lambda r: (r["trial"], r["mission"])):
+            lines.append("".join(_log_value(r, key, kind) + "; "
+                                 for _, kind, key in LOG_PROPERTIES))
+        lines.append(".")
+    return "\n".join(lines) + "\n"
+
+
+def write_benchmark_logs(out_dir: str | Path, rows: list[dict], meta: dict) -> list[Path]:
+    """results.log (every scenario's experiment, in order) and results-SCENARIO.log.
+
+    ompl_benchmark_statistics.py reads one experiment per file, so each scenario also
+    gets its own file for Planner Arena; results.log is their concatenation.
+    """
+    out = Path(out_dir)
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    texts = {s: benchmark_log(rows, meta, s) for s in scenarios}
+    written = []
+    for s, text in texts.items():
+        atomic_write_text(out / f"results-{s}.log", text)
+        written.append(out / f"results-{s}.log")
+    atomic_write_text(out / "results.log", "".join(texts.values()))
+    return [out / "results.log", *written]
 
 
 def write_summary(out_dir: str | Path, rows: list[dict], meta: dict) -> str:

@@ -10,7 +10,6 @@ deterministic in their seeds, so they run in any order on any number of processe
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import multiprocessing
@@ -176,28 +175,6 @@ def run_job(job: Job) -> list[dict]:
     return rows
 
 
-@contextlib.contextmanager
-def _capture_ompl_path(store: list):
-    """Record the solution path highfive.bench._run_ompl passes to its re-check.
-
-    ``_run_ompl`` returns statistics but not the path; it hands the path to
-    ``bench._fine_recheck_linear``, so this wraps that function for the call.
-    """
-    from highfive import bench
-
-    original = bench._fine_recheck_linear
-
-    def recording(exact, path, *a, **k):
-        store.append(np.asarray(path, dtype=float).copy())
-        return original(exact, path, *a, **k)
-
-    bench._fine_recheck_linear = recording
-    try:
-        yield
-    finally:
-        bench._fine_recheck_linear = original
-
-
 def run_ompl_job(job: Job) -> list[dict]:
     """OMPL's RRTstar (highfive.bench._run_ompl) on every mission of the scenario.
 
@@ -231,7 +208,7 @@ def run_ompl_job(job: Job) -> list[dict]:
         row = {"scenario": job.scenario, "trial": job.trial, "seed": job.seed,
                "checker": OMPL_CHECKER, "mission": index, "status": "not_attempted",
                "solved": False, "wall_time_s": None, "time_to_first_solution_s": None,
-               "iterations": 0, "iterations_to_first_solution": None, "rejected_samples": None,
+               "iterations": None, "iterations_to_first_solution": None, "rejected_samples": None,
                "classical_checks": 0, "cache_hits": 0, "cache_size": 0, "path_cost": None,
                "hand_path_length_m": None, "path_file": job.path_file,
                "scene_file": job.scene_file, "audited_collision": False, "peak_rss_mb": 0.0}
@@ -246,11 +223,9 @@ def run_ompl_job(job: Job) -> list[dict]:
             missions.append({"mission": index, "status": "invalid_goal", "error": str(error)})
             failed = True
             continue
-        captured: list[np.ndarray] = []
-        with _capture_ompl_path(captured):
-            rec = bench._run_ompl(exact, space, q, goals[0], job.time_limit_s, range_,
-                                  OMPL_GOAL_THRESHOLD)
-        solved = bool(rec["solved"]) and bool(captured)
+        rec = bench._run_ompl(exact, space, q, goals[0], job.time_limit_s, range_,
+                              OMPL_GOAL_THRESHOLD, return_path=True)
+        solved = bool(rec["solved"]) and "path" in rec
         row.update({"status": "solved" if solved else rec["status"], "solved": solved,
                     "wall_time_s": rec["wall_time_s"],
                     "time_to_first_solution_s": rec["time_to_first_solution_s"],
@@ -261,7 +236,7 @@ def run_ompl_job(job: Job) -> list[dict]:
         if not solved:
             failed = True
             continue
-        path = captured[-1]
+        path = np.asarray(rec["path"], dtype=float)
         seg_times = time_parametrize(path, VELOCITY_LIMITS, t, space=space)
         row["path_cost"] = path_cost(space, path)
         row["hand_path_length_m"] = hand_path_length(space, path)
