@@ -17,12 +17,19 @@ from highfive.util import atomic_write_text
 
 METRICS = ("wall_time_s", "time_to_first_solution_s", "classical_checks", "rejected_samples",
            "path_cost")
+# ratio-only metrics, derived from the rows: planning_s is the wall time without the final
+# exact verification of the path (the same work for every checker)
+RATIO_METRICS = ("wall_time_s", "planning_s", "classical_checks", "rejected_samples",
+                 "path_cost")
+DERIVED = {"planning_s": lambda r: (None if r.get("wall_time_s") is None
+                                    or r.get("verification_s") is None
+                                    else r["wall_time_s"] - r["verification_s"])}
 BASELINE = "classical"
 BOOTSTRAP_RESAMPLES = 2000
 
 
 def _value(row: dict, metric: str) -> float | None:
-    v = row.get(metric)
+    v = DERIVED[metric](row) if metric in DERIVED else row.get(metric)
     if v is None:
         return None
     v = float(v)
@@ -171,11 +178,11 @@ def summary_markdown(rows: list[dict], meta: dict) -> str:
 
 
 def _ratio_table(rows, scenario, checkers, min_mission, title) -> list[str]:
-    lines = [f"{title}:", "", "| checker | " + " | ".join(METRICS) + " |",
-             "|---|" + "---|" * len(METRICS)]
+    lines = [f"{title}:", "", "| checker | " + " | ".join(RATIO_METRICS) + " |",
+             "|---|" + "---|" * len(RATIO_METRICS)]
     for c in checkers:
         cells = []
-        for m in METRICS:
+        for m in RATIO_METRICS:
             r = paired_ratio(rows, scenario, c, m, min_mission=min_mission)
             cells.append("n/a" if r["ratio"] is None else
                          f"{r['ratio']:.3f} [{r['lo']:.3f}, {r['hi']:.3f}] (n={r['pairs']})")

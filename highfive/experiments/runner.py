@@ -32,6 +32,7 @@ ROW_KEYS = (
     "time_to_first_solution_s", "iterations", "iterations_to_first_solution",
     "rejected_samples", "classical_checks", "cache_hits", "cache_size", "path_cost",
     "hand_path_length_m", "path_file", "scene_file", "audited_collision", "peak_rss_mb",
+    "verification_s",
 )
 
 # The reference peer's row name (``--with-ompl``): OMPL's RRTstar, our exact checker.
@@ -155,6 +156,9 @@ def run_job(job: Job) -> list[dict]:
             "status": m.status.value if m is not None else "not_attempted",
             "solved": solved,
             "wall_time_s": float(sum(a.wall_time_s for a in m.attempts)) if m else None,
+            # the final exact re-check at a fine step, the same work for every checker
+            "verification_s": (float(sum(a.time_split.get("verification", 0.0)
+                                         for a in m.attempts)) if m else None),
             "time_to_first_solution_s": _finite_or_none(r.time_to_first_solution_s if r else None),
             "iterations": int(r.iterations) if r else 0,
             "iterations_to_first_solution": r.iterations_to_first_solution if r else None,
@@ -208,6 +212,7 @@ def run_ompl_job(job: Job) -> list[dict]:
         row = {"scenario": job.scenario, "trial": job.trial, "seed": job.seed,
                "checker": OMPL_CHECKER, "mission": index, "status": "not_attempted",
                "solved": False, "wall_time_s": None, "time_to_first_solution_s": None,
+               "verification_s": None,
                "iterations": None, "iterations_to_first_solution": None, "rejected_samples": None,
                "classical_checks": 0, "cache_hits": 0, "cache_size": 0, "path_cost": None,
                "hand_path_length_m": None, "path_file": job.path_file,
