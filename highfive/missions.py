@@ -302,10 +302,15 @@ def _plan_one(planner: RRTStar, exact, timed_verifier, index, q_start, goals, rn
             path = result.path
             times = (result.times if result.times is not None
                      else time_parametrize(path, VELOCITY_LIMITS, t_move, space=planner.space))
+            # the planner's own final check already ran the same exact checker on the same
+            # timed edges when it was given this verifier; then only the wait is new
+            verified = planner.verifier is timed_verifier and result.times is not None
             if wait > 0:
                 path = np.vstack([q_start[None], path])
                 times = np.concatenate([[t_start], times])
-            if not static and not verify_path(timed_verifier, path, times):
+            to_check = (path[:2], times[:2]) if verified else (path, times)
+            if not static and (not verified or wait > 0) and not verify_path(
+                    timed_verifier, *to_check):
                 problem = f"timed path collides with a moving obstacle (start {t_move:.2f} s)"
         elif not static and result.status in (PlannerStatus.INVALID_GOAL,
                                               PlannerStatus.INVALID_START):

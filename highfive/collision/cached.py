@@ -175,7 +175,9 @@ class CachedChecker:
         new_regions, refs = [], []
         for q, ti in zip(Q, tt, strict=True):
             seen = set()
-            for w in self.exact.witnesses(q, float(ti)):
+            # the deepest contacts only: one region per (body, obstacle), at most
+            # WITNESSES_PER_COLLISION per configuration
+            for w in self.exact.witnesses(q, float(ti))[:self.WITNESSES_PER_COLLISION]:
                 self._witnesses += 1
                 if w.obstacle.startswith("self:") or (w.body, w.obstacle) in seen:
                     continue
@@ -439,6 +441,7 @@ class CachedChecker:
         return free
 
     TRACK_STRIDE = 6
+    WITNESSES_PER_COLLISION = 3
 
     def _track_certificates(self, points, edge_index, times) -> np.ndarray:
         """Certified-free mask of edge points (see :meth:`_check_points`)."""

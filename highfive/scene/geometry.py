@@ -62,9 +62,15 @@ class Primitive:
         if not self.waypoints:
             base = np.asarray(self.position, dtype=float)
             return base if np.ndim(t) == 0 else np.tile(base, (len(np.atleast_1d(t)), 1))
-        W = np.asarray(self.waypoints, dtype=float)
+        W = self.__dict__.get("_W")
+        if W is None or len(W) != len(self.waypoints):
+            W = self.__dict__["_W"] = np.asarray(self.waypoints, dtype=float)
         t = np.asarray(t, dtype=float)
-        out = np.stack([np.interp(t, W[:, 0], W[:, i]) for i in (1, 2, 3)], axis=-1)
+        if t.ndim == 0:
+            return np.array([np.interp(t, W[:, 0], W[:, i]) for i in (1, 2, 3)])
+        out = np.empty(t.shape + (3,))
+        for k, i in enumerate((1, 2, 3)):
+            out[..., k] = np.interp(t, W[:, 0], W[:, i])
         return out
 
     def to_dict(self) -> dict:
