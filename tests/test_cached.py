@@ -367,7 +367,7 @@ def test_transported_regions_claim_only_collisions_in_the_moved_scene(transporte
     free = b.exact.are_configs_free(X)
     moved_claims = a.cache.contains(X)
     scratch_claims = b.cache.contains(X)
-    assert moved_claims.sum() > 2000 and scratch_claims.sum() > 2000
+    assert moved_claims.sum() > 1000 and scratch_claims.sum() > 1000
     assert not (moved_claims & free).any()
     assert not (scratch_claims & free).any()
 

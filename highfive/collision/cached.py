@@ -175,8 +175,9 @@ class CachedChecker:
         new_regions, refs = [], []
         for q, ti in zip(Q, tt, strict=True):
             seen = set()
-            # the deepest contacts only: one region per (body, obstacle), at most
-            # WITNESSES_PER_COLLISION per configuration
+            # the deepest contact(s) only: measured on rooms, regions from further
+            # witnesses of the same configuration avoided no exact check but cost their
+            # build time
             for w in self.exact.witnesses(q, float(ti))[:self.WITNESSES_PER_COLLISION]:
                 self._witnesses += 1
                 if w.obstacle.startswith("self:") or (w.body, w.obstacle) in seen:
@@ -441,7 +442,7 @@ class CachedChecker:
         return free
 
     TRACK_STRIDE = 6
-    WITNESSES_PER_COLLISION = 3
+    WITNESSES_PER_COLLISION = 1  # regions learned per colliding configuration
 
     def _track_certificates(self, points, edge_index, times) -> np.ndarray:
         """Certified-free mask of edge points (see :meth:`_check_points`)."""
