@@ -34,7 +34,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check highfive tests
 
 test: $(STAMP) debs lint
-	$(PY) -m pytest -q -p no:cacheprovider
+	$(PY) -m pytest -p no:cacheprovider
 
 compare: $(STAMP) debs
 	$(PY) -m highfive.experiments.compare --out experiments/results/latest
