@@ -636,11 +636,12 @@ def _fine_recheck_linear(exact, path: np.ndarray, step: float = FINE_STEP) -> bo
     return all(bool(np.all(exact.are_configs_free(P[sl]))) for sl in _batches(len(P), 2000))
 
 
-def _run_ompl(exact, space, start, goal, time_limit: float, range_: float, threshold: float,
-              *, return_path: bool = False):
-    """One OMPL RRTstar run, stopped at its first exact solution.
+def _ompl_setup(exact, space, start, goal, range_: float, threshold: float,
+                cost_threshold: float):
+    """OMPL RRTstar on our problem: R^7 with our bounds (continuous joints [-pi, pi], OMPL
+    does not wrap), our exact checker as the validity callback, our edge step.
 
-    With ``return_path``, the solution's states (R^7, as OMPL moves) are in ``"path"``.
+    Returns (simple_setup, calls) where calls = [validity calls, seconds in them].
     """
     from ompl import base as ob
     from ompl import geometric as og
@@ -650,7 +651,7 @@ def _run_ompl(exact, space, start, goal, time_limit: float, range_: float, thres
     dim = space.dimension
     ss_space = ob.RealVectorStateSpace(dim)
     bounds = ob.RealVectorBounds(dim)
-    for i in range(dim):  # continuous joints: [-pi, pi] (OMPL does not wrap)
+    for i in range(dim):
         bounds.setLow(i, float(space.lower[i]))
         bounds.setHigh(i, float(space.upper[i]))
     ss_space.setBounds(bounds)
@@ -677,9 +678,21 @@ def _run_ompl(exact, space, start, goal, time_limit: float, range_: float, thres
     planner.setRange(range_)
     ss.setPlanner(planner)
     objective = ob.PathLengthOptimizationObjective(si)
-    objective.setCostThreshold(ob.Cost(float("inf")))  # any solution satisfies: stop at first
+    objective.setCostThreshold(ob.Cost(cost_threshold))
     ss.setOptimizationObjective(objective)
     ss.setup()
+    return ss, calls
+
+
+def _run_ompl(exact, space, start, goal, time_limit: float, range_: float, threshold: float,
+              *, return_path: bool = False):
+    """One OMPL RRTstar run, stopped at its first exact solution.
+
+    With ``return_path``, the solution's states (R^7, as OMPL moves) are in ``"path"``.
+    """
+    dim = space.dimension
+    # any solution satisfies an infinite cost threshold: stop at the first
+    ss, calls = _ompl_setup(exact, space, start, goal, range_, threshold, float("inf"))
     t0 = time.perf_counter()
     status = ss.solve(time_limit)
     wall = time.perf_counter() - t0
@@ -734,38 +747,9 @@ def _run_ompl_anytime(exact, space, start, goal, time_limit: float, range_: floa
     ``solve`` is called once per checkpoint interval on the same planner (RRTstar keeps
     its tree between calls), so the best cost is read at each checkpoint.
     """
-    from ompl import base as ob
-    from ompl import geometric as og
-    from ompl import util as ou
-
-    ou.setLogLevel(ou.LOG_WARN)
     dim = space.dimension
-    ss_space = ob.RealVectorStateSpace(dim)
-    bounds = ob.RealVectorBounds(dim)
-    for i in range(dim):
-        bounds.setLow(i, float(space.lower[i]))
-        bounds.setHigh(i, float(space.upper[i]))
-    ss_space.setBounds(bounds)
-    ss = og.SimpleSetup(ss_space)
-
-    def valid(state) -> bool:
-        return exact.is_config_free(np.fromiter((state[i] for i in range(dim)), float, dim))
-
-    ss.setStateValidityChecker(valid)
-    s_state, g_state = ss_space.allocState(), ss_space.allocState()
-    for i in range(dim):
-        s_state[i] = float(start[i])
-        g_state[i] = float(goal[i])
-    ss.setStartAndGoalStates(s_state, g_state, threshold)
-    si = ss.getSpaceInformation()
-    si.setStateValidityCheckingResolution(space.edge_step / ss_space.getMaximumExtent())
-    planner = og.RRTstar(si)
-    planner.setRange(range_)
-    ss.setPlanner(planner)
-    objective = ob.PathLengthOptimizationObjective(si)
-    objective.setCostThreshold(ob.Cost(0.0))  # never satisfied: run the whole budget
-    ss.setOptimizationObjective(objective)
-    ss.setup()
+    # a zero cost threshold is never satisfied: run the whole budget
+    ss, _ = _ompl_setup(exact, space, start, goal, range_, threshold, 0.0)
 
     def current():
         if not ss.haveExactSolutionPath():

@@ -80,6 +80,25 @@ def make_checker(name: str, scenario: Scenario):
     return CachedChecker(scenario, mode="certified", free_space=True)
 
 
+def open_problem(scenario_name_or_file: str, seed: int | None, checker_name: str):
+    """The scenario and its checker for a command-line tool.
+
+    Raises:
+        ValueError: with a one-line message naming the bad scenario, file or checker.
+    """
+    from highfive.scene import ScenarioError, get_scenario
+
+    try:
+        scenario = get_scenario(scenario_name_or_file, seed)
+    except (ScenarioError, OSError) as error:
+        raise ValueError(str(error)) from None
+    try:
+        checker = make_checker(checker_name, scenario)
+    except CheckerUnavailableError as error:
+        raise ValueError(str(error)) from None
+    return scenario, checker
+
+
 def exact_checker_of(checker, scenario: Scenario):
     """The exact (classical) checker behind ``checker`` (itself if it is one)."""
     from highfive.collision.classical import ClassicalChecker

@@ -64,19 +64,14 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
 
     quiet_drake_logging()
-    from highfive.missions import CheckerUnavailableError, make_checker, plan_missions
+    from highfive.missions import open_problem, plan_missions
     from highfive.planning import RRTStarOptions
-    from highfive.scene import ScenarioError, export, get_scenario
+    from highfive.scene import export
     from highfive.util import atomic_write_json, git_commit, versions
 
     try:
-        scenario = get_scenario(args.scenario, args.seed)
-    except (ScenarioError, ValueError, OSError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
-        checker = make_checker(args.checker, scenario)
-    except (CheckerUnavailableError, ValueError) as error:
+        scenario, checker = open_problem(args.scenario, args.seed, args.checker)
+    except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

@@ -55,18 +55,12 @@ def main(argv: list[str] | None = None) -> int:
     def progress(message: str) -> None:
         print(f"[visualize] {message}", file=sys.stderr, flush=True)
 
-    from highfive.missions import CheckerUnavailableError, make_checker
+    from highfive.missions import open_problem
     from highfive.planning import RRTStarOptions
-    from highfive.scene import ScenarioError, get_scenario
 
     try:
-        scenario = get_scenario(args.scenario, args.seed)
-    except (ScenarioError, ValueError, OSError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
-        checker = make_checker(args.checker, scenario)
-    except (CheckerUnavailableError, ValueError) as error:
+        scenario, checker = open_problem(args.scenario, args.seed, args.checker)
+    except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
