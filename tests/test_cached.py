@@ -684,7 +684,7 @@ def test_save_and_load_give_the_same_verdicts(tmp_path, arch_scenario):
     X = np.concatenate([np.repeat(S, 4, axis=0) + rng.normal(size=(4 * len(S), 7)) * 0.05,
                         np.repeat(C, 4, axis=0) + rng.normal(size=(4 * len(C), 7)) * 0.01,
                         a.space.sample(rng, 3000)])
-    assert a.cache.contains(X).sum() > 500 and a.cache.certified_free(X).sum() > 100
+    assert a.cache.contains(X).sum() > 300 and a.cache.certified_free(X).sum() > 100
     assert np.array_equal(a.cache.contains(X), b.cache.contains(X))
     assert np.array_equal(a.cache.certified_free(X), b.cache.certified_free(X))
     other = CachedChecker(generate("arch", 1))

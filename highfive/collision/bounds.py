@@ -4,7 +4,8 @@ Each robot body is enclosed in a capsule (a segment with a radius): the base cyl
 the capsule of its axis with the base radius, the column and the arm links in the
 capsules of their axes, the hand box in the capsule of its long axis with the radius of
 its cross-section's half-diagonal. Distances from an enclosing shape never exceed the
-true distances, so every number here is a lower bound:
+true distances, so every positive number here is a lower bound on the distance (a
+negative one only says the shapes may touch; only positive bounds certify anything):
 
 * capsule to box: min over the segment of max_i (|l_i(t)| - h_i) (l: the segment point
   in the box's frame, h: half sizes), minus the capsule radius. The max of the face

@@ -507,8 +507,17 @@ class CSpaceCache:
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         return len(self._region_candidates(Q, t)[0]) / max(len(Q), 1)
 
+    def drop_certificates(self) -> None:
+        """Forget every certificate (their clearances assumed the obstacles' old poses)."""
+        self.certs.keep(np.zeros(self.certs.n, dtype=bool))
+        self._cert_grid.clear()
+        self._indexed_certs = 0
+        self.cert_epoch += 1
+
     def drop_obstacle(self, name: str) -> int:
-        """Forget every region of an obstacle (after a motion that is not planar)."""
+        """Forget every region of an obstacle (after a motion that is not planar), and
+        every certificate (their clearances were measured to the obstacle where it was)."""
+        self.drop_certificates()
         if name not in self._obstacle_id:
             return 0
         keep = self.regions["obstacle"] != self._obstacle_id[name]
@@ -524,7 +533,12 @@ class CSpaceCache:
         The obstacle is rotated by ``dyaw`` about the floor point ``about`` and then
         translated by (dx, dy). Moving the robot with it (q1, q2 rotated and shifted the
         same way, q3 + dyaw) changes no collision, so each region maps exactly.
+        Certificates are dropped (clearances were measured to the old pose). For an
+        obstacle on a known trajectory (``moving``), use the scene time instead.
         """
+        if name in self._moving_index:
+            raise ValueError(f"{name}: a moving obstacle's regions follow its trajectory")
+        self.drop_certificates()
         if name not in self._obstacle_id:
             return 0
         sel = np.flatnonzero(self.regions["obstacle"] == self._obstacle_id[name])
@@ -585,8 +599,9 @@ class CSpaceCache:
         dm = (np.full((n, M, NB), np.inf) if d_moving is None
               else np.asarray(d_moving, float) - CERT_MARGIN)
         ds = np.full((n, P), np.inf) if d_self is None else np.asarray(d_self, float) - CERT_MARGIN
-        r_xy = np.minimum(np.minimum(D.min(axis=1), dm.reshape(n, -1).min(axis=1)),
-                          ds.min(axis=1))
+        # every body moves at least |dq1| + |dq2| with the base: the environment
+        # clearances bound it (self distances do not change with the base)
+        r_xy = np.minimum(D.min(axis=1), dm.reshape(n, -1).min(axis=1))
         born = self._clock + 1 + np.arange(n)
         self._clock += n
         ids = self.certs.extend(s=S, d=D, d_moving=dm, d_self=ds, ref=ref, t0=t0,
@@ -645,7 +660,10 @@ class CSpaceCache:
         if self.robot_pairs:
             ds = C["d_self"][ci]
             self_cost = dq @ self.pair_weights
-            slack = np.minimum(slack, np.min((ds - self_cost) / np.maximum(ds, 1e-9), axis=1))
+            with np.errstate(invalid="ignore"):
+                pair_slack = np.where(np.isinf(ds), np.inf,
+                                      (ds - self_cost) / np.maximum(ds, 1e-9))
+            slack = np.minimum(slack, np.min(pair_slack, axis=1))
         angles = (dq[:, 2] <= math.pi / 2) & (dq[:, 6] <= math.pi / 2)
         out[keep] = np.where(angles, slack, -1.0)
         return out

@@ -276,9 +276,11 @@ class CachedChecker:
         tt = np.broadcast_to(np.asarray(t, dtype=float), (len(E),))
         keys = [row.tobytes() + tt[i].tobytes() for i, row in enumerate(E)]
         ids = np.array([self._node_cert.get(k, -2) for k in keys], dtype=np.int64)
-        missing = np.flatnonzero(ids == -2)
-        if len(missing):
-            first = {}
+        for _ in range(3):  # an eviction inside certify() invalidates the ids known so far
+            missing = [i for i, k in enumerate(keys) if k not in self._node_cert]
+            if not missing:
+                break
+            first: dict[bytes, int] = {}
             for i in missing:
                 first.setdefault(keys[i], i)
             rows = np.array(list(first.values()))
@@ -289,7 +291,8 @@ class CachedChecker:
                 self._node_epoch = self.cache.cert_epoch
             for r, cid in zip(rows, new_ids, strict=True):
                 self._node_cert[keys[r]] = int(cid)
-            ids = np.array([self._node_cert[k] for k in keys], dtype=np.int64)
+        # ends still unknown after repeated evictions get no certificate (never a stale id)
+        ids = np.array([self._node_cert.get(k, -1) for k in keys], dtype=np.int64)
         return ids
 
     # --- the checker protocol ----------------------------------------------------------

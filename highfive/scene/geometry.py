@@ -215,6 +215,12 @@ def resolve(scenario: Scenario) -> list[Primitive]:
     for i, human in enumerate(humans):
         out.extend(human_primitives(human, i))
     out.extend(obstacle_primitive(o) for o in scenario.obstacles)
+    names = [p.name for p in out]
+    if len(set(names)) != len(names):
+        from highfive.scene.model import ScenarioError
+
+        dup = next(n for i, n in enumerate(names) if names.index(n) != i)
+        raise ScenarioError(f"{scenario.source}: primitive name {dup!r} is used twice")
     return out
 
 

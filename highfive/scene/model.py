@@ -11,6 +11,7 @@ the file and the field.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ import yaml
 SHAPES = ("box", "sphere", "cylinder")
 SHAPE_SIZE_LENGTH = {"box": 3, "sphere": 1, "cylinder": 2}
 OPENING_KINDS = ("arch", "rect")
+RESERVED_NAME = re.compile(r"^(wall|human)\d+/")  # names of generated primitives
 
 
 class ScenarioError(ValueError):
@@ -312,6 +314,10 @@ def scenario_from_dict(data: Any, where: str = "<memory>") -> Scenario:
     for i, n in enumerate(names):
         if names.index(n) != i:
             _fail(where, f"obstacles[{i}].name", f"duplicate name {n!r}")
+        if RESERVED_NAME.match(n):
+            _fail(where, f"obstacles[{i}].name",
+                  f"{n!r} is reserved for generated wall and human parts "
+                  "(wallN/..., humanN/...)")
     missions = [_parse_mission(m, where, f"missions[{i}]")
                 for i, m in enumerate(_list("missions"))]
     seed = data.get("seed")
