@@ -316,7 +316,6 @@ class CSpaceCache:
         })
         self._grid = _MultiGrid(self.lower, self.upper, cell, yaw_bins)
         self._cert_grid = _MultiGrid(self.lower, self.upper, cert_cell, cert_yaw_bins)
-        self._moving_regions: list[int] = []
         self._moving_grids: dict[int, _MultiGrid] = {}
         self._planar: set[tuple[int, str]] = set()
         self._unindexed: list[int] = []
@@ -428,14 +427,12 @@ class CSpaceCache:
             ref = self.regions["ref"][i][:2]
             grid = self._moving_grid(int(self.regions["obstacle"][i]))
             grid.insert(i, bbox[:2] - ref, bbox[2:] - ref, s[2] - half, s[2] + half)
-            self._moving_regions.append(i)
             return
         self._grid.insert(i, bbox[:2], bbox[2:], s[2] - half, s[2] + half)
 
     def _rebuild_region_index(self):
         self._grid.clear()
         self._moving_grids = {}
-        self._moving_regions = []
         self._planar = set()
         R = self.regions
         for i in range(R.n):

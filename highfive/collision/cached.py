@@ -112,7 +112,6 @@ class CachedChecker:
         warm_kernels()
         self._node_cert: dict[bytes, int] = {}
         self._node_epoch = 0
-        self._last_ids = np.zeros(0, dtype=np.int64)
         self.reset_stats()
 
     def _robot_pairs(self) -> list[tuple[int, int]]:
@@ -197,8 +196,16 @@ class CachedChecker:
         self._regions_built += added
         return added
 
-    def learn_free(self, Q, t=0.0) -> np.ndarray:
-        """Clearance queries at Q: certificates where free; returns the free mask."""
+    def _add_certificates(self, Q, proved, env, tt, **kwargs) -> np.ndarray:
+        """Certificates at the proved-free rows of Q; ids per row (-1: none)."""
+        idx = np.flatnonzero(proved)
+        ids = np.full(len(Q), -1, dtype=np.int64)
+        ids[idx] = self.cache.add_certificates(
+            Q[idx], env[idx], t0=tt[idx],
+            **{k: (None if v is None else v[idx]) for k, v in kwargs.items()})
+        return ids
+
+    def _certify_clearance(self, Q, t) -> np.ndarray:
         Q = np.atleast_2d(Q)
         tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
         env, self_, moving = self.exact.clearance(Q, tt, influence=self.influence,
@@ -210,18 +217,9 @@ class CachedChecker:
         free = np.all(env > 0, axis=1) & np.all(self_ > 0, axis=1)
         if moving is not None:
             free &= np.all(moving > 0, axis=(1, 2))
-        idx = np.flatnonzero(free)
-        ids = self.cache.add_certificates(Q[idx], env[idx], t0=tt[idx], d_self=d_self[idx],
-                                          d_moving=None if moving is None else moving[idx])
-        self._last_ids = np.full(len(Q), -1, dtype=np.int64)
-        self._last_ids[idx] = ids
-        return free
+        return self._add_certificates(Q, free, env, tt, d_self=d_self, d_moving=moving)
 
-    def learn_bound(self, Q, t=0.0) -> np.ndarray:
-        """Analytic clearance bounds at Q: certificates where every bound is positive.
-
-        Returns the mask of configurations proved free (the others are undecided).
-        """
+    def _certify_bound(self, Q, t) -> np.ndarray:
         Q = np.atleast_2d(Q)
         tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
         start = time.perf_counter()
@@ -229,44 +227,44 @@ class CachedChecker:
         free = np.all(env > 0, axis=1) & np.all(d_self > 0, axis=1)
         if moving.shape[1]:
             free &= np.all(moving > 0, axis=(1, 2))
-        idx = np.flatnonzero(free)
-        ids = self.cache.add_certificates(Q[idx], env[idx], t0=tt[idx], d_self=d_self[idx],
-                                          d_moving=moving[idx] if moving.shape[1] else None)
-        self._last_ids = np.full(len(Q), -1, dtype=np.int64)
-        self._last_ids[idx] = ids
+        ids = self._add_certificates(Q, free, env, tt, d_self=d_self,
+                                     d_moving=moving if moving.shape[1] else None)
         self._bound_queries += len(Q)
         self._bound_time += time.perf_counter() - start
-        return free
+        return ids
+
+    def _certify_padding(self, Q, t) -> np.ndarray:
+        Q = np.atleast_2d(Q)
+        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+        clear = self.exact.are_configs_clear(Q, tt, padding=self.padding)
+        self._clearance_queries += len(Q)
+        M = len(self.model.moving)
+        d = np.full((len(Q), len(BODY_NAMES)), self.padding)
+        dm = np.full((len(Q), M, len(BODY_NAMES)), self.padding) if M else None
+        return self._add_certificates(Q, clear, d, tt, d_moving=dm)
+
+    def learn_free(self, Q, t=0.0) -> np.ndarray:
+        """Clearance queries at Q: certificates where free; returns the free mask."""
+        return self._certify_clearance(Q, t) >= 0
+
+    def learn_bound(self, Q, t=0.0) -> np.ndarray:
+        """Analytic clearance bounds at Q: certificates where every bound is positive.
+
+        Returns the mask of configurations proved free (the others are undecided).
+        """
+        return self._certify_bound(Q, t) >= 0
 
     def learn_clear(self, Q, t=0.0) -> np.ndarray:
         """Padded exact checks at Q: certificates of clearance ``padding`` where clear.
 
         Returns the clear mask (clear implies free; not clear says nothing).
         """
-        Q = np.atleast_2d(Q)
-        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
-        clear = self.exact.are_configs_clear(Q, tt, padding=self.padding)
-        self._clearance_queries += len(Q)
-        idx = np.flatnonzero(clear)
-        if len(idx):
-            M = len(self.model.moving)
-            d = np.full((len(idx), len(BODY_NAMES)), self.padding)
-            dm = np.full((len(idx), M, len(BODY_NAMES)), self.padding) if M else None
-            ids = self.cache.add_certificates(Q[idx], d, t0=tt[idx], d_moving=dm)
-        self._last_ids = np.full(len(Q), -1, dtype=np.int64)
-        if len(idx):
-            self._last_ids[idx] = ids
-        return clear
+        return self._certify_padding(Q, t) >= 0
 
     def certify(self, Q, t=0.0) -> np.ndarray:
         """Certificates at configurations Q from the configured source; ids (-1: none)."""
-        if self.certificate_source == "bound":
-            self.learn_bound(Q, t)
-        elif self.certificate_source == "padding":
-            self.learn_clear(Q, t)
-        else:
-            self.learn_free(Q, t)
-        return self._last_ids
+        return {"bound": self._certify_bound, "padding": self._certify_padding,
+                "clearance": self._certify_clearance}[self.certificate_source](Q, t)
 
     def _end_certificates(self, E, t) -> np.ndarray:
         """Certificate id of each edge end (a tree node or the new sample), made once."""

@@ -45,7 +45,6 @@ and a fixed trust region. It is not sound; its false-collision rate is measured.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -372,9 +371,3 @@ def build_regions(body: int, body_name: str, p: Primitive, s: np.ndarray, *,
         region = linearised_region(body, body_name, p, s, mode=mode, position=position,
                                    solver=solver)
     return [] if region is None else [region]
-
-
-def time_build(fn, *args, **kwargs):
-    start = time.perf_counter()
-    out = fn(*args, **kwargs)
-    return out, time.perf_counter() - start

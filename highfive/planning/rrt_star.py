@@ -354,9 +354,8 @@ class _TreeMetric:
     test asserts agreement to 1e-12), specialised for the tree's column-major
     storage: only the continuous columns are wrapped (with ``rint``, which gives
     the same magnitude as the space's wrap), in place, and the weighted sum of
-    squares is one matrix-vector product. On the development machine
-    ``space.distance`` over 5000 nodes took ~550 us (a float ``%`` on all seven
-    columns); ``squared`` takes ~40 us, the largest share of the per-iteration
+    squares is one matrix-vector product. Over 5000 nodes ``space.distance`` takes
+    ~175 us here and ``squared`` ~40 us, the largest share of the per-iteration
     overhead.
     """
 
