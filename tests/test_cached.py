@@ -5,7 +5,7 @@ is the footprint grown by the base radius; a thin wall that one arm link pokes
 through), then soundness measured on random scenes (every claim re-checked by the
 exact checker, with the number of claims counted so that the test cannot pass on
 few), then the checker contract run against every checker, the index, caps,
-persistence and the stroke LP.
+persistence (in test_persistence.py) and the stroke LP.
 """
 
 from __future__ import annotations
@@ -663,53 +663,7 @@ def test_the_checker_respects_its_region_cap(rooms_scenario):
     assert cc.cache.num_regions <= 50 and cc.cache.evicted_regions > 0
 
 
-# --- 10. persistence ---------------------------------------------------------------------
-
-
-def test_save_and_load_give_the_same_verdicts(tmp_path, arch_scenario):
-    rng = np.random.default_rng(15)
-    a = CachedChecker(arch_scenario, free_space=True)
-    A = a.space.sample(rng, 200)
-    a.are_edges_free(A, a.space.clip(A + rng.normal(size=A.shape) * 0.3))
-    a.are_configs_free(a.space.sample(rng, 2000))
-    assert a.cache.num_regions > 50 and a.cache.num_certificates > 50
-    path = tmp_path / "cache.npz"
-    a.save(path)
-    b = CachedChecker(arch_scenario, free_space=True)
-    b.load(path)
-    assert (b.cache.num_regions, b.cache.num_certificates) == \
-        (a.cache.num_regions, a.cache.num_certificates)
-    S = a.cache.regions["s"]
-    C = a.cache.certs["s"]
-    X = np.concatenate([np.repeat(S, 4, axis=0) + rng.normal(size=(4 * len(S), 7)) * 0.05,
-                        np.repeat(C, 4, axis=0) + rng.normal(size=(4 * len(C), 7)) * 0.01,
-                        a.space.sample(rng, 3000)])
-    assert a.cache.contains(X).sum() > 300 and a.cache.certified_free(X).sum() > 100
-    assert np.array_equal(a.cache.contains(X), b.cache.contains(X))
-    assert np.array_equal(a.cache.certified_free(X), b.cache.certified_free(X))
-    other = CachedChecker(generate("arch", 1))
-    with pytest.raises(ValueError):
-        other.load(path)
-
-
-def test_eviction_age_survives_a_reload(tmp_path, arch_checker):
-    space = arch_checker.space
-    tmpl = template_region()
-
-    def region(i):
-        ds = np.zeros(7)
-        ds[2] = -3.0 + 0.25 * i
-        return copy_region(tmpl, ds)
-
-    a = CSpaceCache(space.lower, space.upper, max_regions=10)
-    for i in range(10):
-        a.add_region(region(i))
-    a.save(tmp_path / "c.npz", "k")
-    b = CSpaceCache(space.lower, space.upper, max_regions=10)
-    b.load(tmp_path / "c.npz", "k")
-    b.add_region(region(10))  # the newest, zero hits like all others: the oldest two go
-    kept = set(np.round((b.regions["s"][:, 2] + 3.0) / 0.25).astype(int).tolist())
-    assert 10 in kept and 0 not in kept and 1 not in kept
+# --- 10. persistence: tests/test_persistence.py ---------------------------------------
 
 
 # --- 11. shrunk sampling -----------------------------------------------------------------

@@ -41,13 +41,21 @@ evicted and the index is rebuilt.
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import inspect
+import io
 import json
 import math
+import zipfile
+import zlib
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from highfive.collision import regions as _regions
 from highfive.collision.kinematics import LEVER_ARMS
 from highfive.collision.regions import MAX_ROWS, Region
 from highfive.robot.model import BODY_NAMES, CONTINUOUS, URDF_PATH
@@ -55,6 +63,11 @@ from highfive.robot.model import BODY_NAMES, CONTINUOUS, URDF_PATH
 TWO_PI = 2 * math.pi
 NB = len(BODY_NAMES)
 CERT_MARGIN = 1e-6  # metres taken off every clearance before it becomes a certificate
+# Version of the saved file: its layout (arrays, their dtypes and shapes, metadata fields)
+# and the meaning of the stored values (how a region's rows or a certificate's clearances
+# are computed, which margins they already include, how bodies, pairs and obstacles are
+# numbered). Bump it with every change to either: files of another version are refused.
+FORMAT_VERSION = 1
 
 
 _WRAPPED = np.flatnonzero(CONTINUOUS)
@@ -719,41 +732,173 @@ class CSpaceCache:
 
     # --- persistence -------------------------------------------------------------------
 
-    def save(self, path: str | Path, key: str) -> None:
-        """Write the cache to ``path`` (.npz), stamped with ``key`` (model + scene hash)."""
-        import io
+    def _layout(self) -> dict[str, Any]:
+        """How the stored arrays are indexed: bodies, robot pairs, moving obstacles."""
+        return {"bodies": list(BODY_NAMES), "robot_pairs": [list(p) for p in self.robot_pairs],
+                "moving": list(self.moving)}
 
+    def save(self, path: str | Path, key: Mapping[str, Any]) -> None:
+        """Write the cache to ``path`` (.npz, atomically), stamped with ``key``.
+
+        Args:
+            path: the file to write.
+            key: what the contents are valid for (:func:`cache_key`), JSON values; stored
+                field by field, with :data:`FORMAT_VERSION` and the layout, so that
+                :meth:`load` can name the field that differs.
+        """
         from highfive.util import atomic_write_bytes
 
         buf = io.BytesIO()
-        arrays = {f"region_{k}": v for k, v in ((k, self.regions[k]) for k in self.regions.cols)}
+        arrays = {f"region_{k}": self.regions[k] for k in self.regions.cols}
         arrays.update({f"cert_{k}": self.certs[k] for k in self.certs.cols})
-        meta = {"key": key, "obstacles": self.obstacles, "moving": self.moving,
-                "cell": self.cell, "yaw_bins": self.yaw_bins}
+        meta = {"format": FORMAT_VERSION, "key": _plain(key), "layout": self._layout(),
+                "obstacles": self.obstacles, "cell": self.cell, "yaw_bins": self.yaw_bins}
         np.savez_compressed(buf, meta=np.array(json.dumps(meta)), **arrays)
         atomic_write_bytes(path, buf.getvalue())
 
-    def load(self, path: str | Path, key: str) -> None:
-        """Replace the contents with a saved cache; raises ValueError if the key differs."""
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            if meta["key"] != key:
-                raise ValueError(f"{path}: cache was learned for another robot model or scene")
-            self.obstacles = list(meta["obstacles"])
-            self._obstacle_id = {n: i for i, n in enumerate(self.obstacles)}
-            for store, prefix in ((self.regions, "region_"), (self.certs, "cert_")):
-                n = len(data[prefix + "s"])
-                store.n = 0
-                store._alloc(max(64, 1 << max(6, int(n).bit_length())))
-                for k in store.cols:
-                    store.cols[k][:n] = data[prefix + k]
-                store.n = n
+    def load(self, path: str | Path, key: Mapping[str, Any]) -> None:
+        """Replace the contents with a cache saved by :meth:`save`.
+
+        Args:
+            path: the file to read.
+            key: what this cache must be valid for (compared field by field with the key
+                the file was saved with).
+
+        Raises:
+            ValueError: one line naming the reason, when the file is not a readable .npz
+                cache, has no or another format version, another key field or layout
+                (bodies, robot pairs, moving obstacles), or an array that is missing,
+                unexpected, or of the wrong dtype or shape. The cache is left unchanged.
+        """
+        meta, arrays = _read_cache_file(path)
+        if "format" not in meta:
+            raise ValueError(f"{path}: no format version (written by an older highfive; this "
+                             f"one reads format {FORMAT_VERSION}): relearn the cache")
+        if meta["format"] != FORMAT_VERSION:
+            raise ValueError(f"{path}: cache format {meta['format']!r}, this highfive reads "
+                             f"format {FORMAT_VERSION}: relearn the cache")
+        _compare(path, meta.get("key"), _plain(key), "key", "this checker has")
+        _compare(path, meta.get("layout"), self._layout(), "layout", "this cache has")
+        obstacles = meta.get("obstacles")
+        if not (isinstance(obstacles, list) and all(isinstance(o, str) for o in obstacles)):
+            raise ValueError(f"{path}: metadata has no list of obstacle names")
+        sizes = {}
+        for store, prefix in ((self.regions, "region_"), (self.certs, "cert_")):
+            sizes[prefix] = _check_arrays(path, arrays, store.spec, prefix)
+        names = {f"region_{k}" for k in self.regions.spec} | \
+            {f"cert_{k}" for k in self.certs.spec}
+        extra = sorted(set(arrays) - names)
+        if extra:
+            raise ValueError(f"{path}: unexpected array {extra[0]!r}")
+        for name, limit in (("region_obstacle", len(obstacles)), ("region_body", NB)):
+            ids = arrays[name]
+            if len(ids) and (ids.min() < 0 or ids.max() >= limit):
+                raise ValueError(f"{path}: array {name!r} has ids outside [0, {limit})")
+        self.obstacles = list(obstacles)
+        self._obstacle_id = {n: i for i, n in enumerate(self.obstacles)}
+        for store, prefix in ((self.regions, "region_"), (self.certs, "cert_")):
+            n = sizes[prefix]
+            store.n = 0
+            store._alloc(max(64, 1 << max(6, int(n).bit_length())))
+            for k in store.cols:
+                store.cols[k][:n] = arrays[prefix + k]
+            store.n = n
         self._rebuild_region_index()
         self._cert_grid.clear()
         self._indexed_certs = 0
         self._clock = int(max(self.regions["born"].max(initial=0),
                               self.certs["born"].max(initial=0)))
         self.cert_epoch += 1
+
+
+def _plain(key: Mapping[str, Any]) -> dict[str, Any]:
+    """``key`` as it reads back from JSON (tuples become lists), for comparisons."""
+    if not isinstance(key, Mapping):
+        raise TypeError(f"a cache key is a mapping of fields, not {type(key).__name__}")
+    return json.loads(json.dumps(dict(key)))
+
+
+# what a differing hash means, for the error message
+_HASH_FIELDS = {"urdf": "another robot model", "scene": "another scene",
+                "code": "other collision code"}
+
+
+def _compare(path, saved, current: dict, what: str, ours: str) -> None:
+    """Raise a one-line ValueError naming the first field where ``saved`` differs."""
+    if not isinstance(saved, dict):
+        raise ValueError(f"{path}: metadata has no {what} fields")
+    for field, value in current.items():
+        if field not in saved:
+            raise ValueError(f"{path}: saved without {field!r}, {ours} {field}={value!r}")
+        if saved[field] != value:
+            hint = f" ({_HASH_FIELDS[field]})" if what == "key" and field in _HASH_FIELDS else ""
+            raise ValueError(f"{path}: saved with {field}={saved[field]!r}, {ours} "
+                             f"{field}={value!r}{hint}")
+    for field in saved:
+        if field not in current:
+            raise ValueError(f"{path}: saved with {field}={saved[field]!r}, a field unknown "
+                             f"to {ours.removesuffix(' has')}")
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _read_cache_file(path) -> tuple[dict, dict[str, np.ndarray]]:
+    """The metadata and every array of a saved cache, read into memory.
+
+    Raises:
+        ValueError: one line, when the file is not an .npz archive, is corrupt, or has
+            no readable metadata.
+    """
+    with open(path, "rb") as f:
+        magic = f.read(4)
+    if magic != b"PK\x03\x04":
+        raise ValueError(f"{path}: not a cache file (not an .npz archive)")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        raise ValueError(f"{path}: corrupt cache file ({_one_line(exc)})") from None
+    raw = arrays.pop("meta", None)
+    if raw is None:
+        raise ValueError(f"{path}: not a cache file (no metadata)")
+    try:
+        if raw.shape != () or raw.dtype.kind != "U":
+            raise ValueError("not a string")
+        meta = json.loads(str(raw))
+    except ValueError:
+        raise ValueError(f"{path}: corrupt cache file (metadata is not a JSON string)") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: corrupt cache file (metadata is not a JSON object)")
+    return meta, arrays
+
+
+def _check_arrays(path, arrays: dict[str, np.ndarray], spec, prefix: str) -> int:
+    """Check one store's arrays against its spec; returns their common length.
+
+    Raises:
+        ValueError: one line naming the first array that is missing or has the wrong
+            dtype, trailing shape or length.
+    """
+    n = None
+    for name, (shape, dtype, _) in spec.items():
+        full = prefix + name
+        if full not in arrays:
+            raise ValueError(f"{path}: array {full!r} missing")
+        a = arrays[full]
+        if a.dtype != np.dtype(dtype):
+            raise ValueError(f"{path}: array {full!r} has dtype {a.dtype}, expected "
+                             f"{np.dtype(dtype)}")
+        if a.ndim != 1 + len(shape) or a.shape[1:] != tuple(shape):
+            want = "(" + ", ".join(["n", *map(str, shape)]) + ("," if not shape else "") + ")"
+            raise ValueError(f"{path}: array {full!r} has shape {a.shape}, expected {want}")
+        if n is None:
+            n = len(a)
+        elif len(a) != n:
+            first = prefix + next(iter(spec))
+            raise ValueError(f"{path}: array {full!r} has {len(a)} rows, {first!r} has {n}")
+    return 0 if n is None else n
 
 
 def _keep_mask(hits, born, cap) -> np.ndarray:
@@ -780,9 +925,58 @@ def _moved_bbox(bbox, Rz, about, shift) -> np.ndarray:
     return np.concatenate([moved.min(axis=0), moved.max(axis=0)])
 
 
-def cache_key(scene_export: dict) -> str:
-    """Hash of the robot model and the scene (what a saved cache is valid for)."""
+def _sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+@functools.cache
+def _code_hash() -> str:
+    """Hash of the source of the code that decides what the cache stores.
+
+    The collision package (region construction, clearance bounds, kernels, certificates),
+    the robot model and the scene geometry: besides the named margins in the key, their
+    inline numerical margins decide what is stored, so a change there refuses old files.
+    """
+    from highfive.robot import model as robot_model
+    from highfive.scene import geometry
+
+    files = sorted(Path(__file__).parent.glob("*.py"))
+    files += [Path(robot_model.__file__), Path(geometry.__file__)]
     h = hashlib.sha256()
-    h.update(URDF_PATH.read_bytes())
-    h.update(json.dumps(scene_export, sort_keys=True).encode())
+    for f in files:
+        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     return h.hexdigest()[:16]
+
+
+def cache_key(scene_export: dict, *, mode: str, certificate_source: str, edge_step: float,
+              influence: float, bound_influence: float, padding: float) -> dict[str, Any]:
+    """What a saved cache is valid for, field by field (compared by :meth:`CSpaceCache.load`).
+
+    Args:
+        scene_export: the scene (:func:`highfive.scene.geometry.export`), hashed.
+        mode: how regions are built (``certified`` or ``seed``).
+        certificate_source: where certificates get their clearances.
+        edge_step: the exact checker's edge resolution.
+        influence, bound_influence, padding: the clearance caps of Drake's clearance and
+            of the analytic bounds, and the padding of padded checks. Recorded whatever
+            the source: every kind of certificate can be learned by any checker.
+
+    Returns:
+        JSON values: hashes of the robot model (URDF), the scene and the collision code,
+        the settings above, and the margins taken when regions and certificates are made.
+    """
+    depth_share = inspect.signature(_regions.linearised_region).parameters["depth_share"]
+    return {
+        "urdf": _sha(URDF_PATH.read_bytes()),
+        "scene": _sha(json.dumps(scene_export, sort_keys=True).encode()),
+        "code": _code_hash(),
+        "mode": mode,
+        "certificate_source": certificate_source,
+        "edge_step": float(edge_step),
+        "influence": float(influence),
+        "bound_influence": float(bound_influence),
+        "padding": float(padding),
+        "cert_margin": CERT_MARGIN,
+        "region_depth_share": depth_share.default,
+        "seed_trust_radius": _regions.SEED_TRUST_RADIUS,
+    }
