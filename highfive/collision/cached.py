@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from highfive.collision.bounds import ClearanceBound
-from highfive.collision.cache import CSpaceCache, cache_key
+from highfive.collision.cache import CERT_MARGIN, CSpaceCache, cache_key
 from highfive.collision.classical import ClassicalChecker, edge_samples
 from highfive.collision.regions import build_regions
 from highfive.robot.model import BODY_NAMES
@@ -108,7 +108,9 @@ class CachedChecker:
                                  robot_pairs=self.robot_pairs)
         self.bound = ClearanceBound(list(self.primitives.values()), self.robot_pairs,
                                     influence=bound_influence)
-        self.key = cache_key(export(scenario))
+        self.key = cache_key(export(scenario), mode=mode, certificate_source=certificate_source,
+                             edge_step=self.space.edge_step, influence=influence,
+                             bound_influence=bound_influence, padding=padding)
         warm_kernels()
         self._node_cert: dict[bytes, int] = {}
         self._node_epoch = 0
@@ -205,7 +207,32 @@ class CachedChecker:
             **{k: (None if v is None else v[idx]) for k, v in kwargs.items()})
         return ids
 
-    def _certify_clearance(self, Q, t) -> np.ndarray:
+    @staticmethod
+    def _proved_free(env, self_, moving) -> np.ndarray:
+        """Rows whose every clearance exceeds CERT_MARGIN (metres).
+
+        The certificates take CERT_MARGIN off every clearance
+        (:meth:`highfive.collision.cache.CSpaceCache.add_certificates`); a configuration
+        is called free on the same terms, so a clearance in (0, CERT_MARGIN], within
+        the error of the distance computation, proves nothing.
+
+        Args:
+            env: (n, 6) clearances to the static obstacles, metres.
+            self_: (n, P) or (n, 6) self clearances, metres.
+            moving: (n, M, 6) clearances to the moving obstacles, metres, or None.
+        """
+        free = np.all(env > CERT_MARGIN, axis=1) & np.all(self_ > CERT_MARGIN, axis=1)
+        if moving is not None and moving.shape[1]:
+            free &= np.all(moving > CERT_MARGIN, axis=(1, 2))
+        return free
+
+    def _certify_clearance(self, Q, t, *, return_contact: bool = False):
+        """Certificates from Drake's per-body clearance; ids per row (-1: none).
+
+        With ``return_contact``, also the rows where some clearance is below
+        -CERT_MARGIN (a contact that deep is certain; shallower ones are left to the
+        exact check).
+        """
         Q = np.atleast_2d(Q)
         tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
         env, self_, moving = self.exact.clearance(Q, tt, influence=self.influence,
@@ -214,19 +241,21 @@ class CachedChecker:
         pairs = np.array(self.robot_pairs, dtype=int).reshape(-1, 2)
         # a pair's distance is at least each of its bodies' smallest self distance
         d_self = np.maximum(self_[:, pairs[:, 0]], self_[:, pairs[:, 1]])
-        free = np.all(env > 0, axis=1) & np.all(self_ > 0, axis=1)
+        free = self._proved_free(env, self_, moving)
+        ids = self._add_certificates(Q, free, env, tt, d_self=d_self, d_moving=moving)
+        if not return_contact:
+            return ids
+        contact = (env.min(axis=1) < -CERT_MARGIN) | (self_.min(axis=1) < -CERT_MARGIN)
         if moving is not None:
-            free &= np.all(moving > 0, axis=(1, 2))
-        return self._add_certificates(Q, free, env, tt, d_self=d_self, d_moving=moving)
+            contact |= moving.min(axis=(1, 2)) < -CERT_MARGIN
+        return ids, contact
 
     def _certify_bound(self, Q, t) -> np.ndarray:
         Q = np.atleast_2d(Q)
         tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
         start = time.perf_counter()
         env, moving, d_self = self.bound.compiled(Q, tt)
-        free = np.all(env > 0, axis=1) & np.all(d_self > 0, axis=1)
-        if moving.shape[1]:
-            free &= np.all(moving > 0, axis=(1, 2))
+        free = self._proved_free(env, d_self, moving)
         ids = self._add_certificates(Q, free, env, tt, d_self=d_self,
                                      d_moving=moving if moving.shape[1] else None)
         self._bound_queries += len(Q)
@@ -396,13 +425,19 @@ class CachedChecker:
                                                                                len(idx)]))
             is_probe = (local % self.advance_stride == 0) | last
             probe = idx[is_probe]
-            ids = self.certify(points[probe], times[probe])
-            known_free[probe[ids >= 0]] = True
             if self.certificate_source == "clearance":
-                bad = probe[ids < 0]
+                # a probe decides its edge only on clear evidence: clearance above the
+                # margin (certified free) or a contact deeper than it; the others stay
+                # undecided and go to the exact check
+                ids, contact = self._certify_clearance(points[probe], times[probe],
+                                                       return_contact=True)
+                bad = probe[contact]
                 if len(bad):
                     free[np.unique(edge_index[bad])] = False
                     self.learn_collisions(points[bad], times[bad])
+            else:
+                ids = self.certify(points[probe], times[probe])
+            known_free[probe[ids >= 0]] = True
             cert = np.full(len(idx), -1, dtype=np.int64)
             cert[is_probe] = ids
             pos = np.arange(len(idx))
@@ -507,7 +542,20 @@ class CachedChecker:
     # --- persistence -------------------------------------------------------------------
 
     def save(self, path) -> None:
+        """Write the cache to ``path`` (.npz, atomically), stamped with :attr:`key`."""
         self.cache.save(path, self.key)
 
     def load(self, path) -> None:
+        """Replace the cache with one saved by a checker of the same :attr:`key`.
+
+        The key names the robot model, the scene, the collision code, the mode, the
+        certificate settings, the edge step and the margins; a file saved under another
+        one (say a ``seed`` cache, whose regions are not sound, into a ``certified``
+        checker) is refused.
+
+        Raises:
+            ValueError: one line naming the field that differs, or why the file is not a
+                valid cache (see :meth:`highfive.collision.cache.CSpaceCache.load`); the
+                cache is left unchanged.
+        """
         self.cache.load(path, self.key)
