@@ -272,3 +272,73 @@ def test_dask_local_cluster(tmp_path):
         job = Job("arch", "arch", 0, 0, "classical", 1.0, str(tmp_path), "scenes/arch-t0.json")
         results = list(run_jobs([job], scheduler=client))
     assert len(results) == 1 and results[0][1][0]["checker"] == "classical"
+
+
+def _labels(argv):
+    jobs, _ = compare.build_jobs(compare.parse_args(argv + ["--trials", "1",
+                                                            "--checkers", "classical"]))
+    return [(job.scenario, job.source) for job in jobs]
+
+
+@pytest.fixture
+def scenario_file(tmp_path):
+    from pathlib import Path
+
+    file = tmp_path / "extra.yaml"
+    file.write_text((Path(__file__).resolve().parents[1] / "experiments" / "scenarios"
+                     / "arch.yaml").read_text())
+    return file
+
+
+def test_scenario_file_runs_with_the_builtins(scenario_file):
+    extra = ("extra", str(scenario_file.resolve()))
+    assert _labels(["--scenario-file", str(scenario_file)]) == [
+        ("arch", "arch"), ("rooms", "rooms"), ("missions", "missions"), extra]
+    assert _labels(["--scenario", "rooms", "--scenario-file", str(scenario_file)]) == [
+        ("rooms", "rooms"), extra]
+    assert _labels(["--scenario", "none", "--scenario-file", str(scenario_file)]) == [extra]
+    assert _labels([]) == [("arch", "arch"), ("rooms", "rooms"), ("missions", "missions")]
+
+
+def test_scenario_file_labels_are_unique(tmp_path, scenario_file):
+    files = []
+    for name in ("a", "b", "c"):
+        (tmp_path / name).mkdir()
+        for stem in ("arch", "extra"):
+            files.append(tmp_path / name / f"{stem}.yaml")
+            files[-1].write_text(scenario_file.read_text())
+    argv = ["--scenario", "arch"]
+    for file in files:
+        argv += ["--scenario-file", str(file)]
+    labels = [label for label, _ in _labels(argv)]
+    assert labels[:3] == ["arch", "file-arch", "extra"] and len(set(labels)) == 7
+
+
+def test_scenario_none_help_and_errors(scenario_file, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        compare.parse_args(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--scenario none" in text and "--resume" in text
+    for argv in (["--scenario", "none"], ["--scenario", "none", "--scenario", "arch",
+                                          "--scenario-file", str(scenario_file)]):
+        assert compare.main(argv + ["--out", str(tmp_path), "--quiet"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("compare: error:") and "none" in err and "\n" not in err
+
+
+def test_resume_config_difference(scenario_file):
+    def config(*argv):
+        return compare.run_config(compare.build_jobs(compare.parse_args(
+            ["--scenario", "none", "--scenario-file", str(scenario_file), *argv]))[0])
+
+    base = config("--quick", "--checkers", "classical,cached")
+    assert compare.config_difference(base, config(
+        "--trials", "1", "--time-limit", "8", "--checkers", "cached,classical",
+        "--workers", "7", "--quiet")) is None
+    assert "--time-limit (8.0 there, 9.0 here)" in compare.config_difference(
+        base, config("--quick", "--time-limit", "9", "--checkers", "classical,cached"))
+    assert "--improve" in compare.config_difference(
+        base, config("--quick", "--improve", "1", "--checkers", "classical,cached"))
+    scenario_file.write_text(scenario_file.read_text() + "# changed\n")
+    assert compare.config_difference(base, config("--quick", "--checkers", "classical,cached")) \
+        == "--scenario-file extra.yaml (its contents changed)"

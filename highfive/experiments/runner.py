@@ -5,16 +5,23 @@ order with one checker object (so its cache is carried from mission to mission),
 writes the path file, audits every mission's path with an independent exact checker
 at a fine edge step, and returns one row per mission. Jobs are independent and
 deterministic in their seeds, so they run in any order on any number of processes
-(:func:`run_jobs`: a local process pool, or a Dask cluster).
+(:func:`run_jobs`: a local process pool, or a Dask cluster). Local workers leave the
+hangup and interrupt signals to the parent, which stops them, and die with the parent
+even when it is killed outright.
 """
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import math
 import multiprocessing
+import os
 import resource
 import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
@@ -42,6 +49,12 @@ OMPL_CHECKER = "ompl-rrtstar"
 OMPL_N_GOALS = 6
 # OMPL's goal tolerance (C-space metric units), as highfive.bench's default.
 OMPL_GOAL_THRESHOLD = 0.01
+# prctl(2) option: the signal this process gets when its parent thread ends (Linux).
+PR_SET_PDEATHSIG = 1
+# Seconds between a worker's checks that its parent lives (where prctl is missing).
+PARENT_POLL_S = 1.0
+# Seconds a stopped worker gets to end after SIGTERM before SIGKILL.
+STOP_GRACE_S = 3.0
 
 
 def ompl_available() -> bool:
@@ -267,10 +280,53 @@ def run_ompl_job(job: Job) -> list[dict]:
     return rows
 
 
-def _worker_init() -> None:
-    """Workers ignore Ctrl-C: the parent handles it and stops them."""
+def _worker_init(parent_pid: int) -> None:
+    """Set up a local worker process.
+
+    Workers ignore SIGINT and SIGHUP, which a terminal sends to the whole process group:
+    the parent handles them and stops its workers. SIGTERM keeps its default action (the
+    parent stops workers with it). A worker also dies with its parent, however the
+    parent ends (:func:`_die_with_parent`).
+
+    Args:
+        parent_pid: the process id of the parent that started this worker.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "SIGHUP"):
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    _die_with_parent(parent_pid)
     quiet_drake()
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """End this process when ``parent_pid`` ends, even by SIGKILL.
+
+    On Linux the kernel sends SIGKILL on the parent's death (prctl ``PR_SET_PDEATHSIG``;
+    the parent pool starts its workers from the thread that runs :func:`run_jobs`, which
+    ends only with the process). Elsewhere a daemon thread polls the parent pid every
+    :data:`PARENT_POLL_S` seconds. Either way a parent that died before this call ends
+    this process at once.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            zero = ctypes.c_ulong(0)
+            armed = libc.prctl(PR_SET_PDEATHSIG, ctypes.c_ulong(signal.SIGKILL),
+                               zero, zero, zero) == 0
+        except (OSError, AttributeError):
+            armed = False
+        if armed:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            return
+    threading.Thread(target=_watch_parent, args=(parent_pid,), name="highfive-parent-watch",
+                     daemon=True).start()
+
+
+def _watch_parent(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 def quiet_drake() -> None:
@@ -288,6 +344,10 @@ def run_jobs(jobs: list[Job], *, workers: int = 1, scheduler: str | None = None
              ) -> Iterator[tuple[Job, list[dict]]]:
     """Run jobs; yields (job, rows) as each completes (order: completion).
 
+    Any exception inside the generator (a signal turned into one, a broken pool), and
+    closing it early, stop the workers: queued jobs are cancelled, running ones ended.
+    Consume it in the thread that created it: local workers die with that thread.
+
     Args:
         jobs: the jobs.
         workers: local worker processes (ignored with a scheduler).
@@ -296,12 +356,14 @@ def run_jobs(jobs: list[Job], *, workers: int = 1, scheduler: str | None = None
     Raises:
         RuntimeError: a scheduler was given but ``dask.distributed`` is not installed.
     """
+    if not jobs:
+        return
     if scheduler is not None:
         yield from _run_dask(jobs, scheduler)
         return
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context,
-                               initializer=_worker_init)
+                               initializer=_worker_init, initargs=(os.getpid(),))
     try:
         pending = {pool.submit(run_job, job): job for job in jobs}
         while pending:
@@ -316,14 +378,19 @@ def run_jobs(jobs: list[Job], *, workers: int = 1, scheduler: str | None = None
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:
-    """Cancel what is queued and end this pool's worker processes."""
+    """Cancel what is queued and end this pool's worker processes (SIGTERM, then SIGKILL)."""
     processes = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         if process.is_alive():
             process.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
     for process in processes:
-        process.join(timeout=5)
+        process.join(timeout=max(0.0, deadline - time.monotonic()))
+    for process in processes:
+        if process.is_alive():
+            process.kill()
+            process.join(timeout=STOP_GRACE_S)
 
 
 def dask_available() -> bool:
@@ -342,8 +409,15 @@ def _run_dask(jobs: list[Job], scheduler) -> Iterator[tuple[Job, list[dict]]]:
                            "(pip install 'dask[distributed]', the 'cluster' extra)") from None
     client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
     futures = {client.submit(run_job, job, pure=False): job for job in jobs}
-    for future in as_completed(list(futures)):
-        yield futures[future], future.result()
+    try:
+        for future in as_completed(list(futures)):
+            yield futures[future], future.result()
+    except BaseException:
+        client.cancel(list(futures))
+        raise
+    finally:
+        if client is not scheduler:
+            client.close()
 
 
 def job_dict(job: Job) -> dict:
