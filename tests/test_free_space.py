@@ -14,8 +14,9 @@ import math
 import numpy as np
 import pytest
 
-from highfive.collision.cache import CSpaceCache
+from highfive.collision.cache import CERT_MARGIN, CSpaceCache
 from highfive.collision.cached import CachedChecker
+from highfive.collision.classical import ClassicalChecker
 from highfive.collision.kinematics import LEVER_ARMS
 from highfive.robot.model import BASE_RADIUS
 from highfive.scene import generate, scenario_from_dict
@@ -253,3 +254,97 @@ def test_a_touching_configuration_is_not_certified(box_scenario, box_checker):
     touching[0] = 0.4  # base surface on the crate's face
     assert not box_checker.is_config_free(touching)
     assert not cc.cache.certified_free(touching[None])[0]
+
+
+# --- 5. near-parallel contact and the certificates' margin -------------------------------
+
+POST_TILT = 9e-7  # rad: the upper arm this far from vertical (q4), below the 1e-6 at
+# which a closed form with an "almost parallel" branch fixes one closest point
+
+
+def post_case(gap: float, tilt: float = POST_TILT, yaw: float = 0.0):
+    """The upper arm tilted ``tilt`` rad (q4) past a vertical cylinder post.
+
+    The post (radius 0.1 m, z 1.0..1.2 m) stands beside the arm on the side it leans to,
+    so the arm's axis and the post's axis are ``tilt`` from parallel and their distance
+    shrinks upwards along the post; ``gap`` is the true distance between the arm's
+    cylinder and the post's top rim, metres (negative: penetration). The whole setup is
+    turned by ``yaw`` about the base axis (q3 = yaw). Returns the scenario and the
+    configuration.
+    """
+    y = 0.1 + (0.025 + gap) / math.cos(tilt) + 0.4 * math.tan(tilt)
+    sc = scenario_from_dict({
+        "name": f"post{gap:+.1e}", "workspace": {"x": [-2.0, 2.0], "y": [-2.0, 2.0]},
+        "obstacles": [{"name": "post", "shape": "cylinder", "size": [0.1, 0.2],
+                       "position": [y * math.sin(yaw), -y * math.cos(yaw), 1.1]}]})
+    q = np.zeros(7)
+    q[2], q[3], q[4] = yaw, tilt, -1.6  # forearm out along -x, away from the post
+    return sc, q
+
+
+def test_near_parallel_penetration_is_not_certified_free():
+    sc, q = post_case(-1e-7)
+    exact = ClassicalChecker(sc)
+    env, _ = exact.clearance(q[None], influence=1.0)
+    assert env[0, 2] < 0  # Drake's signed distance: the upper arm penetrates the post
+    assert not exact.is_config_free(q)
+    q_b = q.copy()
+    q_b[6] += 0.04  # hand roll: a 2-point edge, the arm does not move
+    assert not exact.is_edge_free(q, q_b)
+    for source in ("bound", "clearance", "padding"):
+        cc = CachedChecker(sc, free_space=True, classical=exact, certificate_source=source)
+        assert not cc.are_configs_free(q[None])[0], source
+        cc = CachedChecker(sc, free_space=True, classical=exact, certificate_source=source)
+        assert not cc.is_edge_free(q, q_b), source
+    cc = CachedChecker(sc, free_space=True, classical=exact)
+    lower, _, _ = cc.bound.compiled(q[None])
+    assert lower[0, 2] == pytest.approx(-1e-7 - 1e-9, abs=1e-10)  # the exact capsule distance
+    assert not cc.learn_bound(q[None])[0]
+
+
+def test_a_clearance_within_the_margin_proves_nothing():
+    """Clear by 5e-7 m: the bound is positive but below CERT_MARGIN, which every
+    certificate takes off its clearances; such a configuration is not certified (its
+    certificate would not contain it), the exact check decides it."""
+    sc, q = post_case(5e-7)
+    exact = ClassicalChecker(sc)
+    assert exact.is_config_free(q)
+    cc = CachedChecker(sc, free_space=True, classical=exact)
+    lower, _, _ = cc.bound.compiled(q[None])
+    assert 0 < lower[0, 2] < CERT_MARGIN
+    assert not cc.learn_bound(q[None])[0]
+    assert cc.cache.num_certificates == 0
+    assert not cc.learn_free(q[None])[0]  # Drake's clearance: the same margin
+    before = cc.exact.stats["classical_checks"]
+    assert cc.are_configs_free(q[None])[0]
+    assert cc.exact.stats["classical_checks"] == before + 1  # decided by the exact check
+    q_b = q.copy()
+    q_b[6] += 0.04
+    for source in ("bound", "clearance"):
+        other = CachedChecker(sc, free_space=True, classical=exact, certificate_source=source)
+        assert other.is_edge_free(q, q_b), source
+
+
+def test_clearance_probes_decide_only_on_clear_evidence(box_scenario, box_checker):
+    """With Drake's clearance as the source, a probe decides its edge only when its
+    clearance is beyond the margin either way: deep inside the crate it rejects the edge
+    (and the collision is learned), within the margin of contact it proves nothing."""
+    cc = CachedChecker(box_scenario, free_space=True, classical=box_checker,
+                       certificate_source="clearance")
+    a, b = np.zeros(7), np.zeros(7)
+    a[0], b[0] = -1.0, 1.0  # the base straight through the crate
+    assert not box_checker.is_edge_free(a, b)
+    before = box_checker.stats["classical_checks"]
+    assert not cc.is_edge_free(a, b)
+    assert cc.cache.num_regions > 0
+    # decided by the probes: every exact query was a clearance query, no batch check
+    assert box_checker.stats["classical_checks"] - before == cc.stats["clearance_queries"]
+    near = np.zeros(7)
+    near[0] = 0.4 + CERT_MARGIN / 2  # the base half a margin from the crate's face
+    far = near.copy()
+    far[6] += 0.04
+    assert box_checker.is_edge_free(near, far)
+    cc = CachedChecker(box_scenario, free_space=True, classical=box_checker,
+                       certificate_source="clearance")
+    assert cc.is_edge_free(near, far)
+    assert cc.cache.num_certificates == 0

@@ -18,11 +18,33 @@ negative one only says the shapes may touch; only positive bounds certify anythi
 * robot pairs: segment-segment distance minus both radii, for exactly the pairs that
   Drake's checker does not filter.
 
+The segment-segment distance is the exact minimum, not an estimate: the squared
+distance between s in one segment and t in the other is a convex quadratic on the unit
+square, so its minimum is the unconstrained one when that lies in the square and
+otherwise on an edge of the square, i.e. one of the four endpoint-to-segment
+distances. All five candidates are computed and the smallest is taken; each is the
+distance between a point of each segment, so none is below the true distance and
+their minimum is the true distance. Parallel segments have no unconstrained minimum,
+but an endpoint of one is always among the closest points, so the four endpoint
+candidates alone are exact; near-parallel ones are where the usual closed form
+(parameters from the normal equations, an "almost parallel" branch that fixes one
+parameter) overestimates by up to the angle times the segment length, so the
+interior parameter comes from cross products (accurate at every angle, see
+:func:`highfive.collision.kernels._seg_seg`). Zero-length segments are points. Every
+distance is exact up to rounding of the coordinates, about 1e-16 m (tested against
+rational arithmetic).
+
+Margins. Each narrow-phase bound has 1e-9 m taken off for rounding. A configuration is
+proved free only when every bound exceeds ``CERT_MARGIN`` (1e-6 m,
+:mod:`highfive.collision.cache`), the margin the certificates take off every clearance:
+a bound in (0, CERT_MARGIN] proves nothing (it goes to the exact check), so no
+configuration is called free by a certificate that would not contain its own centre.
+
 Pairs whose bounding boxes are at least ``influence`` apart get ``influence`` (their true
-distance is at least that), so only close pairs reach the narrow phase. A positive
-bound for every pair proves the configuration collision-free; with the lever arms it
-gives a certificate (:mod:`highfive.collision.cache`). The bounds are checked against
-Drake's distances in the tests.
+distance is at least that), so only close pairs reach the narrow phase. Bounds above
+the margin for every pair prove the configuration collision-free; with the lever arms
+they give a certificate (:mod:`highfive.collision.cache`). The bounds are checked against
+Drake's distances and against exact rational arithmetic in the tests.
 """
 
 from __future__ import annotations
@@ -76,33 +98,43 @@ def compiled_segments(Q: np.ndarray):
                             LINK_LENGTHS["l0"], *_DH)
 
 
-def segment_segment_distance(p1, q1, p2, q2) -> np.ndarray:
-    """Distance between segments p1-q1 and p2-q2, broadcast over leading axes."""
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = np.einsum("...i,...i->...", d1, d1)
-    e = np.einsum("...i,...i->...", d2, d2)
-    f = np.einsum("...i,...i->...", d2, r)
-    c = np.einsum("...i,...i->...", d1, r)
-    b = np.einsum("...i,...i->...", d1, d2)
-    denom = a * e - b * b
-    eps = 1e-12
+def _point_segment_sq(x, p, d) -> np.ndarray:
+    """Squared distance from points x to the segments p + u d, u in [0, 1], m^2.
+
+    The projection is used for every segment of positive length (no threshold that
+    would turn a short segment into its start point); a zero-length segment is its point.
+    """
+    w = x - p
+    dd = np.einsum("...i,...i->...", d, d)
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(denom > eps * np.maximum(a * e, eps), np.clip((b * f - c * e) / denom, 0, 1),
-                     0.0)
-        t = np.where(e > eps, (b * s + f) / e, 0.0)
-        s = np.where(t < 0, np.where(a > eps, np.clip(-c / a, 0, 1), 0.0), s)
-        s = np.where(t > 1, np.where(a > eps, np.clip((b - c) / a, 0, 1), 0.0), s)
-    t = np.clip(t, 0.0, 1.0)
-    c1 = p1 + s[..., None] * d1
-    c2 = p2 + t[..., None] * d2
-    return np.linalg.norm(c1 - c2, axis=-1)
+        u = np.where(dd > 0, np.clip(np.einsum("...i,...i->...", w, d) / dd, 0.0, 1.0), 0.0)
+    e = u[..., None] * d - w
+    return np.einsum("...i,...i->...", e, e)
+
+
+def segment_segment_distance(p1, q1, p2, q2) -> np.ndarray:
+    """Distance between segments p1-q1 and p2-q2 (metres), broadcast over leading axes.
+
+    The exact minimum (up to rounding) for every pair, parallel, near-parallel, crossing
+    and zero-length segments included: the smallest of the four endpoint-to-segment
+    distances and the interior candidate (see the module docstring and
+    :func:`highfive.collision.kernels._seg_seg`, which computes the same).
+    """
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    best = np.minimum(np.minimum(_point_segment_sq(p1, p2, d2), _point_segment_sq(q1, p2, d2)),
+                      np.minimum(_point_segment_sq(p2, p1, d1), _point_segment_sq(q2, p1, d1)))
+    n = np.cross(d1, d2)
+    nn = np.einsum("...i,...i->...", n, n)
+    num = np.einsum("...i,...i->...", n, np.cross(r, d2))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(nn > 0, np.clip(-num / nn, 0.0, 1.0), 0.0)
+    best = np.minimum(best, _point_segment_sq(p1 + s[..., None] * d1, p2, d2))
+    return np.sqrt(best)
 
 
 def point_segment_distance(x, p, q) -> np.ndarray:
-    d = q - p
-    dd = np.einsum("...i,...i->...", d, d)
-    t = np.clip(np.einsum("...i,...i->...", x - p, d) / np.maximum(dd, 1e-18), 0.0, 1.0)
-    return np.linalg.norm(p + t[..., None] * d - x, axis=-1)
+    """Distance from points x to the segments p-q (metres), broadcast over leading axes."""
+    return np.sqrt(_point_segment_sq(x, p, q - p))
 
 
 def segment_box_bound(p, q, center, R, half) -> np.ndarray:

@@ -55,10 +55,12 @@ class CachedChecker:
         influence: clearance queries look this far, metres (caps certificate size).
         certificate_source: where probes get their clearance: ``bound`` (default: the
             vectorised capsule lower bounds of :mod:`highfive.collision.bounds`, no Drake
-            call; a probe whose bound is positive for every pair is free and becomes a
-            certificate), ``clearance`` (Drake's per-body clearance, one Python-level call
-            per probe) or ``padding`` (batch checks with every robot pair padded by
-            ``padding`` metres; a clear probe certifies that clearance for every body).
+            call; a probe whose bound exceeds ``CERT_MARGIN`` for every pair is free and
+            becomes a certificate), ``clearance`` (Drake's per-body clearance, one
+            Python-level call per probe, with the same margin; a probe deeper than the
+            margin in contact rejects its edge) or ``padding`` (batch checks with every
+            robot pair padded by ``padding`` metres; a clear probe certifies that
+            clearance for every body).
         bound_influence: distance cap of the analytic bounds, metres.
         advance_stride: in free-space mode, every this many uncovered points of an edge
             get a clearance probe (a certificate) before the remaining ones are checked
@@ -273,11 +275,15 @@ class CachedChecker:
         return self._add_certificates(Q, clear, d, tt, d_moving=dm)
 
     def learn_free(self, Q, t=0.0) -> np.ndarray:
-        """Clearance queries at Q: certificates where free; returns the free mask."""
+        """Clearance queries at Q: certificates where every clearance exceeds CERT_MARGIN.
+
+        Returns the mask of configurations proved free (the others are undecided).
+        """
         return self._certify_clearance(Q, t) >= 0
 
     def learn_bound(self, Q, t=0.0) -> np.ndarray:
-        """Analytic clearance bounds at Q: certificates where every bound is positive.
+        """Analytic clearance bounds at Q: certificates where every bound exceeds
+        CERT_MARGIN (metres).
 
         Returns the mask of configurations proved free (the others are undecided).
         """

@@ -17,46 +17,91 @@ BOX, SPHERE, CYLINDER = 0, 1, 2
 
 
 @njit(cache=True)
-def _seg_seg(p1, q1, p2, q2):
-    """Distance between segments p1-q1 and p2-q2 (Ericson's closest points)."""
-    d1x, d1y, d1z = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
-    d2x, d2y, d2z = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
-    rx, ry, rz = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
+def _point_seg_sq(x, y, z, px, py, pz, dx, dy, dz):
+    """Squared distance from the point (x, y, z) to the segment p + u d, u in [0, 1], m^2.
+
+    The projection parameter is computed for every segment of positive length (a
+    threshold would turn a short segment into its start point), so the result is the
+    exact distance up to rounding; a zero-length segment is its point.
+    """
+    wx, wy, wz = x - px, y - py, z - pz
+    dd = dx * dx + dy * dy + dz * dz
+    u = 0.0
+    if dd > 0.0:
+        u = min(max((wx * dx + wy * dy + wz * dz) / dd, 0.0), 1.0)
+    ex, ey, ez = u * dx - wx, u * dy - wy, u * dz - wz
+    return ex * ex + ey * ey + ez * ez
+
+
+@njit(cache=True)
+def _seg_seg_xyz(p1x, p1y, p1z, q1x, q1y, q1z, p2x, p2y, p2z, q2x, q2y, q2z):
+    """Distance between the segments p1-q1 and p2-q2 (coordinates in metres).
+
+    The squared distance |r + s d1 - t d2|^2 (r = p1 - p2, d1 = q1 - p1, d2 = q2 - p2)
+    is a convex quadratic on the square (s, t) in [0, 1]^2, so its minimum is either
+    the unconstrained minimum, when that lies in the square, or on one of the four
+    edges of the square, whose minima are the four endpoint-to-segment distances. The
+    result is the smallest of these five candidates, each a distance between a point
+    of each segment, so it never exceeds the true distance (up to rounding) and equals
+    it in every case: parallel (no unconstrained minimum; an endpoint is always among
+    the closest points), near-parallel, crossing and zero-length segments alike.
+
+    The unconstrained minimum: s from n = d1 x d2 and the Lagrange identity,
+    s = -n.(r x d2) / |n|^2, instead of the normal equations (whose determinant
+    a e - b^2 cancels catastrophically at small angles), then the point of segment 2
+    closest to p1 + s d1. Along the valley of the quadratic (both points sliding along
+    near-parallel segments) the distance changes only by the angle times the error in
+    s, and taking t from s keeps the pair on the valley floor, so the candidate is
+    accurate to the rounding of the coordinates at every angle.
+    """
+    d1x, d1y, d1z = q1x - p1x, q1y - p1y, q1z - p1z
+    d2x, d2y, d2z = q2x - p2x, q2y - p2y, q2z - p2z
+    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
     a = d1x * d1x + d1y * d1y + d1z * d1z
     e = d2x * d2x + d2y * d2y + d2z * d2z
-    f = d2x * rx + d2y * ry + d2z * rz
-    c = d1x * rx + d1y * ry + d1z * rz
-    b = d1x * d2x + d1y * d2y + d1z * d2z
-    denom = a * e - b * b
-    eps = 1e-12
-    s = 0.0
-    if denom > eps * max(a * e, eps):
-        s = min(max((b * f - c * e) / denom, 0.0), 1.0)
-    t = (b * s + f) / e if e > eps else 0.0
-    if t < 0.0:
-        t = 0.0
-        s = min(max(-c / a, 0.0), 1.0) if a > eps else 0.0
-    elif t > 1.0:
-        t = 1.0
-        s = min(max((b - c) / a, 0.0), 1.0) if a > eps else 0.0
-    dx = rx + s * d1x - t * d2x
-    dy = ry + s * d1y - t * d2y
-    dz = rz + s * d1z - t * d2z
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
+    # a zero-length segment is its start point (any parameter gives that point)
+    ia = 1.0 / a if a > 0.0 else 0.0
+    ie = 1.0 / e if e > 0.0 else 0.0
+    best = np.inf
+    for k in range(2):
+        # the endpoint p1 (k = 0) or q1 (k = 1) of segment 1 against segment 2
+        wx, wy, wz = rx + k * d1x, ry + k * d1y, rz + k * d1z
+        u = min(max((wx * d2x + wy * d2y + wz * d2z) * ie, 0.0), 1.0)
+        ex, ey, ez = u * d2x - wx, u * d2y - wy, u * d2z - wz
+        best = min(best, ex * ex + ey * ey + ez * ez)
+        # the endpoint p2 (k = 0) or q2 (k = 1) of segment 2 against segment 1
+        wx, wy, wz = k * d2x - rx, k * d2y - ry, k * d2z - rz
+        u = min(max((wx * d1x + wy * d1y + wz * d1z) * ia, 0.0), 1.0)
+        ex, ey, ez = u * d1x - wx, u * d1y - wy, u * d1z - wz
+        best = min(best, ex * ex + ey * ey + ez * ez)
+    nx = d1y * d2z - d1z * d2y
+    ny = d1z * d2x - d1x * d2z
+    nz = d1x * d2y - d1y * d2x
+    nn = nx * nx + ny * ny + nz * nz
+    if nn > 0.0:
+        s = -(nx * (ry * d2z - rz * d2y) + ny * (rz * d2x - rx * d2z)
+              + nz * (rx * d2y - ry * d2x)) / nn
+        s = min(max(s, 0.0), 1.0)
+        wx, wy, wz = rx + s * d1x, ry + s * d1y, rz + s * d1z
+        u = min(max((wx * d2x + wy * d2y + wz * d2z) * ie, 0.0), 1.0)
+        ex, ey, ez = u * d2x - wx, u * d2y - wy, u * d2z - wz
+        best = min(best, ex * ex + ey * ey + ez * ez)
+    return math.sqrt(best)
+
+
+@njit(cache=True)
+def _seg_seg(p1, q1, p2, q2):
+    """Distance between the segments p1-q1 and p2-q2 (3-vectors, metres; exact, see
+    :func:`_seg_seg_xyz`)."""
+    return _seg_seg_xyz(p1[0], p1[1], p1[2], q1[0], q1[1], q1[2], p2[0], p2[1], p2[2],
+                        q2[0], q2[1], q2[2])
 
 
 @njit(cache=True)
 def _point_seg(x, p, q):
-    dx, dy, dz = q[0] - p[0], q[1] - p[1], q[2] - p[2]
-    dd = dx * dx + dy * dy + dz * dz
-    t = 0.0
-    if dd > 1e-18:
-        t = ((x[0] - p[0]) * dx + (x[1] - p[1]) * dy + (x[2] - p[2]) * dz) / dd
-        t = min(max(t, 0.0), 1.0)
-    yx = p[0] + t * dx - x[0]
-    yy = p[1] + t * dy - x[1]
-    yz = p[2] + t * dz - x[2]
-    return math.sqrt(yx * yx + yy * yy + yz * yz)
+    """Distance from the point x to the segment p-q (3-vectors, metres)."""
+    return math.sqrt(_point_seg_sq(x[0], x[1], x[2], p[0], p[1], p[2], q[0] - p[0],
+                                   q[1] - p[1], q[2] - p[2]))
 
 
 @njit(cache=True)
@@ -161,6 +206,14 @@ def env_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, influenc
 
 @njit(cache=True)
 def self_bounds(P0, P1, cap, pairs, influence):
+    """(n, P) lower bounds on the distance of each robot pair (see highfive.collision.bounds).
+
+    Args:
+        P0, P1: (n, 6, 3) capsule segments, metres.
+        cap: (6,) capsule radii, metres.
+        pairs: (P, 2) body indices.
+        influence: cap on the reported distances, metres.
+    """
     n = P0.shape[0]
     P = pairs.shape[0]
     out = np.empty((n, P))
@@ -168,7 +221,9 @@ def self_bounds(P0, P1, cap, pairs, influence):
         for m in range(P):
             a = pairs[m, 0]
             b = pairs[m, 1]
-            d = _seg_seg(P0[i, a], P1[i, a], P0[i, b], P1[i, b]) - cap[a] - cap[b] - 1e-9
+            d = _seg_seg_xyz(P0[i, a, 0], P0[i, a, 1], P0[i, a, 2], P1[i, a, 0], P1[i, a, 1],
+                             P1[i, a, 2], P0[i, b, 0], P0[i, b, 1], P0[i, b, 2], P1[i, b, 0],
+                             P1[i, b, 1], P1[i, b, 2]) - cap[a] - cap[b] - 1e-9
             out[i, m] = min(d, influence)
     return out
 
