@@ -333,8 +333,9 @@ def polygon_vertices(cache, r) -> np.ndarray:
 
 def test_planar_region_vertices(rng):
     """The base's and the column's polygons touch the true C-obstacle at their vertices
-    (the chords' ends): just inside a vertex the body penetrates by about 1e-9 of its
-    distance from the polygon's centre."""
+    (the chords' ends) less the polygons' margin: just inside a vertex (1e-12 and 1e-9
+    of its distance from the polygon's centre) the body penetrates by about the margin,
+    deep enough for Drake to agree."""
     case = "region boundary, polygon vertices"
     sc = scenario_from_dict({
         "name": "planar", "workspace": {"x": [-3.0, 3.0], "y": [-2.0, 2.0]},
@@ -355,13 +356,13 @@ def test_planar_region_vertices(rng):
     for r in planar:
         V = polygon_vertices(cc.cache, r)
         m = V.mean(axis=0)
-        for f in (1 - EPS, 1 + EPS):
+        for f in (1 - 1e-12, 1 - EPS, 1 + EPS):
             P = cc.space.sample(rng, len(V))
             P[:, :2] = m + f * (V - m)
             X.append(P)
     X = np.concatenate(X)
     claimed = cc.cache.contains(X)
-    assert claimed[: len(X) // 2].any()
+    assert claimed[: 2 * len(X) // 3].any()
     false = audit(case, cc.exact, X, collision=claimed)
     Xw = wrapped(X)
     claimed_w = cc.cache.contains(Xw)

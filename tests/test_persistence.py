@@ -124,7 +124,7 @@ def test_a_seed_cache_is_refused_by_a_certified_checker(tmp_path, rooms_scenario
 def test_the_key_holds_every_field_individually(saved):
     a, path = saved
     assert set(a.key) == {"urdf", "scene", "code", *SETTINGS, "cert_margin",
-                          "region_depth_share", "seed_trust_radius"}
+                          "region_depth_share", "seed_trust_radius", "planar_margin"}
     assert a.key["mode"] == "certified" and a.key["cert_margin"] == cache_module.CERT_MARGIN
     with np.load(path) as data:
         meta = json.loads(str(data["meta"]))
@@ -168,17 +168,18 @@ def test_the_margins_and_the_model_are_in_the_key(saved, tmp_path, monkeypatch):
     assert cache_key(scene, **settings(a)) == a.key
     monkeypatch.setattr(cache_module, "CERT_MARGIN", 2e-6)
     monkeypatch.setattr(regions_module, "SEED_TRUST_RADIUS", 0.4)
+    monkeypatch.setattr(regions_module, "PLANAR_MARGIN", 1e-6)
     urdf = tmp_path / "other.urdf"
     urdf.write_bytes(cache_module.URDF_PATH.read_bytes() + b"\n")
     monkeypatch.setattr(cache_module, "URDF_PATH", urdf)
     changed = cache_key(scene, **settings(a))
     assert {k for k in a.key if a.key[k] != changed[k]} == \
-        {"cert_margin", "seed_trust_radius", "urdf"}
+        {"cert_margin", "seed_trust_radius", "planar_margin", "urdf"}
     assert changed["cert_margin"] == 2e-6 and changed["seed_trust_radius"] == 0.4
 
 
 @pytest.mark.parametrize("field", ["urdf", "scene", "code", *SETTINGS, "cert_margin",
-                                   "region_depth_share", "seed_trust_radius"])
+                                   "region_depth_share", "seed_trust_radius", "planar_margin"])
 def test_every_key_field_is_compared(saved, arch_scenario, exact, tmp_path, field):
     a, path = saved
     value = a.key[field]

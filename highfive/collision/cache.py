@@ -979,4 +979,5 @@ def cache_key(scene_export: dict, *, mode: str, certificate_source: str, edge_st
         "cert_margin": CERT_MARGIN,
         "region_depth_share": depth_share.default,
         "seed_trust_radius": _regions.SEED_TRUST_RADIUS,
+        "planar_margin": _regions.PLANAR_MARGIN,
     }

@@ -61,6 +61,8 @@ from highfive.scene.geometry import Primitive
 
 MAX_ROWS = 16
 SEED_TRUST_RADIUS = 0.5  # rad, the seed mode's fixed trust region
+# metres: the base and column polygons are pulled in by this much (planar_region)
+PLANAR_MARGIN = 1e-7
 # z range of the yaw-symmetric bodies, metres
 PLANAR_BODIES = {"base": (0.0, LINK_LENGTHS["l0"], BASE_RADIUS),
                  "column": (LINK_LENGTHS["l0"], LINK_LENGTHS["l0"] + LINK_LENGTHS["l1"],
@@ -230,6 +232,11 @@ def planar_region(body: int, body_name: str, p: Primitive, s: np.ndarray,
                   position=None) -> Region | None:
     """The exact-up-to-chords region of a yaw-symmetric body against an upright obstacle.
 
+    Every face of the polygon is pulled in by :data:`PLANAR_MARGIN`, and the body must
+    overlap the obstacle's height by more than it: without it, a polygon corner (or a
+    box's side) lies exactly on the true contact boundary, where Drake's distance,
+    accurate to ~1e-11 m, may say "free" for a configuration the region claims.
+
     Returns None when the obstacle is tilted or does not overlap the body's height.
     """
     z0, z1, radius = PLANAR_BODIES[body_name]
@@ -239,7 +246,7 @@ def planar_region(body: int, body_name: str, p: Primitive, s: np.ndarray,
     rows, offs = [], []
     if p.shape == "box" and upright:
         hz = p.size[2] / 2
-        if c[2] + hz <= z0 or c[2] - hz >= z1:
+        if c[2] + hz <= z0 + PLANAR_MARGIN or c[2] - hz >= z1 - PLANAR_MARGIN:
             return None
         hx, hy = p.size[0] / 2, p.size[1] / 2
         ex = np.array([math.cos(yaw), math.sin(yaw)])
@@ -259,12 +266,12 @@ def planar_region(body: int, body_name: str, p: Primitive, s: np.ndarray,
     elif p.shape == "sphere" or (p.shape == "cylinder" and upright):
         if p.shape == "sphere":
             dz = max(z0 - c[2], c[2] - z1, 0.0)
-            if dz >= p.size[0]:
+            if dz >= p.size[0] - PLANAR_MARGIN:
                 return None
             rho = math.sqrt(p.size[0] ** 2 - dz**2)
         else:
             hz = p.size[1] / 2
-            if c[2] + hz <= z0 or c[2] - hz >= z1:
+            if c[2] + hz <= z0 + PLANAR_MARGIN or c[2] - hz >= z1 - PLANAR_MARGIN:
                 return None
             rho = p.size[0]
         for k in range(16):
@@ -282,7 +289,7 @@ def planar_region(body: int, body_name: str, p: Primitive, s: np.ndarray,
     A = np.zeros((len(rows), 7))
     A[:, :2] = np.array(rows)
     # the region is written relative to s: A (q - s) <= c - A s
-    cvec = np.array(offs) - A[:, :2] @ s[:2]
+    cvec = np.array(offs) - PLANAR_MARGIN - A[:, :2] @ s[:2]
     Ap, bp, cp_ = _pad(A, np.zeros(len(rows)), cvec)
     tau = np.full(7, np.inf)
     return Region(s.copy(), tau, Ap, bp, cp_, 0.0, 0.0, body, p.name, 5, bbox, True)
