@@ -8,6 +8,7 @@ joints are free. Every returned path is re-verified at 10x finer resolution.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import subprocess
 import sys
 from pathlib import Path
@@ -27,7 +28,7 @@ from highfive.planning import (
     time_parametrize,
     verify_path,
 )
-from highfive.planning.rrt_star import _TreeMetric
+from highfive.planning.rrt_star import _SectionTimer, _TreeMetric
 from highfive.space import ConfigurationSpace
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -282,6 +283,114 @@ def test_delayed_collision_checks_moving_obstacle_unchanged():
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     assert checks_a == checks_b and ra.rewires == rb.rewires == 0
+
+
+class RecordingWallChecker(WallChecker):
+    """A :class:`WallChecker` that logs every query: its kind, size, arguments and answer."""
+
+    def __init__(self, space: ConfigurationSpace, log: list, tag: str, **kwargs) -> None:
+        super().__init__(space, **kwargs)
+        self.log, self.tag = log, tag
+
+    def are_configs_free(self, Q, t=0.0) -> np.ndarray:
+        free = super().are_configs_free(Q, t)
+        self.log.append((f"{self.tag}c{len(np.atleast_2d(Q))}", (Q, t, free)))
+        return free
+
+    def are_edges_free(self, A, B, t_a=0.0, t_b=None) -> np.ndarray:
+        free = super().are_edges_free(A, B, t_a, t_b)
+        self.log.append((f"{self.tag}e{len(np.atleast_2d(A))}", (A, B, t_a, t_b, free)))
+        return free
+
+
+def checker_trace(*, delay: bool, moving: bool = False, broken: bool = False,
+                  iterations: int = 150) -> tuple[int, int, str, str]:
+    """Run a small problem; summarise its checker (and verifier) calls and tree.
+
+    Returns:
+        (calls, edges asked, sha256 of the calls' kinds, sizes and values, sha256 of
+        the tree's parents, costs, times and goals), the values rounded to 1e-6 so
+        that last-bit differences of the platform's arithmetic do not count.
+    """
+    log: list = []
+    extra = {"gap": False, "appears_at_s": 12.0} if moving else {}
+    checker = RecordingWallChecker(make_space(), log, "c", endpoints_only=broken, **extra)
+    verifier = (RecordingWallChecker(make_space(edge_step=0.005), log, "v", **extra)
+                if broken else None)
+    planner, _ = plan(checker, verifier=verifier, seed=1, max_iterations=iterations,
+                      goals=np.stack([GOAL, np.array([2.0, -1.5, 0.5, 0.3, -0.2, 0.1, 3.0])]),
+                      velocity_limits=VMAX if moving else None, delay_collision_checks=delay,
+                      start=START + [1.0, 0, 0, 0, 0, 0, 0] if broken else START)
+
+    def canonical(x) -> bytes:
+        if x is None:
+            return b"None"
+        a = np.asarray(x)
+        if a.dtype == bool:
+            return np.packbits(a).tobytes() + bytes(str(a.shape), "ascii")
+        return (np.round(a.astype(float), 6) + 0.0).tobytes() + bytes(str(a.shape), "ascii")
+
+    calls = hashlib.sha256()
+    for kind, args in log:
+        calls.update(kind.encode())
+        for x in args:
+            calls.update(canonical(x))
+    tree = planner.last_tree
+    grown = hashlib.sha256()
+    for x in (tree.parent, tree.cost, tree.time, tree.goal):
+        grown.update(canonical(x))
+    edges = sum(int(kind[2:]) for kind, _ in log if kind[1] == "e")
+    return len(log), edges, calls.hexdigest()[:16], grown.hexdigest()[:16]
+
+
+# Computed with the planner before its iteration was split into named steps (the
+# refactoring must not change a single checker call or tree node).
+GOLDEN_TRACES = {
+    "static_delayed": (175, 757, "1377859a6c0c6d02", "8c12c9fa4c20f96f"),
+    "static_eager": (151, 2141, "fb17c3f4080e3dbc", "8c12c9fa4c20f96f"),  # same tree
+    "moving_delayed": (153, 2164, "b5f02ca1a73610ac", "9e3ffcdd6df1f785"),
+    "moving_eager": (153, 2164, "b5f02ca1a73610ac", "9e3ffcdd6df1f785"),  # not delayed
+    "broken_verified_delayed": (169, 675, "560262dc4147b19a", "ba4f0e58ec2fbfa5"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(GOLDEN_TRACES))
+def test_checker_calls_and_tree_match_the_golden_trace(name):
+    """Same checker calls (batches, order, arguments) and the same tree as recorded."""
+    kwargs = {"delay": name.endswith("delayed"), "moving": name.startswith("moving"),
+              "broken": name.startswith("broken")}
+    assert checker_trace(**kwargs) == GOLDEN_TRACES[name]
+
+
+def test_checker_without_is_static_is_refused():
+    class NoIsStatic:
+        space = make_space()
+        @property
+        def stats(self) -> dict:
+            return {}
+
+        def are_configs_free(self, Q, t=0.0):
+            return np.ones(len(Q), dtype=bool)
+
+        def are_edges_free(self, A, B, t_a=0.0, t_b=None):
+            return np.ones(len(A), dtype=bool)
+
+    with pytest.raises(TypeError, match="is_static"):
+        RRTStar(make_space(), NoIsStatic())
+
+
+def test_section_timer_charges_the_innermost_section():
+    now = [0.0]
+    timer = _SectionTimer(("outer", "inner"), clock=lambda: now[0])
+    with timer("outer"):
+        now[0] += 1.0
+        with timer("inner"):
+            now[0] += 2.0
+            with timer("inner"):
+                now[0] += 4.0
+        now[0] += 8.0
+    now[0] += 16.0  # outside every section: charged to nothing
+    assert timer.totals == {"outer": 9.0, "inner": 6.0}
 
 
 def test_same_seed_same_result():

@@ -1,7 +1,7 @@
 """Sampling-based motion planning: RRT* and path utilities.
 
-Depends only on numpy and :mod:`highfive.space` (STYLE rule 1): collision checkers
-are used through duck typing, never imported.
+Depends only on numpy and :mod:`highfive.space`: collision checkers are used through
+the :class:`EdgeChecker` protocol, never imported.
 """
 
 from __future__ import annotations

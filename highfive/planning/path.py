@@ -22,11 +22,26 @@ if TYPE_CHECKING:
 
 @runtime_checkable
 class EdgeChecker(Protocol):
-    """The part of the checker protocol (DESIGN section 4) the planner uses.
+    """The part of the collision-checker protocol the planning package uses.
 
     ``True`` means collision-free. ``t``, ``t_a``, ``t_b`` are scene times in seconds
-    (scalars or one value per configuration / edge).
+    (scalars or one value per configuration / edge). Every checker provides all of
+    it; the path utilities use only ``are_edges_free`` (and ``are_configs_free``),
+    :class:`~highfive.planning.RRTStar` also ``stats`` and ``is_static`` (it refuses a
+    checker without ``is_static``) but plans in the space it is given.
+
+    Attributes:
+        is_static: True when no obstacle moves, so that an answer does not depend on
+            the times asked; when False the planner times its nodes from joint speed
+            limits, checks every edge at its times, and does not rewire.
+        space: the configuration space whose interpolation (at its ``edge_step``)
+            the checker's edge checks follow.
+        stats: counters of the checker's work (e.g. ``classical_checks``), copied
+            into each planning result.
     """
+
+    is_static: bool
+    space: ConfigurationSpace
 
     def are_configs_free(self, Q: np.ndarray, t=0.0) -> np.ndarray: ...
 

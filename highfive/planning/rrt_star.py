@@ -1,8 +1,18 @@
 """RRT* (Karaman & Frazzoli 2011) over a :class:`~highfive.space.ConfigurationSpace`.
 
 The planner sees only the space (metric, interpolation, sampling) and a collision
-checker used through duck typing (``are_configs_free``, ``are_edges_free``,
-``stats``); it imports neither Drake nor the collision package (STYLE rule 1).
+checker used through the :class:`~highfive.planning.path.EdgeChecker` protocol
+(``are_configs_free``, ``are_edges_free``, ``stats``, ``is_static``, ``space``); it
+imports neither Drake nor the collision package, so that it depends only on numpy and
+:mod:`highfive.space` and runs on pure-numpy checkers.
+
+One iteration is a fixed sequence of named steps (methods of the per-call
+``_PlanRun``): sample, steer (nearest node, steering, snapping onto a goal), near set,
+candidate edges, validate (the checker call), choose parent, insert, rewire, connect
+goals, and update best (which verifies a cheaper candidate path with the optional
+verifier). Every checker call of an iteration goes through one method, and the time
+split of :class:`PlanResult` is measured around the steps by a small section timer,
+not inside them.
 
 Collision checks are batched. By default (``RRTStarOptions.delay_collision_checks``)
 the planner uses delayed collision checking (OMPL RRTstar delay_cc): the near set
@@ -39,7 +49,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -136,7 +146,7 @@ class RRTStarOptions:
 
 @dataclass
 class PlanResult:
-    """Everything a planning query produced (DESIGN section 4, "Planner result").
+    """Everything a planning query produced.
 
     Attributes:
         status: the outcome.
@@ -418,9 +428,9 @@ class RRTStar:
     speed (see :func:`~highfive.planning.path.time_parametrize`) from ``t_start``,
     and every edge is checked at its times. Rewiring would change the times of a
     whole subtree whose edges were checked at the old times, so when the checker
-    says it is not static (``checker.is_static`` False; absent means static) the
-    planner does not rewire: it still chooses the cheapest parent among the near
-    nodes (the edge checked is the one used) but otherwise behaves as RRT.
+    says it is not static (``checker.is_static`` False) the planner does not rewire:
+    it still chooses the cheapest parent among the near nodes (the edge checked is
+    the one used) but otherwise behaves as RRT.
 
     Attributes:
         last_tree: the :class:`SearchTree` of the last ``plan`` call (for tests and
@@ -435,14 +445,22 @@ class RRTStar:
 
         Args:
             space: the configuration space (metric, interpolation, bounds).
-            checker: collision checker answering batched queries (True = free).
+            checker: collision checker answering batched queries (True = free); it
+                must provide ``is_static`` (see :class:`EdgeChecker`).
             options: tunables; defaults if None.
             sampler: ``sampler(rng, 1) -> (1, 7)`` configurations; default
                 ``space.sample``.
             verifier: optional second checker every solution path must pass.
             velocity_limits: (7,) joint speed limits (m/s, rad/s) for node times;
                 required when the checker is not static.
+
+        Raises:
+            TypeError: the checker has no ``is_static``.
+            ValueError: malformed ``velocity_limits``.
         """
+        if not hasattr(checker, "is_static"):
+            raise TypeError(f"{type(checker).__name__} has no is_static: a planner's checker "
+                            "must say whether its answers depend on time (EdgeChecker)")
         self.space = space
         self.checker = checker
         self.options = options if options is not None else RRTStarOptions()
@@ -499,358 +517,41 @@ class RRTStar:
             when the start / every goal is in collision at ``t_start`` (colliding
             goals are dropped otherwise).
         """
-        clock = time.perf_counter
-        t0 = clock()
-        opts = self.options
-        space = self.space
-        checker = self.checker
-        dim = space.dimension
-        split = dict.fromkeys(("sampling", "nearest", "collision", "rewire", "verification"),
-                              0.0)
+        t0 = time.perf_counter()
+        timer = _SectionTimer(_TIMED_SECTIONS)
+        state = _RunState(t0=t0, split=timer.totals, seed=seed)
+        dim = self.space.dimension
         start = np.asarray(start, dtype=float).reshape(-1)
         goals_all = np.atleast_2d(np.asarray(goals, dtype=float))
         if start.shape != (dim,) or goals_all.ndim != 2 or goals_all.shape[1] != dim:
             raise ValueError("start must be (7,) and goals (g, 7)")
         if len(goals_all) == 0:
             raise ValueError("at least one goal configuration is needed")
-        static = bool(getattr(checker, "is_static", True))
+        static = bool(self.checker.is_static)
         if not static and self.velocity_limits is None:
             raise ValueError("velocity_limits are required with a non-static checker")
         t_start = float(t_start)
 
-        state = _RunState(t0=t0, split=split, seed=seed)
         tree = SearchTree(dim)
         self.last_tree = tree
-
-        tc = clock()
-        free = np.asarray(checker.are_configs_free(np.vstack([start, goals_all]), t_start),
-                          dtype=bool)
-        split["collision"] += clock() - tc
+        with timer("collision"):
+            free = np.asarray(self.checker.are_configs_free(np.vstack([start, goals_all]),
+                                                            t_start), dtype=bool)
         if not free[0]:
             return self._result(PlannerStatus.INVALID_START, state, tree)
         goal_free = free[1:]
         if not np.any(goal_free):
             return self._result(PlannerStatus.INVALID_GOAL, state, tree)
-        goal_ids = np.flatnonzero(goal_free)  # indices into the caller's goals
-        goals = goals_all[goal_ids]
-        tree = SearchTree(dim, fixed=goals)
-        self.last_tree = tree
-        goal_node = np.full(len(goals), -1, dtype=np.intp)  # tree node of each goal
-        state.goal_ids = goal_ids
+        state.goal_ids = np.flatnonzero(goal_free)  # indices into the caller's goals
 
-        # The root, possibly a goal itself, then direct start -> goal connections.
-        d_goals = np.atleast_1d(space.distance(goals, start))
-        at_goal = np.flatnonzero(d_goals <= opts.goal_tolerance)
-        root_goal = int(at_goal[0]) if len(at_goal) else -1
-        root_q = goals[root_goal] if root_goal >= 0 else start
-        tree.add(start if root_goal < 0 else root_q, -1, 0.0, t_start, root_goal)
-        if root_goal >= 0:
-            goal_node[root_goal] = 0
-        targets = np.flatnonzero((goal_node < 0) & (d_goals <= self.range))
-        if len(targets):
-            tc = clock()
-            free = np.asarray(checker.are_edges_free(
-                np.repeat(start[None, :], len(targets), axis=0), goals[targets],
-                t_start, t_start + self._durations(start, goals[targets]) if not static
-                else t_start), dtype=bool)
-            split["collision"] += clock() - tc
-            self._connect_goals(tree, 0, targets[free], goals, d_goals, goal_node)
-        self._update_best(tree, goal_node, state, iteration=0)
-
-        metric = self._metric
-        block_next = _SAMPLE_BLOCK  # position in the current block of pre-drawn samples
-        biased = samples = np.empty(0)
-        range_ = self.range
-        tol = opts.goal_tolerance
-        k_nearest_mode = opts.rewire == "k_nearest"
-        range_squared = range_ * range_
-        num_goals = len(goals)
-        has_connected = bool(np.any(goal_node >= 0))
-        delayed = static and opts.delay_collision_checks
-        parent_batch = opts.parent_batch
-        iteration = 0
-        while True:
-            now = clock() - t0
-            if iteration >= opts.max_iterations or now >= opts.time_limit_s:
-                break
-            if state.best_node >= 0:
-                if not opts.anytime:
-                    break
-                if (opts.stop_after_first_solution_s is not None
-                        and now - state.time_to_first >= opts.stop_after_first_solution_s):
-                    break
-            iteration += 1
-
-            # Sample (goal bias: a goal not connected yet), then steer from the nearest.
-            ts = clock()
-            if block_next == _SAMPLE_BLOCK:
-                biased = rng.random(_SAMPLE_BLOCK) < opts.goal_bias
-                if self.sampler is None:
-                    samples = space.sample(rng, _SAMPLE_BLOCK)
-                block_next = 0
-            unconnected = goal_node < 0
-            if biased[block_next] and unconnected.any():
-                candidates = np.flatnonzero(unconnected)
-                x_rand = goals[candidates[rng.integers(len(candidates))]]
-            elif self.sampler is None:
-                x_rand = samples[block_next]
-            else:
-                x_rand = np.asarray(self.sampler(rng, 1), dtype=float).reshape(-1)
-            block_next += 1
-            tn = clock()
-            split["sampling"] += tn - ts
-            n = tree.size
-            nodes = tree._nodes[:n]
-            rows = tree.rows_with_fixed()  # the goals, then the n nodes
-            sq_all = metric.squared(rows, x_rand)
-            sq_new = sq_all[num_goals:]
-            i_nearest = int(np.argmin(sq_new))
-            d_nearest = math.sqrt(sq_new[i_nearest])
-            if d_nearest <= _DUPLICATE:
-                split["nearest"] += clock() - tn
-                continue
-            steered = d_nearest > range_
-            duplicate = False
-            if steered:
-                x_new = space.clip(space.interpolate(nodes[i_nearest], x_rand,
-                                                     range_ / d_nearest))
-                sq_all = metric.squared(rows, x_new)
-                sq_new = sq_all[num_goals:]
-                duplicate = float(sq_new.min()) <= _DUPLICATE**2
-            else:
-                x_new = x_rand
-            new_goal = -1
-            d_goals = None  # distances to the goals, only when some goal is within range
-            targets = _NO_INDEX
-            if float(sq_all[:num_goals].min()) <= range_squared:
-                d_goals = np.sqrt(sq_all[:num_goals])
-                snap = np.flatnonzero(unconnected & (d_goals <= tol))
-                if len(snap):
-                    new_goal = int(snap[0])
-                    if d_goals[new_goal] > 0.0:
-                        x_new = goals[new_goal]
-                        steered = True
-                        sq_all = metric.squared(rows, x_new)
-                        sq_new = sq_all[num_goals:]
-                        duplicate = float(sq_new.min()) <= _DUPLICATE**2
-                        d_goals = np.sqrt(sq_all[:num_goals])
-                targets = np.flatnonzero(unconnected & (d_goals <= range_) & (d_goals > tol))
-            if duplicate:
-                split["nearest"] += clock() - tn
-                continue
-            near = self._near(sq_new, n)
-            # Unsteered, the nearest node is the nearest to x_new, in any k-nearest set.
-            check_nearest = steered or not k_nearest_mode or len(near) == 1
-            extra = [i_nearest] if check_nearest and not np.any(near == i_nearest) else []
-            if static and has_connected and d_goals is not None:
-                # Connected goals within range are rewiring candidates too.
-                connected_close = goal_node[(goal_node >= 0) & (d_goals <= range_)]
-                extra.extend(int(i) for i in connected_close if not np.any(near == i))
-            if extra:
-                near = np.concatenate([near, np.asarray(extra, dtype=np.intp)])
-            d_near = np.sqrt(sq_new[near])
-            tk = clock()
-            split["nearest"] += tk - tn
-
-            # Check the near edges near_i -> new (and new -> goal, static checkers).
-            m = len(near)
-            cost_near = tree._cost[near]
-            cost_via = cost_near + d_near
-            if static:
-                if delayed:
-                    # The parent_batch cheapest candidates, plus every neighbour the new
-                    # node would improve even at its lowest possible cost (a superset of
-                    # the rewiring candidates, whose edges are needed later anyway).
-                    order = np.argsort(cost_via, kind="stable")
-                    lowest = cost_via[order[0]]
-                    ask = np.union1d(order[:parent_batch],
-                                     np.flatnonzero(lowest + d_near < cost_near - _IMPROVEMENT))
-                else:
-                    ask = np.arange(m)
-                a = len(ask)
-                A = np.empty((a + len(targets), dim))
-                A[:a] = nodes[near[ask]]
-                A[a:] = x_new
-                B = np.empty_like(A)
-                B[:a] = x_new
-                if len(targets):
-                    B[a:] = goals[targets]
-                free = np.asarray(checker.are_edges_free(A, B, t_start, t_start), dtype=bool)
-                free_goal = free[a:]
-                if delayed:
-                    verdict = np.full(m, -1, dtype=np.int8)  # -1 unknown, 0 in collision, 1 free
-                    verdict[ask] = free[:a]
-                else:
-                    free_near = free[:a]
-            else:
-                t_a = tree._time[near]
-                t_b = t_a + self._durations(nodes[near], x_new)
-                A = nodes[near]
-                B = np.empty_like(A)
-                B[:] = x_new
-                free_near = np.asarray(checker.are_edges_free(A, B, t_a, t_b), dtype=bool)
-            tr = clock()
-            split["collision"] += tr - tk
-            late_checks_s = 0.0  # checker time after tr (counted as "collision")
-
-            # Choose the parent: the cheapest node with a free edge to x_new.
-            if delayed:
-                j = -1
-                pos = 0
-                while True:
-                    undecided = np.flatnonzero(verdict[order[pos:]] != 0)
-                    if not len(undecided):
-                        break  # every edge checked and in collision
-                    pos += int(undecided[0])
-                    if verdict[order[pos]] == 1:
-                        j = int(order[pos])
-                        break
-                    rest = order[pos:]
-                    batch = rest[verdict[rest] < 0][:parent_batch]
-                    verdict[batch], dt = self._check_near_static(nodes, near[batch], x_new, t_start)
-                    late_checks_s += dt
-            elif free_near.any():
-                j = int(np.argmin(np.where(free_near, cost_via, np.inf)))
-            else:
-                j = -1
-            if j < 0:
-                state.rejected += 1
-                split["collision"] += late_checks_s
-                split["rewire"] += clock() - tr - late_checks_s
-                continue
-
-            # Insert, rewire.
-            parent = int(near[j])
-            new_cost = float(cost_via[j])
-            new_time = (float(tree._time[parent] + self._durations(nodes[parent], x_new)[0])
-                        if self.velocity_limits is not None else t_start)
-            new = tree.add(x_new, parent, new_cost, new_time, new_goal)
-            if new_goal >= 0:
-                goal_node[new_goal] = new
-            changed = new_goal >= 0
-            if static:
-                candidates = new_cost + d_near < cost_near - _IMPROVEMENT
-                candidates[j] = False
-                if candidates.any():
-                    if delayed:
-                        # Normally all known: the first call held a superset of these.
-                        unknown = np.flatnonzero(candidates & (verdict < 0))
-                        if len(unknown):
-                            verdict[unknown], dt = self._check_near_static(
-                                nodes, near[unknown], x_new, t_start)
-                            late_checks_s += dt
-                        candidates &= verdict == 1
-                    else:
-                        candidates &= free_near
-                    for k in np.flatnonzero(candidates).tolist():
-                        i = int(near[k])
-                        c = new_cost + float(d_near[k])
-                        if c < tree._cost[i] - _IMPROVEMENT:  # re-check: costs may have moved
-                            t_i = (new_time + float(self._durations(x_new, tree._nodes[i])[0])
-                                   if self.velocity_limits is not None else t_start)
-                            tree.reparent(i, new, c, t_i)
-                            state.rewires += 1
-                            changed = True
-                if len(targets) and free_goal.any():
-                    changed = True
-                    self._connect_goals(tree, new, targets[free_goal], goals, d_goals,
-                                        goal_node)
-            elif d_goals is not None:
-                targets = np.flatnonzero((goal_node < 0) & (d_goals <= range_)
-                                         & (d_goals > tol))
-                if len(targets):
-                    tg = clock()
-                    t_b = new_time + self._durations(x_new, goals[targets])
-                    free_goal = np.asarray(checker.are_edges_free(
-                        np.repeat(x_new[None, :], len(targets), axis=0), goals[targets],
-                        new_time, t_b), dtype=bool)
-                    split["collision"] += clock() - tg
-                    self._connect_goals(tree, new, targets[free_goal], goals, d_goals,
-                                        goal_node)
-                    changed = changed or bool(free_goal.any())
-            split["collision"] += late_checks_s
-            split["rewire"] += clock() - tr - late_checks_s
-            if changed:
-                self._update_best(tree, goal_node, state, iteration)
-                has_connected = bool(np.any(goal_node >= 0))  # verification may remove
-
-        state.iterations = iteration
+        run = _PlanRun(self, goals_all[state.goal_ids], rng, state, timer,
+                       static=static, t_start=t_start)
+        self.last_tree = run.tree
+        run.add_root(start)
+        run.update_best(iteration=0)
+        run.grow()
         status = PlannerStatus.SOLVED if state.best_node >= 0 else PlannerStatus.TIMEOUT
-        return self._result(status, state, tree)
-
-    def _check_near_static(self, nodes: np.ndarray, idx: np.ndarray, x_new: np.ndarray,
-                           t: float) -> tuple[np.ndarray, float]:
-        """One checker call for the static edges ``nodes[idx] -> x_new``.
-
-        Returns:
-            The verdicts (True = free) and the seconds the call took.
-        """
-        tc = time.perf_counter()
-        A = nodes[idx]
-        B = np.empty_like(A)
-        B[:] = x_new
-        free = np.asarray(self.checker.are_edges_free(A, B, t, t), dtype=bool)
-        return free, time.perf_counter() - tc
-
-    def _connect_goals(self, tree: SearchTree, node: int, targets: np.ndarray,
-                       goals: np.ndarray, d_goals: np.ndarray, goal_node: np.ndarray) -> None:
-        """Add the goals ``targets`` (free edges from ``node``) as children of ``node``."""
-        q = tree._nodes[node]
-        for g in targets.tolist():
-            t_g = (float(tree._time[node] + self._durations(q, goals[g])[0])
-                   if self.velocity_limits is not None else float(tree._time[node]))
-            goal_node[g] = tree.add(goals[g], node, float(tree._cost[node] + d_goals[g]), t_g, g)
-
-    def _update_best(self, tree: SearchTree, goal_node: np.ndarray, state: _RunState,
-                     iteration: int) -> None:
-        """Re-evaluate the best goal node; verify a cheaper candidate before taking it."""
-        connected = goal_node[goal_node >= 0]
-        if len(connected) == 0:
-            return
-        if state.best_node >= 0 and tree._cost[connected].min() >= state.best_cost - _IMPROVEMENT:
-            return
-        clock = time.perf_counter
-        tv = clock()
-        while True:
-            connected = goal_node[goal_node >= 0]
-            if len(connected) == 0:
-                best, cost = -1, math.inf
-                break
-            best = int(connected[np.argmin(tree._cost[connected])])
-            cost = float(tree._cost[best])
-            if self.verifier is None:
-                break
-            idx = tree.path_indices(best)
-            pairs = [(int(p), int(c)) for p, c in zip(idx[:-1], idx[1:], strict=True)
-                     if (int(p), int(c)) not in state.verified]
-            if not pairs:
-                break
-            P = np.asarray([p for p, _ in pairs])
-            C = np.asarray([c for _, c in pairs])
-            free = np.asarray(self.verifier.are_edges_free(
-                tree._nodes[P], tree._nodes[C], tree._time[P], tree._time[C]), dtype=bool)
-            state.verified.update(pair for pair, ok in zip(pairs, free, strict=True) if ok)
-            if free.all():
-                break
-            state.verification_failures += 1
-            bad_child = int(C[int(np.argmin(free))])
-            new_index = tree.remove_subtree(bad_child)
-            goal_node[:] = np.where(goal_node >= 0, new_index[np.maximum(goal_node, 0)], -1)
-            state.verified = {(int(new_index[p]), int(new_index[c])) for p, c in state.verified
-                              if new_index[p] >= 0 and new_index[c] >= 0}
-        state.split["verification"] += clock() - tv
-        if best < 0:
-            state.best_node, state.best_cost = -1, math.inf
-            return
-        state.best_node = best
-        changed = abs(cost - state.best_cost) > _IMPROVEMENT or state.best_cost == math.inf
-        state.best_cost = cost  # (float drift below _IMPROVEMENT is not a new entry)
-        if changed:
-            now = clock() - state.t0
-            state.history.append((now, iteration, cost))
-            if state.iterations_to_first is None:
-                state.iterations_to_first = iteration
-                state.time_to_first = now
+        return self._result(status, state, run.tree)
 
     def _result(self, status: PlannerStatus, state: _RunState, tree: SearchTree) -> PlanResult:
         dim = self.space.dimension
@@ -880,6 +581,58 @@ class RRTStar:
             goal_index=goal_index)
 
 
+_TIMED_SECTIONS = ("sampling", "nearest", "collision", "rewire", "verification")
+
+
+class _SectionTimer:
+    """Wall-clock seconds per named section, each second charged to one name.
+
+    ``with timer("collision"): ...`` charges the block's time to "collision". A section
+    opened inside another pauses the outer one until it closes, so nested sections
+    (a checker call while choosing the parent) are charged to the innermost name only.
+
+    Attributes:
+        totals: seconds per section name (the names given at construction).
+    """
+
+    __slots__ = ("totals", "_clock", "_open", "_since", "_sections")
+
+    def __init__(self, names, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.totals: dict[str, float] = dict.fromkeys(names, 0.0)
+        self._clock = clock
+        self._open: list[str] = []  # the open sections, innermost last
+        self._since = 0.0  # when the innermost open section was last (re)started
+        self._sections = {name: _Section(self, name) for name in self.totals}
+
+    def __call__(self, name: str) -> _Section:
+        """The context manager of section ``name``."""
+        return self._sections[name]
+
+
+class _Section:
+    """One named section of a :class:`_SectionTimer` (reusable, re-entrant)."""
+
+    __slots__ = ("_timer", "_name")
+
+    def __init__(self, timer: _SectionTimer, name: str) -> None:
+        self._timer = timer
+        self._name = name
+
+    def __enter__(self) -> None:
+        timer = self._timer
+        now = timer._clock()
+        if timer._open:
+            timer.totals[timer._open[-1]] += now - timer._since
+        timer._open.append(self._name)
+        timer._since = now
+
+    def __exit__(self, *exc_info) -> None:
+        timer = self._timer
+        now = timer._clock()
+        timer.totals[timer._open.pop()] += now - timer._since
+        timer._since = now
+
+
 @dataclass
 class _RunState:
     """Mutable bookkeeping of one ``plan`` call."""
@@ -898,3 +651,528 @@ class _RunState:
     history: list[tuple[float, int, float]] = field(default_factory=list)
     verified: set[tuple[int, int]] = field(default_factory=set)
     goal_ids: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.intp))
+
+
+class _EdgeBatch(NamedTuple):
+    """Edges for one checker call, and what each row stands for.
+
+    Rows ``[0, len(near))`` are the edges ``tree node -> x_new`` of the near-set
+    positions ``near``; the rows after them are ``x_new -> goal`` for the goal indices
+    ``goals``.
+
+    Attributes:
+        A: (e, 7) edge starts.
+        B: (e, 7) edge ends.
+        t_a: scene time(s) at the starts, seconds (scalar or (e,)).
+        t_b: scene time(s) at the ends, seconds (scalar or (e,)).
+        near: positions into the iteration's near set of the first rows.
+        goals: goal indices of the remaining rows.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    t_a: float | np.ndarray
+    t_b: float | np.ndarray
+    near: np.ndarray = _NO_INDEX
+    goals: np.ndarray = _NO_INDEX
+
+
+class _Step:
+    """The working data of one iteration, filled in by its steps in order.
+
+    Attributes:
+        x_new: the new configuration (steered, possibly snapped onto a goal).
+        sq_new: (n,) squared distances from the tree's nodes to ``x_new``.
+        i_nearest: the node nearest to the sample.
+        steered: whether ``x_new`` differs from the sample.
+        new_goal: the goal ``x_new`` is (snapped within ``goal_tolerance``), or -1.
+        d_goals: (g,) distances from ``x_new`` to the goals; None when no goal is
+            within steering range.
+        targets: not-yet-connected goals within range (not ``x_new`` itself).
+        near: the near set's node indices (the nearest node and close connected
+            goal nodes added as needed); set by ``near_set``.
+        d_near: distances from the near nodes to ``x_new``.
+        cost_near: the near nodes' costs.
+        cost_via: cost of ``x_new`` through each near node.
+        order: delayed checking: near-set positions by increasing ``cost_via``.
+        verdict: per near node, set by ``validate``: delayed checking: -1 not
+            checked, 0 in collision, 1 free; otherwise (every near edge checked)
+            True = free.
+        free_goal: per ``targets`` entry checked by ``validate``, whether free.
+        j: near-set position of the chosen parent, -1 if none.
+        new: tree index of the inserted node; with ``new_cost`` and ``new_time``,
+            set by ``insert``.
+    """
+
+    __slots__ = ("x_new", "sq_new", "i_nearest", "steered", "new_goal", "d_goals", "targets",
+                 "near", "d_near", "cost_near", "cost_via", "order", "verdict", "free_goal",
+                 "j", "new", "new_cost", "new_time")
+
+    def __init__(self, x_new: np.ndarray, sq_new: np.ndarray, i_nearest: int, steered: bool,
+                 new_goal: int, d_goals: np.ndarray | None, targets: np.ndarray) -> None:
+        self.x_new = x_new
+        self.sq_new = sq_new
+        self.i_nearest = i_nearest
+        self.steered = steered
+        self.new_goal = new_goal
+        self.d_goals = d_goals
+        self.targets = targets
+        self.near = self.d_near = self.cost_near = self.cost_via = _NO_INDEX
+        self.order = self.verdict = self.free_goal = _NO_INDEX
+        self.j = -1
+        self.new = -1
+        self.new_cost = math.inf
+        self.new_time = 0.0
+
+
+class _PlanRun:
+    """One ``plan`` call after its inputs are validated: the tree and the iteration.
+
+    One iteration (:meth:`iterate`) runs the steps :meth:`sample`, :meth:`steer`,
+    :meth:`near_set`, :meth:`candidate_edges`, :meth:`validate`,
+    :meth:`choose_parent`, :meth:`insert`, :meth:`rewire`, :meth:`connect_goals`
+    and :meth:`update_best` (with :meth:`verify_best`), which pass a :class:`_Step`
+    along. Every checker call goes through :meth:`check`. The steps keep no time:
+    :meth:`iterate` wraps them in the sections of the result's ``time_split``
+    ("sampling": sample; "nearest": steer and near set; "collision": candidate edges
+    and validate; "rewire": choose parent to connect goals), :meth:`check` is a
+    "collision" section wherever it is called from, and :meth:`verify_best` a
+    "verification" one.
+
+    Attributes:
+        tree: the search tree; its fixed rows are the goals.
+        goals: (g, 7) the collision-free goal configurations.
+        goal_node: (g,) tree node of each goal, -1 while not connected.
+        has_connected: whether any goal is connected (updated after each change).
+    """
+
+    def __init__(self, planner: RRTStar, goals: np.ndarray, rng: np.random.Generator,
+                 state: _RunState, timer: _SectionTimer, *, static: bool,
+                 t_start: float) -> None:
+        opts = planner.options
+        self.planner = planner
+        self.space = planner.space
+        self.checker = planner.checker
+        self.metric = planner._metric
+        self.rng = rng
+        self.state = state
+        self.timer = timer
+        self.static = static
+        self.delayed = static and opts.delay_collision_checks
+        self.t_start = t_start
+        self.timed = planner.velocity_limits is not None  # node times from joint speeds
+        self.goals = goals
+        self.goal_node = np.full(len(goals), -1, dtype=np.intp)
+        self.dim = self.space.dimension
+        self.tree = SearchTree(self.dim, fixed=goals)
+        self.range = planner.range
+        self.range_squared = planner.range * planner.range
+        self.tol = opts.goal_tolerance
+        self.k_nearest_mode = opts.rewire == "k_nearest"
+        self.parent_batch = opts.parent_batch
+        self.has_connected = False
+        self._block_next = _SAMPLE_BLOCK  # position in the current block of pre-drawn samples
+        self._biased = self._samples = np.empty(0)
+
+    # -- setup and loop ----------------------------------------------------------
+
+    def add_root(self, start: np.ndarray) -> None:
+        """Add the root (possibly a goal itself), then direct start -> goal edges."""
+        goals, goal_node, tree = self.goals, self.goal_node, self.tree
+        d_goals = np.atleast_1d(self.space.distance(goals, start))
+        at_goal = np.flatnonzero(d_goals <= self.tol)
+        root_goal = int(at_goal[0]) if len(at_goal) else -1
+        tree.add(goals[root_goal] if root_goal >= 0 else start, -1, 0.0, self.t_start,
+                 root_goal)
+        if root_goal >= 0:
+            goal_node[root_goal] = 0
+        targets = np.flatnonzero((goal_node < 0) & (d_goals <= self.range))
+        if len(targets):
+            t_b = (self.t_start + self.planner._durations(start, goals[targets])
+                   if not self.static else self.t_start)
+            free = self.check(_EdgeBatch(np.repeat(start[None, :], len(targets), axis=0),
+                                         goals[targets], self.t_start, t_b, goals=targets))
+            self._attach_goals(0, targets[free], d_goals)
+
+    def grow(self) -> None:
+        """Iterate until a budget runs out (or the first solution, not anytime)."""
+        iteration = 0
+        self.has_connected = bool(np.any(self.goal_node >= 0))
+        while self._budget_left(iteration):
+            iteration += 1
+            self.iterate(iteration)
+        self.state.iterations = iteration
+
+    def _budget_left(self, iteration: int) -> bool:
+        """Whether another iteration may start (iterations, time, first-solution stops)."""
+        opts, state = self.planner.options, self.state
+        now = time.perf_counter() - state.t0
+        if iteration >= opts.max_iterations or now >= opts.time_limit_s:
+            return False
+        if state.best_node >= 0:
+            if not opts.anytime:
+                return False
+            if (opts.stop_after_first_solution_s is not None
+                    and now - state.time_to_first >= opts.stop_after_first_solution_s):
+                return False
+        return True
+
+    def iterate(self, iteration: int) -> None:
+        """One RRT* iteration: the steps in order, each in its timer section."""
+        timer = self.timer
+        with timer("sampling"):
+            x_rand = self.sample()
+        with timer("nearest"):
+            step = self.steer(x_rand)
+            if step is None:
+                return
+            self.near_set(step)
+        with timer("collision"):
+            self.validate(step, self.candidate_edges(step))
+        with timer("rewire"):
+            if not self.choose_parent(step):
+                self.state.rejected += 1
+                return
+            self.insert(step)
+            changed = step.new_goal >= 0
+            changed |= self.rewire(step)
+            changed |= self.connect_goals(step)
+        if changed:
+            self.update_best(iteration)
+            self.has_connected = bool(np.any(self.goal_node >= 0))  # verification may remove
+
+    # -- the steps -----------------------------------------------------------------
+
+    def sample(self) -> np.ndarray:
+        """A random configuration; with goal bias, a goal not connected yet."""
+        rng = self.rng
+        sampler = self.planner.sampler
+        if self._block_next == _SAMPLE_BLOCK:
+            self._biased = rng.random(_SAMPLE_BLOCK) < self.planner.options.goal_bias
+            if sampler is None:
+                self._samples = self.space.sample(rng, _SAMPLE_BLOCK)
+            self._block_next = 0
+        k = self._block_next
+        self._block_next += 1
+        unconnected = self.goal_node < 0
+        if self._biased[k] and unconnected.any():
+            candidates = np.flatnonzero(unconnected)
+            return self.goals[candidates[rng.integers(len(candidates))]]
+        if sampler is None:
+            return self._samples[k]
+        return np.asarray(sampler(rng, 1), dtype=float).reshape(-1)
+
+    def steer(self, x_rand: np.ndarray) -> _Step | None:
+        """Steer from the nearest node towards ``x_rand``; snap onto a goal within tolerance.
+
+        Returns:
+            The iteration's :class:`_Step` (new configuration, distances, goals in
+            range), or None when the new configuration duplicates a node.
+        """
+        space, metric, tree = self.space, self.metric, self.tree
+        num_goals = len(self.goals)
+        rows = tree.rows_with_fixed()  # the goals, then the nodes
+        sq_all = metric.squared(rows, x_rand)
+        sq_new = sq_all[num_goals:]
+        i_nearest = int(np.argmin(sq_new))
+        d_nearest = math.sqrt(sq_new[i_nearest])
+        if d_nearest <= _DUPLICATE:
+            return None
+        steered = d_nearest > self.range
+        duplicate = False
+        if steered:
+            x_new = space.clip(space.interpolate(tree._nodes[i_nearest], x_rand,
+                                                 self.range / d_nearest))
+            sq_all = metric.squared(rows, x_new)
+            sq_new = sq_all[num_goals:]
+            duplicate = float(sq_new.min()) <= _DUPLICATE**2
+        else:
+            x_new = x_rand
+        new_goal = -1
+        d_goals = None
+        targets = _NO_INDEX
+        if float(sq_all[:num_goals].min()) <= self.range_squared:
+            d_goals = np.sqrt(sq_all[:num_goals])
+            unconnected = self.goal_node < 0
+            snap = np.flatnonzero(unconnected & (d_goals <= self.tol))
+            if len(snap):
+                new_goal = int(snap[0])
+                if d_goals[new_goal] > 0.0:
+                    x_new = self.goals[new_goal]
+                    steered = True
+                    sq_all = metric.squared(rows, x_new)
+                    sq_new = sq_all[num_goals:]
+                    duplicate = float(sq_new.min()) <= _DUPLICATE**2
+                    d_goals = np.sqrt(sq_all[:num_goals])
+            targets = np.flatnonzero(unconnected & (d_goals <= self.range)
+                                     & (d_goals > self.tol))
+        if duplicate:
+            return None
+        return _Step(x_new=x_new, sq_new=sq_new, i_nearest=i_nearest, steered=steered,
+                     new_goal=new_goal, d_goals=d_goals, targets=targets)
+
+    def near_set(self, step: _Step) -> None:
+        """The near set (with the nearest node and close connected goals), its costs."""
+        goal_node = self.goal_node
+        near = self.planner._near(step.sq_new, self.tree.size)
+        # Unsteered, the nearest node is the nearest to x_new, in any k-nearest set.
+        check_nearest = step.steered or not self.k_nearest_mode or len(near) == 1
+        extra = ([step.i_nearest] if check_nearest and not np.any(near == step.i_nearest)
+                 else [])
+        if self.static and self.has_connected and step.d_goals is not None:
+            # Connected goals within range are rewiring candidates too.
+            connected_close = goal_node[(goal_node >= 0) & (step.d_goals <= self.range)]
+            extra.extend(int(i) for i in connected_close if not np.any(near == i))
+        if extra:
+            near = np.concatenate([near, np.asarray(extra, dtype=np.intp)])
+        step.near = near
+        step.d_near = np.sqrt(step.sq_new[near])
+        step.cost_near = self.tree._cost[near]
+        step.cost_via = step.cost_near + step.d_near
+        if self.delayed:
+            step.order = np.argsort(step.cost_via, kind="stable")
+
+    def candidate_edges(self, step: _Step) -> _EdgeBatch:
+        """The edges of the iteration's first checker call.
+
+        Static checkers: near -> new for the candidate parents (delayed: the
+        ``parent_batch`` cheapest, plus every neighbour the new node would improve
+        even at its lowest possible cost, a superset of the rewiring candidates;
+        otherwise the whole near set), then new -> goal for the goals in range.
+        Non-static checkers: the whole near set at the edges' times (the goal edges
+        need the new node's time, see :meth:`connect_goals`).
+        """
+        nodes = self.tree._nodes
+        near, x_new = step.near, step.x_new
+        if not self.static:
+            t_a = self.tree._time[near]
+            t_b = t_a + self.planner._durations(nodes[near], x_new)
+            A = nodes[near]
+            B = np.empty_like(A)
+            B[:] = x_new
+            return _EdgeBatch(A, B, t_a, t_b, near=np.arange(len(near)))
+        if self.delayed:
+            lowest = step.cost_via[step.order[0]]
+            ask = np.union1d(step.order[:self.parent_batch],
+                             np.flatnonzero(lowest + step.d_near < step.cost_near - _IMPROVEMENT))
+        else:
+            ask = np.arange(len(near))
+        a = len(ask)
+        targets = step.targets
+        A = np.empty((a + len(targets), self.dim))
+        A[:a] = nodes[near[ask]]
+        A[a:] = x_new
+        B = np.empty_like(A)
+        B[:a] = x_new
+        if len(targets):
+            B[a:] = self.goals[targets]
+        return _EdgeBatch(A, B, self.t_start, self.t_start, near=ask, goals=targets)
+
+    def validate(self, step: _Step, edges: _EdgeBatch) -> None:
+        """Check ``edges`` in one call; record the near verdicts and the goal edges."""
+        free = self.check(edges)
+        a = len(edges.near)
+        if self.delayed:
+            step.verdict = np.full(len(step.near), -1, dtype=np.int8)
+            step.verdict[edges.near] = free[:a]
+        else:  # the whole near set, in order
+            step.verdict = free[:a]
+        step.free_goal = free[a:]
+
+    def choose_parent(self, step: _Step) -> bool:
+        """The cheapest near node with a free edge to ``x_new`` (``step.j``).
+
+        Delayed checking walks the candidates cheapest first, checking the next
+        ``parent_batch`` unchecked ones whenever all checked so far collide.
+
+        Returns:
+            Whether there is such a node.
+        """
+        verdict = step.verdict
+        if self.delayed:
+            order = step.order
+            pos = 0
+            while True:
+                undecided = np.flatnonzero(verdict[order[pos:]] != 0)
+                if not len(undecided):
+                    return False  # every edge checked and in collision
+                pos += int(undecided[0])
+                if verdict[order[pos]] == 1:
+                    step.j = int(order[pos])
+                    return True
+                rest = order[pos:]
+                batch = rest[verdict[rest] < 0][:self.parent_batch]
+                verdict[batch] = self._check_near(step, batch)
+        if not verdict.any():
+            return False
+        step.j = int(np.argmin(np.where(verdict, step.cost_via, np.inf)))
+        return True
+
+    def insert(self, step: _Step) -> None:
+        """Add ``x_new`` to the tree below the chosen parent."""
+        tree = self.tree
+        parent = int(step.near[step.j])
+        step.new_cost = float(step.cost_via[step.j])
+        step.new_time = (float(tree._time[parent]
+                               + self.planner._durations(tree._nodes[parent], step.x_new)[0])
+                         if self.timed else self.t_start)
+        step.new = tree.add(step.x_new, parent, step.new_cost, step.new_time, step.new_goal)
+        if step.new_goal >= 0:
+            self.goal_node[step.new_goal] = step.new
+
+    def rewire(self, step: _Step) -> bool:
+        """Reparent onto the new node the free near nodes it improves (static only).
+
+        Returns:
+            Whether any node was reparented.
+        """
+        if not self.static:
+            return False
+        tree = self.tree
+        candidates = step.new_cost + step.d_near < step.cost_near - _IMPROVEMENT
+        candidates[step.j] = False
+        if not candidates.any():
+            return False
+        verdict = step.verdict
+        if self.delayed:
+            # Normally all known: the first call held a superset of these.
+            unknown = np.flatnonzero(candidates & (verdict < 0))
+            if len(unknown):
+                verdict[unknown] = self._check_near(step, unknown)
+            candidates &= verdict == 1
+        else:
+            candidates &= verdict
+        changed = False
+        for k in np.flatnonzero(candidates).tolist():
+            i = int(step.near[k])
+            c = step.new_cost + float(step.d_near[k])
+            if c < tree._cost[i] - _IMPROVEMENT:  # re-check: costs may have moved
+                t_i = (step.new_time + float(self.planner._durations(step.x_new,
+                                                                     tree._nodes[i])[0])
+                       if self.timed else self.t_start)
+                tree.reparent(i, step.new, c, t_i)
+                self.state.rewires += 1
+                changed = True
+        return changed
+
+    def connect_goals(self, step: _Step) -> bool:
+        """Add the goals in range whose edge from the new node is free.
+
+        Static checkers answered these edges in :meth:`validate`; non-static ones
+        need the new node's time, so they are checked here in a call of their own.
+
+        Returns:
+            Whether any goal was connected.
+        """
+        if self.static:
+            if not (len(step.targets) and step.free_goal.any()):
+                return False
+            self._attach_goals(step.new, step.targets[step.free_goal], step.d_goals)
+            return True
+        if step.d_goals is None:
+            return False
+        targets = np.flatnonzero((self.goal_node < 0) & (step.d_goals <= self.range)
+                                 & (step.d_goals > self.tol))
+        if not len(targets):
+            return False
+        ends = self.goals[targets]
+        free = self.check(_EdgeBatch(
+            np.repeat(step.x_new[None, :], len(targets), axis=0), ends, step.new_time,
+            step.new_time + self.planner._durations(step.x_new, ends), goals=targets))
+        self._attach_goals(step.new, targets[free], step.d_goals)
+        return bool(free.any())
+
+    def update_best(self, iteration: int) -> None:
+        """Take a cheaper connected goal node as the best, once its path is verified.
+
+        Records the cost history (and the first solution) when the best cost changes.
+        """
+        tree, goal_node, state = self.tree, self.goal_node, self.state
+        connected = goal_node[goal_node >= 0]
+        if len(connected) == 0:
+            return
+        if state.best_node >= 0 and tree._cost[connected].min() >= state.best_cost - _IMPROVEMENT:
+            return
+        with self.timer("verification"):
+            best, cost = self.verify_best()
+        if best < 0:
+            state.best_node, state.best_cost = -1, math.inf
+            return
+        state.best_node = best
+        changed = abs(cost - state.best_cost) > _IMPROVEMENT or state.best_cost == math.inf
+        state.best_cost = cost  # (float drift below _IMPROVEMENT is not a new entry)
+        if changed:
+            now = time.perf_counter() - state.t0
+            state.history.append((now, iteration, cost))
+            if state.iterations_to_first is None:
+                state.iterations_to_first = iteration
+                state.time_to_first = now
+
+    def verify_best(self) -> tuple[int, float]:
+        """The cheapest connected goal node whose tree path passes the verifier.
+
+        Edges already verified are not asked again. A candidate with a failing edge
+        loses the subtree below its first failing edge, and the next cheapest
+        candidate is tried. Without a verifier, the cheapest connected goal node.
+
+        Returns:
+            The node and its cost; (-1, inf) when no connected goal is left.
+        """
+        tree, goal_node, state = self.tree, self.goal_node, self.state
+        verifier = self.planner.verifier
+        while True:
+            connected = goal_node[goal_node >= 0]
+            if len(connected) == 0:
+                return -1, math.inf
+            best = int(connected[np.argmin(tree._cost[connected])])
+            cost = float(tree._cost[best])
+            if verifier is None:
+                return best, cost
+            idx = tree.path_indices(best)
+            pairs = [(int(p), int(c)) for p, c in zip(idx[:-1], idx[1:], strict=True)
+                     if (int(p), int(c)) not in state.verified]
+            if not pairs:
+                return best, cost
+            P = np.asarray([p for p, _ in pairs])
+            C = np.asarray([c for _, c in pairs])
+            free = np.asarray(verifier.are_edges_free(
+                tree._nodes[P], tree._nodes[C], tree._time[P], tree._time[C]), dtype=bool)
+            state.verified.update(pair for pair, ok in zip(pairs, free, strict=True) if ok)
+            if free.all():
+                return best, cost
+            state.verification_failures += 1
+            self._remove_subtree(int(C[int(np.argmin(free))]))
+
+    # -- shared helpers ---------------------------------------------------------------
+
+    def check(self, edges: _EdgeBatch) -> np.ndarray:
+        """One ``are_edges_free`` call (a "collision" timer section): True = free."""
+        with self.timer("collision"):
+            return np.asarray(self.checker.are_edges_free(edges.A, edges.B, edges.t_a,
+                                                          edges.t_b), dtype=bool)
+
+    def _check_near(self, step: _Step, positions: np.ndarray) -> np.ndarray:
+        """Check the static edges ``near[positions] -> x_new`` in one call."""
+        A = self.tree._nodes[step.near[positions]]
+        B = np.empty_like(A)
+        B[:] = step.x_new
+        return self.check(_EdgeBatch(A, B, self.t_start, self.t_start, near=positions))
+
+    def _attach_goals(self, node: int, targets: np.ndarray, d_goals: np.ndarray) -> None:
+        """Add the goals ``targets`` (free edges from ``node``) as children of ``node``."""
+        tree, goals = self.tree, self.goals
+        q = tree._nodes[node]
+        for g in targets.tolist():
+            t_g = (float(tree._time[node] + self.planner._durations(q, goals[g])[0])
+                   if self.timed else float(tree._time[node]))
+            self.goal_node[g] = tree.add(goals[g], node, float(tree._cost[node] + d_goals[g]),
+                                         t_g, g)
+
+    def _remove_subtree(self, node: int) -> None:
+        """Remove ``node``'s subtree; renumber the goal nodes and the verified edges."""
+        state = self.state
+        new_index = self.tree.remove_subtree(node)
+        self.goal_node[:] = np.where(self.goal_node >= 0,
+                                     new_index[np.maximum(self.goal_node, 0)], -1)
+        state.verified = {(int(new_index[p]), int(new_index[c])) for p, c in state.verified
+                          if new_index[p] >= 0 and new_index[c] >= 0}
