@@ -1,18 +1,29 @@
-"""Goal configurations for a high-five: Drake InverseKinematics on the scene's plant."""
+"""Goal configurations for a high-five: Drake InverseKinematics on the scene's plant.
+
+The goal set of a mission sits above the checkers: every IK solution is verified with
+the exact checker of the scene (whose plant the IK also uses).
+"""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import Solve
+
+from highfive.constants import GOALS_PER_MISSION
+from highfive.scene.geometry import targets
+from highfive.space import wrap_angle
 
 
 class NoGoalError(RuntimeError):
     """No collision-free configuration reaches the mission's target (an INVALID_GOAL)."""
 
 
-def goal_configurations(scenario, mission_index: int, rng: np.random.Generator, n: int = 6, *,
-                        checker=None, max_attempts: int | None = None, t: float = 0.0,
+def goal_configurations(scenario, mission_index: int, rng: np.random.Generator,
+                        n: int = GOALS_PER_MISSION, *, checker,
+                        max_attempts: int | None = None, t: float = 0.0,
                         angle_tolerance_deg: float = 15.0) -> np.ndarray:
     """Collision-free configurations whose palm meets the mission's target.
 
@@ -26,8 +37,8 @@ def goal_configurations(scenario, mission_index: int, rng: np.random.Generator, 
         mission_index: which mission (0-based).
         rng: the source of random initial guesses (deterministic for a seed).
         n: how many distinct solutions to return.
-        checker: a :class:`~highfive.collision.classical.ClassicalChecker` of the scene
-            (built when None).
+        checker: the exact :class:`~highfive.collision.classical.ClassicalChecker` of the
+            scene (its plant is the IK's).
         max_attempts: IK solves to try before giving up (default 25 * n).
 
     Returns:
@@ -36,15 +47,6 @@ def goal_configurations(scenario, mission_index: int, rng: np.random.Generator, 
     Raises:
         NoGoalError: no attempt produced a valid, collision-free solution.
     """
-    from pydrake.multibody.inverse_kinematics import InverseKinematics
-    from pydrake.solvers import Solve
-
-    from highfive.collision.classical import ClassicalChecker
-    from highfive.scene.geometry import targets
-    from highfive.space import wrap_angle
-
-    if checker is None:
-        checker = ClassicalChecker(scenario)
     target = targets(scenario)[mission_index]
     model = checker.model
     plant = model.plant

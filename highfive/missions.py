@@ -16,7 +16,6 @@ thin adapter over :func:`plan_missions`) and by the checker comparison.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -25,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from highfive.constants import GOALS_PER_MISSION
+from highfive.goals import NoGoalError
 from highfive.planning import (
     PlannerStatus,
     PlanResult,
@@ -33,91 +34,40 @@ from highfive.planning import (
     time_parametrize,
     verify_path,
 )
+from highfive.problem import Problem
 from highfive.robot.model import VELOCITY_LIMITS
-from highfive.scene.model import Scenario
 from highfive.util import atomic_write_json
 
-CHECKER_NAMES = ("classical", "cached", "seed", "cached-free")
-
-# Edge step (C-space metric units) of the exact re-check of every returned path.
-VERIFY_EDGE_STEP = 0.01
 # Seconds between the scene times at which a waiting configuration is checked.
 WAIT_CHECK_STEP_S = 0.05
 
 
-class CheckerUnavailableError(RuntimeError):
-    """The requested checker cannot be built here (e.g. its module has not landed)."""
+@dataclass
+class MissionOptions:
+    """Tunables of :func:`plan_missions`.
 
-
-def make_checker(name: str, scenario: Scenario):
-    """The collision checker called ``name`` for a scenario.
-
-    Args:
-        name: ``classical`` (Drake's exact checker), ``cached`` (the learned
-            C-obstacle cache, certified regions), ``seed`` (the seed report's
-            linearised regions) or ``cached-free`` (certified regions plus free-space
-            certificates).
-        scenario: the scene.
-
-    Raises:
-        ValueError: unknown checker name.
-        CheckerUnavailableError: the cached checkers' module is not importable.
+    Attributes:
+        planner: RRT* tunables (its ``time_limit_s`` is each planner call's budget, per
+            mission attempt, seconds).
+        n_goals: goal configurations (IK solutions for the palm) per mission.
+        max_replans: replans allowed per mission when a moving obstacle invalidates its
+            timed path.
+        replan_wait_s: extra seconds waited in place per replan.
     """
-    if name not in CHECKER_NAMES:
-        raise ValueError(f"unknown checker {name!r} (known: {', '.join(CHECKER_NAMES)})")
-    if name == "classical":
-        from highfive.collision.classical import ClassicalChecker
 
-        return ClassicalChecker(scenario)
-    try:
-        from highfive.collision.cached import CachedChecker
-    except ImportError as error:
-        raise CheckerUnavailableError(f"checker {name} not available: {error}") from None
-    if name == "seed":
-        return CachedChecker(scenario, mode="seed")
-    if name == "cached":
-        return CachedChecker(scenario, mode="certified")
-    return CachedChecker(scenario, mode="certified", free_space=True)
+    planner: RRTStarOptions = field(default_factory=RRTStarOptions)
+    n_goals: int = GOALS_PER_MISSION
+    max_replans: int = 3
+    replan_wait_s: float = 1.0
 
-
-def open_problem(scenario_name_or_file: str, seed: int | None, checker_name: str):
-    """The scenario and its checker for a command-line tool.
-
-    Raises:
-        ValueError: with a one-line message naming the bad scenario, file or checker.
-    """
-    from highfive.scene import ScenarioError, get_scenario
-
-    try:
-        scenario = get_scenario(scenario_name_or_file, seed)
-    except (ScenarioError, OSError) as error:
-        raise ValueError(str(error)) from None
-    try:
-        checker = make_checker(checker_name, scenario)
-    except CheckerUnavailableError as error:
-        raise ValueError(str(error)) from None
-    return scenario, checker
-
-
-def exact_checker_of(checker, scenario: Scenario):
-    """The exact (classical) checker behind ``checker`` (itself if it is one)."""
-    from highfive.collision.classical import ClassicalChecker
-
-    if isinstance(checker, ClassicalChecker):
-        return checker
-    for name in ("classical", "exact", "exact_checker", "fallback"):
-        inner = getattr(checker, name, None)
-        if isinstance(inner, ClassicalChecker):
-            return inner
-    return ClassicalChecker(scenario)
-
-
-def fine_verifier(scenario: Scenario, exact, edge_step: float = VERIFY_EDGE_STEP):
-    """An exact checker of the same scene model at a finer edge step."""
-    from highfive.collision.classical import ClassicalChecker, make_space
-
-    return ClassicalChecker(scenario, scene_model=exact.model,
-                            space=make_space(scenario, edge_step))
+    def __post_init__(self) -> None:
+        if self.n_goals < 1:
+            raise ValueError(f"MissionOptions.n_goals must be at least 1, got {self.n_goals}")
+        if self.max_replans < 0:
+            raise ValueError(f"MissionOptions.max_replans must be >= 0, got {self.max_replans}")
+        if not self.replan_wait_s > 0:
+            raise ValueError("MissionOptions.replan_wait_s must be positive, "
+                             f"got {self.replan_wait_s}")
 
 
 @dataclass
@@ -224,34 +174,29 @@ def waiting_is_free(checker, q, t_from: float, t_to: float) -> bool:
                                                 times)))
 
 
-def plan_missions(scenario: Scenario, checker, *, seed: int, time_limit_s: float,
-                  options: RRTStarOptions | None = None, verifier=None, n_goals: int = 6,
-                  sampler=None, progress: Callable[[str], None] | None = None,
-                  start=None, t_start: float = 0.0, first_mission: int = 0,
-                  max_replans: int = 3, replan_wait_s: float = 1.0) -> MissionsResult:
-    """Plan every mission of ``scenario`` in order with RRT*.
+def plan_missions(problem: Problem, *, seed: int, options: MissionOptions | None = None,
+                  checker=None, verifier=None, sampler=None,
+                  progress: Callable[[str], None] | None = None, start=None,
+                  t_start: float = 0.0, first_mission: int = 0) -> MissionsResult:
+    """Plan every mission of the problem's scenario in order with RRT*.
 
     Args:
-        scenario: the scene and its missions.
-        checker: any checker of the protocol (used by the planner).
+        problem: the scenario, its checkers and its verifier
+            (:func:`highfive.problem.make_problem`).
         seed: mission i plans with ``np.random.default_rng([seed, i])`` (goal IK and
             RRT*), so the result is deterministic for a seed.
-        time_limit_s: wall-clock budget of each planner call (per mission attempt),
-            seconds.
-        options: planner tunables; ``time_limit_s`` overrides theirs.
+        options: the tunables (:class:`MissionOptions`).
+        checker: the planner's checker (default ``problem.checker``); goal IK uses the
+            problem's exact checker.
         verifier: the planner's verifier, which every candidate solution must pass
-            (default: the exact checker of the scene at edge step
-            :data:`VERIFY_EDGE_STEP`). Timed paths in dynamic scenes are re-checked with
-            that exact fine checker in any case.
-        n_goals: goal configurations (IK solutions for the palm) per mission.
-        sampler: optional RRT* sampler (e.g. the cached checker's shrunk sampler).
+            (default ``problem.verifier``, the exact checker at the verification step).
+            Timed paths in dynamic scenes are re-checked with ``problem.verifier`` in any
+            case.
+        sampler: optional RRT* sampler.
         progress: optional callback receiving one-line progress messages.
         start: (7,) start configuration (default: the scenario's robot start).
         t_start: scene time of the start, seconds.
         first_mission: index of the first mission to plan (replanning mid-run).
-        max_replans: replans allowed per mission when a moving obstacle invalidates
-            its timed path.
-        replan_wait_s: extra seconds waited in place per replan.
 
     Returns:
         A :class:`MissionsResult`; never raises for an unsolvable mission (its
@@ -260,15 +205,13 @@ def plan_missions(scenario: Scenario, checker, *, seed: int, time_limit_s: float
     clock = time.perf_counter
     t0 = clock()
     say = progress or (lambda _message: None)
-    options = dataclasses.replace(options or RRTStarOptions(), time_limit_s=float(time_limit_s))
-    exact = exact_checker_of(checker, scenario)
-    timed_verifier = fine_verifier(scenario, exact)  # the exact re-check of timed paths
-    if verifier is None:
-        verifier = timed_verifier
-    static = bool(getattr(checker, "is_static", True))
-    space = getattr(checker, "space", None) or exact.space
-    planner = RRTStar(space, checker, options=options, sampler=sampler, verifier=verifier,
-                      velocity_limits=VELOCITY_LIMITS)
+    options = options or MissionOptions()
+    scenario = problem.scenario
+    checker = problem.checker if checker is None else checker
+    timed_verifier = problem.verifier  # the exact re-check of timed paths
+    verifier = timed_verifier if verifier is None else verifier
+    planner = problem.planner(options.planner, checker=checker, verifier=verifier,
+                              sampler=sampler)
     q = np.asarray(scenario.robot.start if start is None else start, dtype=float).copy()
     t = float(t_start)
     missions: list[MissionOutcome] = []
@@ -277,17 +220,15 @@ def plan_missions(scenario: Scenario, checker, *, seed: int, time_limit_s: float
         say(f"mission {index + 1}/{len(scenario.missions)}: goal configurations (IK)")
         rng = mission_rng(seed, index)
         try:
-            from highfive.robot.ik import NoGoalError, goal_configurations
-
-            goals = goal_configurations(scenario, index, rng, n_goals, checker=exact, t=t)
+            goals = problem.goals(index, rng, options.n_goals, t=t)
         except NoGoalError as error:
             missions.append(MissionOutcome(index, PlannerStatus.INVALID_GOAL, None,
                                            np.zeros((0, 7)), np.zeros(0), t, math.nan,
                                            error=str(error)))
             say(f"mission {index + 1}: {error}")
             break
-        outcome = _plan_one(planner, exact, timed_verifier, index, q, goals, rng, seed, t, static,
-                            max_replans, replan_wait_s, say)
+        outcome = _plan_one(planner, problem.exact, timed_verifier, index, q, goals, rng, seed, t,
+                            checker.is_static, options.max_replans, options.replan_wait_s, say)
         missions.append(outcome)
         if not outcome.solved:
             break

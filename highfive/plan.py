@@ -11,21 +11,11 @@ import argparse
 import sys
 from pathlib import Path
 
-EXIT_SOLVED = 0
-EXIT_BAD_INPUT = 2
-EXIT_UNSOLVED = 3
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr (exit status 2)."""
-
-    def error(self, message: str):
-        print(f"error: {message} (see {self.prog} --help)", file=sys.stderr)
-        raise SystemExit(EXIT_BAD_INPUT)
+from highfive.cli import EXIT_BAD_INPUT, EXIT_SOLVED, EXIT_UNSOLVED, OneLineParser, fail
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from highfive.missions import CHECKER_NAMES
+    from highfive.problem import CHECKER_NAMES
 
     parser = OneLineParser(prog="python -m highfive.plan", description=__doc__.split("\n")[0])
     parser.add_argument("--scenario", required=True,
@@ -44,15 +34,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def quiet_drake_logging() -> None:
-    """Drop Drake's INFO lines (e.g. context allocation) from stderr."""
-    import logging
-
-    import pydrake.common  # noqa: F401  (installs the "drake" logger first)
-
-    logging.getLogger("drake").setLevel(logging.WARNING)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -60,35 +41,33 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exit_:  # argparse prints its own one-line usage error
         return EXIT_BAD_INPUT if exit_.code else EXIT_SOLVED
     if args.time_limit <= 0:
-        print("error: --time-limit must be positive", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return fail("--time-limit must be positive")
+    from highfive.util import quiet_drake_logging
 
     quiet_drake_logging()
-    from highfive.missions import open_problem, plan_missions
+    from highfive.missions import MissionOptions, plan_missions, write_path_json
     from highfive.planning import RRTStarOptions
+    from highfive.problem import load_problem
     from highfive.scene import export
-    from highfive.util import atomic_write_json, git_commit, versions
+    from highfive.util import atomic_write_json, git_commit, machine, versions
 
     try:
-        scenario, checker = open_problem(args.scenario, args.seed, args.checker)
+        problem = load_problem(args.scenario, args.seed, args.checker)
     except ValueError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return fail(str(error))
+    scenario = problem.scenario
 
     def progress(message: str) -> None:
         if not args.quiet:
             print(f"[plan] {message}", file=sys.stderr, flush=True)
 
-    options = RRTStarOptions(time_limit_s=args.time_limit,
-                             stop_after_first_solution_s=args.improve)
-    result = plan_missions(scenario, checker, seed=args.seed, time_limit_s=args.time_limit,
-                           options=options, progress=progress)
+    options = MissionOptions(planner=RRTStarOptions(time_limit_s=args.time_limit,
+                                                    stop_after_first_solution_s=args.improve))
+    result = plan_missions(problem, seed=args.seed, options=options, progress=progress)
     out = Path(args.out)
-    from highfive.missions import write_path_json
-
     write_path_json(out / "path.json", result, scenario=scenario.name, checker=args.checker,
                     time_limit_s=args.time_limit, git_commit=git_commit(),
-                    versions=versions())
+                    versions=versions(), machine=machine())
     atomic_write_json(out / "scene.json", export(scenario))
     solved = sum(m.solved for m in result.missions)
     print(f"{scenario.name}: {solved}/{result.num_missions} missions solved "

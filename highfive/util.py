@@ -1,4 +1,4 @@
-"""Small shared helpers: atomic file writes and run metadata."""
+"""Small shared helpers: atomic file writes, run metadata, Drake's log level."""
 
 from __future__ import annotations
 
@@ -70,6 +70,33 @@ def machine() -> dict[str, Any]:
         pass
     return {"host": platform.node(), "cpu": cpu, "cores": os.cpu_count(),
             "platform": platform.platform()}
+
+
+def lazy_exports(package: str, exports: dict[str, str]):
+    """A module ``__getattr__`` importing ``package.<exports[name]>`` on first use.
+
+    Lets a package name its public API in its ``__init__`` without importing heavy
+    submodules (Drake, numba) until one of those names is used.
+    """
+    import importlib
+
+    def __getattr__(name: str):
+        if name in exports:
+            return getattr(importlib.import_module(f"{package}.{exports[name]}"), name)
+        raise AttributeError(f"module {package!r} has no attribute {name!r}")
+
+    return __getattr__
+
+
+def quiet_drake_logging() -> None:
+    """Drop Drake's INFO lines (e.g. context allocation) from stderr."""
+    import logging
+
+    try:
+        import pydrake.common  # noqa: F401  (routes Drake's log to the "drake" logger)
+    except ImportError:
+        return
+    logging.getLogger("drake").setLevel(logging.WARNING)
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:

@@ -14,11 +14,11 @@ import argparse
 import sys
 import time
 
-from highfive.plan import EXIT_BAD_INPUT, EXIT_SOLVED, EXIT_UNSOLVED, OneLineParser
+from highfive.cli import EXIT_SOLVED, EXIT_UNSOLVED, OneLineParser, fail
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from highfive.missions import CHECKER_NAMES
+    from highfive.problem import CHECKER_NAMES
 
     parser = OneLineParser(prog="python -m highfive.visualize",
                            description=__doc__.split("\n")[0])
@@ -43,39 +43,36 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.time_limit <= 0:
-        print("error: --time-limit must be positive", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return fail("--time-limit must be positive")
     if args.no_serve and not args.html:
-        print("error: --no-serve needs --html FILE (nothing would be kept)", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    from highfive.plan import quiet_drake_logging
+        return fail("--no-serve needs --html FILE (nothing would be kept)")
+    from highfive.util import quiet_drake_logging
 
     quiet_drake_logging()
 
     def progress(message: str) -> None:
         print(f"[visualize] {message}", file=sys.stderr, flush=True)
 
-    from highfive.missions import open_problem
+    from highfive.missions import MissionOptions
     from highfive.planning import RRTStarOptions
+    from highfive.problem import load_problem
 
     try:
-        scenario, checker = open_problem(args.scenario, args.seed, args.checker)
+        problem = load_problem(args.scenario, args.seed, args.checker)
     except ValueError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return fail(str(error))
 
     from highfive.viz.meshcat_viz import start_meshcat, visualize_run, write_static_html
 
     try:
         meshcat = start_meshcat(args.port)
     except RuntimeError as error:
-        print(f"error: cannot start meshcat: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return fail(f"cannot start meshcat: {error}")
     print(f"meshcat: {meshcat.web_url()}", flush=True)
-    options = RRTStarOptions(time_limit_s=args.time_limit,
-                             stop_after_first_solution_s=args.improve)
-    result = visualize_run(scenario, checker, meshcat, seed=args.seed,
-                           time_limit_s=args.time_limit, options=options, progress=progress)
+    options = MissionOptions(planner=RRTStarOptions(time_limit_s=args.time_limit,
+                                                    stop_after_first_solution_s=args.improve))
+    result = visualize_run(problem, meshcat, seed=args.seed, options=options,
+                           progress=progress)
     if args.html:
         progress(f"writing {args.html}")
         write_static_html(meshcat, args.html)

@@ -44,10 +44,16 @@ def missions_scenario():
 
 
 @pytest.fixture(scope="session")
-def arch_checker(arch_scenario):
-    from highfive.collision.classical import ClassicalChecker
+def arch_problem(arch_scenario):
+    """The arch scenario with the exact checker (one scene model for the session)."""
+    from highfive.problem import make_problem
 
-    return ClassicalChecker(arch_scenario)
+    return make_problem(arch_scenario, "classical")
+
+
+@pytest.fixture(scope="session")
+def arch_checker(arch_problem):
+    return arch_problem.exact
 
 
 @pytest.fixture(scope="session")

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from highfive.bench import main
+from highfive.bench.__main__ import main
 
 CHECKER_KEYS = (
     "classical_us_per_config", "cached_us_per_config", "cached_hit_us", "cached_miss_overhead_us",
@@ -94,20 +94,16 @@ def test_module_entry_point_exit_code():
 
 
 def test_planner_anytime_json(capsys):
-    try:
-        import ompl  # noqa: F401
-        from ompl import base, geometric  # noqa: F401
-        with_ompl = True
-    except ImportError:
-        with_ompl = False
     argv = ["planner", "--scenario", "arch", "--seed", "0", "--seeds", "1", "--time-limit", "5",
-            "--anytime", "2", "--json", "--quiet"] + (["--with-ompl"] if with_ompl else [])
+            "--anytime", "2", "--json", "--quiet", "--with-ompl"]
     code, out, _ = _run(capsys, argv)
     assert code == 0
-    data = json.loads(out)["anytime"]
+    data = json.loads(out)
+    assert data["ompl"]["available"] is True and len(data["ompl"]["runs"]) == 1
+    assert data["ompl"]["runs"][0]["validity_calls"] > 0
+    data = data["anytime"]
     assert data["time_s"] == 2 and data["checkpoints_s"] == [1, 2]
-    peers = ["ours"] + (["ompl"] if with_ompl else [])
-    for peer in peers:
+    for peer in ("ours", "ompl"):
         summary = data[peer]["summary"]
         for key in ("solved_rate", "median_best_cost", "fine_recheck", "median_best_cost_at_s"):
             assert key in summary, (peer, key)
@@ -115,20 +111,19 @@ def test_planner_anytime_json(capsys):
         assert summary["fine_recheck"]["checked"] == summary["solved"]
         run = data[peer]["runs"][0]
         if run["solved"]:
-            assert run["best_cost"] > 0 and run["fine_recheck_free"]
+            assert run["best_cost"] > 0
+            # OMPL checks its edges at our edge step only: its path may fail the fine re-check
+            assert run["fine_recheck_free"] is True or peer == "ompl"
     assert "best_cost_history" in data["ours"]["runs"][0]
-    if with_ompl:
-        assert "median_best_cost_ompl_metric" in data["ompl"]["summary"]
-        paired = data["paired_best_cost_ratio_ours_over_ompl"]
-        assert {"pairs", "per_seed", "median", "min_max"} <= set(paired)
-    else:
-        assert "ompl" not in data
+    assert "median_best_cost_ompl_metric" in data["ompl"]["summary"]
+    paired = data["paired_best_cost_ratio_ours_over_ompl"]
+    assert {"pairs", "per_seed", "median", "min_max"} <= set(paired)
 
 
 def test_anytime_executed_cost_unwraps():
     import numpy as np
 
-    from highfive.bench import _executed_cost
+    from highfive.peers.ompl import straight_path_cost
     from highfive.planning.path import path_cost
     from highfive.space import ConfigurationSpace
 
@@ -139,4 +134,4 @@ def test_anytime_executed_cost_unwraps():
     a[j], b[j] = -3.0, 3.0  # 6 rad straight in R^7, 0.28 rad the short way
     w = float(space.weights[j])
     assert path_cost(space, np.stack([a, b])) < 1.0 * w
-    assert abs(_executed_cost(space, np.stack([a, b])) - 6.0 * w) < 1e-9
+    assert abs(straight_path_cost(space, np.stack([a, b])) - 6.0 * w) < 1e-9

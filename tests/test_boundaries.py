@@ -394,14 +394,14 @@ def test_near_parallel_contact(log_tilt, log_gap, sign, yaw, wrap):
     Q = np.array([q, q_b, q_c])
     Q[:, 2] += WRAPS[wrap, 0]
     Q[:, 6] += WRAPS[wrap, 1]
-    cc = CachedChecker(sc, free_space=True, classical=exact)
+    cc = CachedChecker(sc, free_space=True, exact=exact)
     truth = exact.are_configs_free(Q)
     false = audit_checker(case, cc.are_configs_free(Q), truth)
     # the cache's own claims: certificates (one at each proved point) and regions
     claimed_free = cc.cache.certified_free(Q)
     false += audit(case, exact, Q, free=claimed_free, collision=cc.cache.contains(Q))
     for a, b in ((0, 1), (0, 2), (1, 2)):
-        edge = CachedChecker(sc, free_space=True, classical=exact)
+        edge = CachedChecker(sc, free_space=True, exact=exact)
         false += audit_checker(case + ", edges", [edge.is_edge_free(Q[a], Q[b])],
                                [exact.is_edge_free(Q[a], Q[b])])
     assert false == 0
@@ -422,7 +422,7 @@ def test_touching_the_crate(log_gap, sign, side, seed, box_scenario, box_checker
           "corner": (0.2 + r * math.cos(0.7), 0.3 + r * math.sin(0.7))}[side]
     Q[:, :2] = xy
     Q[:2, 3:] = 0.0  # two with the arm upright (only the base can touch)
-    cc = CachedChecker(box_scenario, free_space=True, classical=box_checker)
+    cc = CachedChecker(box_scenario, free_space=True, exact=box_checker)
     truth = box_checker.are_configs_free(Q)
     false = audit_checker(case, cc.are_configs_free(Q), truth)
     false += audit(case, box_checker, Q, free=cc.cache.certified_free(Q),
@@ -430,7 +430,7 @@ def test_touching_the_crate(log_gap, sign, side, seed, box_scenario, box_checker
     # edges sliding along the face, with a certificate at each end
     B = Q.copy()
     B[:, 1] += 0.03
-    edge = CachedChecker(box_scenario, free_space=True, classical=box_checker)
+    edge = CachedChecker(box_scenario, free_space=True, exact=box_checker)
     false += audit_checker(case + ", edges", edge.are_edges_free(Q, B),
                            box_checker.are_edges_free(Q, B))
     assert false == 0
@@ -469,7 +469,7 @@ def test_an_obstacle_arriving_at_an_edges_end_time(log_gap, sign, t_a, seed):
     B = A.copy()
     B[:, 0] = 0.0  # every edge ends at the origin exactly when the cart arrives
     B[2:, 6] += TWO_PI  # two of them given q7 one turn further (the same configuration)
-    cc = CachedChecker(sc, free_space=True, classical=exact, influence=1.5)
+    cc = CachedChecker(sc, free_space=True, exact=exact, influence=1.5)
     false = audit_checker(case, cc.are_edges_free(A, B, t_a, ARRIVAL),
                           exact.are_edges_free(A, B, t_a, ARRIVAL))
     # and back out, starting at the arrival (the cart then stays)
@@ -494,7 +494,7 @@ def test_a_certificates_time_boundary():
     gap = -0.1  # the cart ends up overlapping the base
     sc = arriving_cart(gap)
     exact = ClassicalChecker(sc)
-    cc = CachedChecker(sc, free_space=True, classical=exact, influence=1.5)
+    cc = CachedChecker(sc, free_space=True, exact=exact, influence=1.5)
     s = np.zeros((5, 7))
     s[:, 3:] = np.random.default_rng(7).uniform(-0.3, 0.3, (5, 4))
     ids = cc.certify(s, 0.0)

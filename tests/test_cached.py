@@ -129,7 +129,7 @@ HALF = np.array([0.2, 0.3])  # the crate of the box_scenario fixture
 
 def test_base_region_lies_inside_the_box_grown_by_the_base_radius(box_scenario, box_checker):
     rng = np.random.default_rng(1)
-    cc = CachedChecker(box_scenario, classical=box_checker)
+    cc = CachedChecker(box_scenario, exact=box_checker)
     # arm upright: only the base can touch the low crate
     learn = colliding(box_checker, rng, 200, (-0.6, -0.7), (0.6, 0.7), arm=np.zeros(4))
     cc.learn_collisions(learn)
@@ -196,7 +196,7 @@ def test_arm_link_region_against_a_thin_wall(body, wall_y):
     assert {w.body for w in exact.witnesses(q)} == {body}
     k = BODY_NAMES.index(body)
     (region,) = build_regions(k, body, primitive(sc, "wall"), q)
-    cc = CachedChecker(sc, classical=exact)
+    cc = CachedChecker(sc, exact=exact)
     assert cc.learn_collisions(q) == 1
     rng = np.random.default_rng(3)
 
@@ -244,7 +244,7 @@ def learned_scenes():
     for name, seed in SOUNDNESS_SCENES:
         sc = generate(name, seed)
         cert = CachedChecker(sc)
-        seed_cc = CachedChecker(sc, mode="seed", classical=cert.exact)
+        seed_cc = CachedChecker(sc, mode="seed", exact=cert.exact)
         rng = np.random.default_rng(100 + seed)
         moving = not cert.is_static
         Q = cert.space.sample(rng, 2500)
@@ -448,7 +448,7 @@ def test_vertical_motion_makes_a_moving_obstacles_regions_inapplicable():
 
 
 def assert_checker_contract(checker, exact: ClassicalChecker, rng) -> None:
-    """The protocol of DESIGN §4, with ``exact`` as the truth."""
+    """The checker contract (highfive.collision.protocol), with ``exact`` as the truth."""
     space = exact.space
 
     def edges(n):

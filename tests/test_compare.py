@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import sqlite3
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -124,18 +128,25 @@ def test_benchmark_log(quick_run):
     assert float(run["time"]) == pytest.approx(classical["wall_time_s"])
 
 
-def test_with_ompl(tmp_path):
-    pytest.importorskip("ompl")
-    from highfive.collision.classical import ClassicalChecker
-    from highfive.experiments.runner import AUDIT_EDGE_STEP, OMPL_CHECKER
-    from highfive.scene import get_scenario
-
-    out = tmp_path / "ompl"
+@pytest.fixture(scope="module")
+def ompl_run(tmp_path_factory):
+    """A comparison with the reference peer: classical and OMPL's RRTstar on arch."""
+    out = tmp_path_factory.mktemp("ompl")
     rc = compare.main(["--trials", "1", "--scenario", "arch", "--checkers", "classical",
                        "--time-limit", "5", "--workers", "1", "--with-ompl",
                        "--out", str(out), "--quiet"])
     assert rc == 0
-    data = json.loads((out / "results.json").read_text())
+    return out, json.loads((out / "results.json").read_text())
+
+
+def test_with_ompl(ompl_run):
+    from highfive.constants import VERIFY_EDGE_STEP
+    from highfive.experiments.runner import OMPL_CHECKER
+    from highfive.peers.ompl import recheck_straight_path
+    from highfive.problem import make_problem
+    from highfive.scene import get_scenario
+
+    out, data = ompl_run
     assert data["meta"]["ompl_seeded"] is False
     rows = data["trials"]
     assert [r["checker"] for r in rows] == ["classical", OMPL_CHECKER]
@@ -147,24 +158,75 @@ def test_with_ompl(tmp_path):
     path_data = json.loads((out / ompl["path_file"]).read_text())
     assert {"path", "times"} <= set(path_data)
     if ompl["solved"]:
-        from highfive import bench
-
         path = np.asarray(path_data["path"])
         assert len(path) >= 2 and len(path_data["times"]) == len(path)
         scenario = get_scenario("arch", ompl["seed"])
         assert np.allclose(path[0], scenario.robot.start)
         assert ompl["path_cost"] > 0
-        exact = ClassicalChecker(scenario, edge_step=AUDIT_EDGE_STEP)
+        audit = make_problem(scenario, "classical").exact_checker(VERIFY_EDGE_STEP)
         # OMPL checks edges only at our planner's edge step (no fine verifier), so its
         # path may collide under the audit: the row must report that honestly
         assert ompl["audited_collision"] == (
-            not bench._fine_recheck_linear(exact, path, AUDIT_EDGE_STEP))
+            not recheck_straight_path(audit, path, VERIFY_EDGE_STEP))
     else:
         assert ompl["audited_collision"] is False
     summary = (out / "summary.md").read_text()
     assert f"| {OMPL_CHECKER} |" in summary and "not seedable" in summary
     exp = parse_benchmark_log((out / "results.log").read_text())[0]
     assert set(exp["planners"]) == {"geometric_RRTstar_classical", "geometric_RRTstar"}
+
+
+def ompl_statistics(tmp_path, *logs) -> sqlite3.Connection:
+    """The Planner Arena database OMPL's own reader makes of benchmark logs."""
+    db = tmp_path / "benchmark.db"
+    proc = subprocess.run([sys.executable, "-m", "ompl.ompl_benchmark_statistics",
+                           "-d", str(db), *map(str, logs)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert db.is_file()
+    return sqlite3.connect(db)
+
+
+def _database_runs(conn: sqlite3.Connection) -> dict[str, list[dict]]:
+    cursor = conn.execute("SELECT plannerConfigs.name, runs.* FROM runs JOIN plannerConfigs "
+                          "ON runs.plannerid = plannerConfigs.id ORDER BY runs.id")
+    names = [d[0] for d in cursor.description]
+    runs: dict[str, list[dict]] = {}
+    for values in cursor.fetchall():
+        runs.setdefault(values[0], []).append(dict(zip(names[1:], values[1:], strict=True)))
+    return runs
+
+
+@pytest.mark.parametrize("run", ["quick_run", "ompl_run"])
+def test_ompl_benchmark_statistics_reads_results_log(run, request, tmp_path):
+    """OMPL's ompl_benchmark_statistics turns results.log into a Planner Arena database
+    holding every checker's runs, with our values."""
+    from highfive.experiments.report import log_planner_name
+
+    out, data = request.getfixturevalue(run)
+    rows = data["trials"]
+    with contextlib.closing(ompl_statistics(tmp_path, out / "results.log")) as conn:
+        (name, timelimit, runcount, seed), = conn.execute(
+            "SELECT name, timelimit, runcount, seed FROM experiments").fetchall()
+        assert name == "arch" and runcount == 1 and int(seed) == data["meta"]["seed"]
+        assert timelimit == pytest.approx(data["meta"]["time_limit_s"])
+        runs = _database_runs(conn)
+        views = {v for (v,) in conn.execute("SELECT name FROM sqlite_master WHERE type='view'")}
+    assert views == {"bestPlannerConfigs", "bestPlannerConfigsPerExperiment"}
+    assert set(runs) == {log_planner_name(r["checker"]) for r in rows}
+    for row in rows:
+        (run_,) = runs[log_planner_name(row["checker"])]
+        assert run_["solved"] == int(row["solved"])
+        assert run_["time"] == pytest.approx(row["wall_time_s"])
+        assert run_["classical_checks"] == row["classical_checks"]
+        if row["iterations"] is None:
+            assert run_["graph_states"] is None
+        else:
+            assert run_["graph_states"] == row["iterations"]
+        if row["path_cost"] is None:
+            assert run_["solution_length"] is None
+        else:
+            assert run_["solution_length"] == pytest.approx(row["path_cost"])
 
 
 def test_with_ompl_missing(tmp_path, capsys, monkeypatch):
@@ -191,6 +253,7 @@ def test_pairing(quick_run):
 
 def test_every_path_passes_exact_recheck(quick_run):
     from highfive.collision.classical import ClassicalChecker
+    from highfive.constants import VERIFY_EDGE_STEP
     from highfive.planning.path import verify_path
     from highfive.scene import get_scenario
 
@@ -204,7 +267,7 @@ def test_every_path_passes_exact_recheck(quick_run):
         if len(path) == 0:
             assert not data["solved"]
             continue
-        exact = ClassicalChecker(scenario, edge_step=0.01)
+        exact = ClassicalChecker(scenario, edge_step=VERIFY_EDGE_STEP)
         assert verify_path(exact, path, np.asarray(data["times"]))
         checked += 1
     assert checked >= 1  # the classical checker solves arch in 3 s
@@ -260,18 +323,6 @@ def test_bad_scenario_file_contents(tmp_path, capsys):
     bad.write_text("name: x\nwalls: 3\n")
     assert compare.main(["--scenario-file", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "bad scenario file" in capsys.readouterr().err
-
-
-def test_dask_local_cluster(tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
-    from highfive.experiments.runner import Job, run_jobs
-
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1,
-                                  processes=True) as cluster, \
-            distributed.Client(cluster) as client:
-        job = Job("arch", "arch", 0, 0, "classical", 1.0, str(tmp_path), "scenes/arch-t0.json")
-        results = list(run_jobs([job], scheduler=client))
-    assert len(results) == 1 and results[0][1][0]["checker"] == "classical"
 
 
 def _labels(argv):

@@ -246,7 +246,7 @@ def test_cached_free_edges_agree_with_the_exact_checker(arch_scenario, arch_chec
 
 
 def test_a_touching_configuration_is_not_certified(box_scenario, box_checker):
-    cc = CachedChecker(box_scenario, free_space=True, classical=box_checker, influence=1.0)
+    cc = CachedChecker(box_scenario, free_space=True, exact=box_checker, influence=1.0)
     s = np.zeros(7)
     s[0] = 0.45
     assert cc.learn_free(s[None]).all()
@@ -292,11 +292,11 @@ def test_near_parallel_penetration_is_not_certified_free():
     q_b[6] += 0.04  # hand roll: a 2-point edge, the arm does not move
     assert not exact.is_edge_free(q, q_b)
     for source in ("bound", "clearance", "padding"):
-        cc = CachedChecker(sc, free_space=True, classical=exact, certificate_source=source)
+        cc = CachedChecker(sc, free_space=True, exact=exact, certificate_source=source)
         assert not cc.are_configs_free(q[None])[0], source
-        cc = CachedChecker(sc, free_space=True, classical=exact, certificate_source=source)
+        cc = CachedChecker(sc, free_space=True, exact=exact, certificate_source=source)
         assert not cc.is_edge_free(q, q_b), source
-    cc = CachedChecker(sc, free_space=True, classical=exact)
+    cc = CachedChecker(sc, free_space=True, exact=exact)
     lower, _, _ = cc.bound.compiled(q[None])
     assert lower[0, 2] == pytest.approx(-1e-7 - 1e-9, abs=1e-10)  # the exact capsule distance
     assert not cc.learn_bound(q[None])[0]
@@ -309,7 +309,7 @@ def test_a_clearance_within_the_margin_proves_nothing():
     sc, q = post_case(5e-7)
     exact = ClassicalChecker(sc)
     assert exact.is_config_free(q)
-    cc = CachedChecker(sc, free_space=True, classical=exact)
+    cc = CachedChecker(sc, free_space=True, exact=exact)
     lower, _, _ = cc.bound.compiled(q[None])
     assert 0 < lower[0, 2] < CERT_MARGIN
     assert not cc.learn_bound(q[None])[0]
@@ -321,7 +321,7 @@ def test_a_clearance_within_the_margin_proves_nothing():
     q_b = q.copy()
     q_b[6] += 0.04
     for source in ("bound", "clearance"):
-        other = CachedChecker(sc, free_space=True, classical=exact, certificate_source=source)
+        other = CachedChecker(sc, free_space=True, exact=exact, certificate_source=source)
         assert other.is_edge_free(q, q_b), source
 
 
@@ -329,7 +329,7 @@ def test_clearance_probes_decide_only_on_clear_evidence(box_scenario, box_checke
     """With Drake's clearance as the source, a probe decides its edge only when its
     clearance is beyond the margin either way: deep inside the crate it rejects the edge
     (and the collision is learned), within the margin of contact it proves nothing."""
-    cc = CachedChecker(box_scenario, free_space=True, classical=box_checker,
+    cc = CachedChecker(box_scenario, free_space=True, exact=box_checker,
                        certificate_source="clearance")
     a, b = np.zeros(7), np.zeros(7)
     a[0], b[0] = -1.0, 1.0  # the base straight through the crate
@@ -344,7 +344,7 @@ def test_clearance_probes_decide_only_on_clear_evidence(box_scenario, box_checke
     far = near.copy()
     far[6] += 0.04
     assert box_checker.is_edge_free(near, far)
-    cc = CachedChecker(box_scenario, free_space=True, classical=box_checker,
+    cc = CachedChecker(box_scenario, free_space=True, exact=box_checker,
                        certificate_source="clearance")
     assert cc.is_edge_free(near, far)
     assert cc.cache.num_certificates == 0

@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from highfive.robot import goal_configurations, palm_pose
-from highfive.robot.ik import NoGoalError
+from highfive.goals import NoGoalError, goal_configurations
+from highfive.robot import palm_pose
 from highfive.scene import scenario_from_dict, targets
 
 
@@ -28,7 +28,10 @@ def test_goals_meet_the_palm(name, request):
 
 
 def test_unreachable_goal_is_a_clear_error():
+    from highfive.collision.classical import ClassicalChecker
+
     s = scenario_from_dict({"workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
                             "missions": [{"hand": [0.0, 0.0, 3.5]}]})
     with pytest.raises(NoGoalError, match="mission 0"):
-        goal_configurations(s, 0, np.random.default_rng(0), 2, max_attempts=5)
+        goal_configurations(s, 0, np.random.default_rng(0), 2, max_attempts=5,
+                            checker=ClassicalChecker(s))

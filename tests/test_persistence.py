@@ -66,7 +66,7 @@ def exact(arch_scenario):
 def saved(arch_scenario, exact, tmp_path_factory):
     """A certified two-sided cache learned on arch, and the file it was saved to."""
     rng = np.random.default_rng(15)
-    a = CachedChecker(arch_scenario, free_space=True, classical=exact)
+    a = CachedChecker(arch_scenario, free_space=True, exact=exact)
     A = a.space.sample(rng, 200)
     a.are_edges_free(A, a.space.clip(A + rng.normal(size=A.shape) * 0.3))
     a.are_configs_free(a.space.sample(rng, 2000))
@@ -77,7 +77,7 @@ def saved(arch_scenario, exact, tmp_path_factory):
 
 
 def fresh(arch_scenario, exact, **kwargs) -> CachedChecker:
-    return CachedChecker(arch_scenario, free_space=True, classical=exact, **kwargs)
+    return CachedChecker(arch_scenario, free_space=True, exact=exact, **kwargs)
 
 
 def wall_region(yaw: float):
@@ -112,7 +112,7 @@ def test_a_seed_cache_is_refused_by_a_certified_checker(tmp_path, rooms_scenario
     assert len(wrong) >= 3
     path = tmp_path / "cache.npz"
     seed.save(path)
-    certified = CachedChecker(rooms_scenario, mode="certified", classical=seed.exact)
+    certified = CachedChecker(rooms_scenario, mode="certified", exact=seed.exact)
     refused(certified.load, path, r"saved with mode='seed', this checker has mode='certified'$")
     assert_empty(certified)
     assert certified.are_configs_free(wrong).all()
@@ -148,7 +148,8 @@ def test_a_checker_with_another_setting_refuses_the_file(saved, arch_scenario, e
 
 def test_a_checker_with_another_edge_step_refuses_the_file(saved, arch_scenario):
     a, path = saved
-    b = CachedChecker(arch_scenario, free_space=True, edge_step=0.1)
+    b = CachedChecker(arch_scenario, free_space=True,
+                      exact=ClassicalChecker(arch_scenario, edge_step=0.1))
     assert {k for k in a.key if a.key[k] != b.key[k]} == {"edge_step"}
     refused(b.load, path, r"saved with edge_step=0.05, this checker has edge_step=0.1$")
     assert_empty(b)

@@ -7,11 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from highfive.missions import MissionOptions, plan_missions
 from highfive.planning import RRTStarOptions, verify_path
+from highfive.problem import make_problem
 from highfive.robot.model import palm_pose
 
 REPO = Path(__file__).resolve().parents[1]
-FAST = RRTStarOptions(stop_after_first_solution_s=0.3)
+FAST = MissionOptions(planner=RRTStarOptions(stop_after_first_solution_s=0.3,
+                                             time_limit_s=10.0))
 
 
 @pytest.fixture(scope="module")
@@ -31,10 +34,10 @@ def moving_box_scenario():
     })
 
 
-def test_diagram_builds_with_named_ports(arch_scenario, arch_checker):
+def test_diagram_builds_with_named_ports(arch_problem):
     from highfive.systems import MakeHighFiveDiagram
 
-    built = MakeHighFiveDiagram(arch_scenario, arch_checker, seed=0)
+    built = MakeHighFiveDiagram(arch_problem, seed=0)
     assert built.planner.trajectory_output.get_name() == "trajectory"
     assert built.planner.obstacle_poses_input.get_name() == "obstacle_poses"
     assert built.follower.plant_positions_output.size() == built.plant.num_positions()
@@ -44,11 +47,11 @@ def test_diagram_builds_with_named_ports(arch_scenario, arch_checker):
     built.diagram.CreateDefaultContext()  # no plan is made before initialisation
 
 
-def test_simulated_arch_mission_meets_the_palm(arch_scenario, arch_checker):
+def test_simulated_arch_mission_meets_the_palm(arch_scenario, arch_problem, arch_checker):
     from highfive.scene import targets
     from highfive.systems import RunHighFive
 
-    run = RunHighFive(arch_scenario, arch_checker, seed=0, time_limit_s=10.0, options=FAST)
+    run = RunHighFive(arch_problem, seed=0, options=FAST)
     assert run.met == [True], run.distances
     assert run.distances[0] <= targets(arch_scenario)[0].tolerance
     assert run.plans == 1 and run.replans == 0
@@ -69,13 +72,12 @@ def test_simulated_arch_mission_meets_the_palm(arch_scenario, arch_checker):
 
 def test_moving_obstacle_scene_is_timed_and_unchanged_observations_keep_the_plan(
         moving_box_scenario):
-    from highfive.collision.classical import ClassicalChecker
     from highfive.systems import RunHighFive
 
-    checker = ClassicalChecker(moving_box_scenario)
+    problem = make_problem(moving_box_scenario, "classical")
+    checker = problem.checker
     assert not checker.is_static
-    run = RunHighFive(moving_box_scenario, checker, seed=1, time_limit_s=10.0, options=FAST,
-                      replan_period_s=0.25)
+    run = RunHighFive(problem, seed=1, options=FAST, replan_period_s=0.25)
     assert run.met == [True], run.distances
     assert run.replans == 0  # observed poses equal the known motion the plan was checked on
     plan = run.planner_state.plan
@@ -85,12 +87,11 @@ def test_moving_obstacle_scene_is_timed_and_unchanged_observations_keep_the_plan
 def test_observed_deviation_triggers_a_replan(moving_box_scenario):
     from pydrake.systems.analysis import Simulator
 
-    from highfive.collision.classical import ClassicalChecker
     from highfive.systems import PlannerSystem
 
-    checker = ClassicalChecker(moving_box_scenario)
-    planner = PlannerSystem(moving_box_scenario, checker, seed=0, time_limit_s=5.0,
-                            options=FAST, replan_period_s=0.25)
+    problem = make_problem(moving_box_scenario, "classical")
+    checker = problem.checker
+    planner = PlannerSystem(problem, seed=0, options=FAST, replan_period_s=0.25)
     context = planner.CreateDefaultContext()
     start = np.asarray(moving_box_scenario.robot.start)
     # the box is observed right where the robot's base stands
@@ -141,20 +142,24 @@ class SnapshotChecker:
     checker, so that only the exact timed re-check can catch the moving obstacle)."""
 
     def __init__(self, exact):
-        self.exact = exact
+        self._exact = exact
         self.space = exact.space
         self.model = exact.model
         self.is_static = False
 
+    @property
+    def exact(self):
+        return self._exact
+
     def are_configs_free(self, Q, t=0.0):
-        return self.exact.are_configs_free(Q, 0.0)
+        return self._exact.are_configs_free(Q, 0.0)
 
     def are_edges_free(self, A, B, t_a=0.0, t_b=None):
-        return self.exact.are_edges_free(A, B, 0.0, 0.0)
+        return self._exact.are_edges_free(A, B, 0.0, 0.0)
 
     @property
     def stats(self):
-        return self.exact.stats
+        return self._exact.stats
 
 
 @pytest.fixture(scope="module")
@@ -175,13 +180,13 @@ def crossing_scenario():
 
 
 def test_timed_recheck_catches_a_moving_obstacle_and_replans_later(crossing_scenario):
-    from highfive.collision.classical import ClassicalChecker
-    from highfive.missions import plan_missions
-
-    exact = ClassicalChecker(crossing_scenario)
+    problem = make_problem(crossing_scenario, "classical")
+    exact = problem.exact
     blind = SnapshotChecker(exact)
-    result = plan_missions(crossing_scenario, blind, seed=0, time_limit_s=5.0,
-                           options=FAST, verifier=blind, max_replans=6, replan_wait_s=1.0)
+    options = MissionOptions(planner=RRTStarOptions(stop_after_first_solution_s=0.3,
+                                                    time_limit_s=5.0),
+                             max_replans=6, replan_wait_s=1.0)
+    result = plan_missions(problem, seed=0, options=options, checker=blind, verifier=blind)
     (mission,) = result.missions
     # the planner, blind to motion, produced paths the exact timed check rejected
     assert mission.replans >= 1 and len(mission.replan_reasons) == mission.replans
@@ -198,12 +203,10 @@ def test_timed_recheck_catches_a_moving_obstacle_and_replans_later(crossing_scen
 
 
 def test_missions_chain_in_scene_time(missions_scenario):
-    from highfive.collision.classical import ClassicalChecker
-    from highfive.missions import plan_missions
-
-    checker = ClassicalChecker(missions_scenario)
-    options = RRTStarOptions(anytime=False)
-    a = plan_missions(missions_scenario, checker, seed=3, time_limit_s=10.0, options=options)
+    problem = make_problem(missions_scenario, "classical")
+    checker = problem.checker
+    options = MissionOptions(planner=RRTStarOptions(anytime=False, time_limit_s=10.0))
+    a = plan_missions(problem, seed=3, options=options)
     assert a.solved and len(a.missions) == 3
     for prev, nxt in zip(a.missions[:-1], a.missions[1:], strict=True):
         np.testing.assert_allclose(nxt.path[0], prev.path[-1])  # starts where the last ended
@@ -215,24 +218,22 @@ def test_missions_chain_in_scene_time(missions_scenario):
     assert verify_path(checker, a.path, a.times)
 
 
-def test_missions_are_deterministic_for_a_seed(arch_scenario, arch_checker):
-    from highfive.missions import plan_missions
-
-    options = RRTStarOptions(anytime=False)
-    a, b = (plan_missions(arch_scenario, arch_checker, seed=5, time_limit_s=10.0,
-                          options=options) for _ in range(2))
+def test_missions_are_deterministic_for_a_seed(arch_problem):
+    options = MissionOptions(planner=RRTStarOptions(anytime=False, time_limit_s=10.0))
+    a, b = (plan_missions(arch_problem, seed=5, options=options) for _ in range(2))
     assert a.solved
     np.testing.assert_array_equal(a.path, b.path)
     np.testing.assert_array_equal(a.times, b.times)
 
 
-def test_write_path_json(tmp_path, arch_scenario, arch_checker):
+def test_write_path_json(tmp_path, arch_problem):
     import json
 
-    from highfive.missions import plan_missions, write_path_json
+    from highfive.missions import write_path_json
 
-    result = plan_missions(arch_scenario, arch_checker, seed=0, time_limit_s=5.0,
-                           options=RRTStarOptions(anytime=False))
+    result = plan_missions(arch_problem, seed=0,
+                           options=MissionOptions(planner=RRTStarOptions(anytime=False,
+                                                                         time_limit_s=5.0)))
     write_path_json(tmp_path / "path.json", result)
     data = json.loads((tmp_path / "path.json").read_text())
     assert data["status"] == "solved" and data["seed"] == 0

@@ -10,13 +10,16 @@ clearance queries at uncovered points of free edges become certificates.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from highfive.collision.bounds import ClearanceBound
 from highfive.collision.cache import CERT_MARGIN, CSpaceCache, cache_key
 from highfive.collision.classical import ClassicalChecker, edge_samples
+from highfive.collision.protocol import CheckerStats
 from highfive.collision.regions import build_regions
 from highfive.robot.model import BODY_NAMES
 from highfive.scene.geometry import export, resolve
@@ -41,18 +44,21 @@ def warm_kernels() -> None:
     _WARM = True
 
 
-class CachedChecker:
-    """Collision checker with a learned cache of configuration space (the checker protocol).
+CERTIFICATE_SOURCES = ("bound", "padding", "clearance")
+SOLVERS = ("numpy", "cvxpy")
 
-    Args:
-        scenario: the scene.
+
+@dataclass(frozen=True)
+class CacheOptions:
+    """Tunables of :class:`CachedChecker`, validated once.
+
+    Attributes:
         mode: ``certified`` (default; every region provably in collision, see
             :mod:`highfive.collision.regions`) or ``seed`` (the seed report's linearised
             regions, not sound; kept for the comparison).
         free_space: also learn and use free-space certificates (the ``cached-free``
             checker; see :mod:`highfive.collision.cache`).
-        classical: the exact checker to fall back on (built when None).
-        influence: clearance queries look this far, metres (caps certificate size).
+        influence: Drake clearance queries look this far, metres (caps certificate size).
         certificate_source: where probes get their clearance: ``bound`` (default: the
             vectorised capsule lower bounds of :mod:`highfive.collision.bounds`, no Drake
             call; a probe whose bound exceeds ``CERT_MARGIN`` for every pair is free and
@@ -61,62 +67,124 @@ class CachedChecker:
             margin in contact rejects its edge) or ``padding`` (batch checks with every
             robot pair padded by ``padding`` metres; a clear probe certifies that
             clearance for every body).
+        padding: the padded check's clearance, metres.
         bound_influence: distance cap of the analytic bounds, metres.
         advance_stride: in free-space mode, every this many uncovered points of an edge
             get a clearance probe (a certificate) before the remaining ones are checked
-            exactly (0: no probes; measured slower than the exact check here, since a
-            probe costs about as much as an exact check and covers few points).
+            exactly (0: no probes).
         edge_certificates: certify each edge's two ends once (tree nodes and the new
             sample; remembered by configuration) and test the edge's points against
             those two certificates only.
         track_index: also look uncovered edge points up in the certificate index.
         solver: ``numpy`` (exact closed form) or ``cvxpy`` (Clarabel) for the stroke LP.
-        max_regions, max_certificates: cache caps (eviction: fewest hits, then oldest).
+        max_regions: region cap (eviction: fewest hits, then oldest).
+        max_certificates: certificate cap (likewise).
+        learn: learn from exact answers at start (:meth:`CachedChecker.set_learning`).
     """
 
-    def __init__(self, scenario: Scenario, mode: str = "certified", *, free_space: bool = False,
-                 classical: ClassicalChecker | None = None, edge_step: float = 0.05,
-                 influence: float = 0.25, advance_stride: int = 5, solver: str = "numpy",
-                 certificate_source: str = "bound", padding: float = 0.12,
-                 bound_influence: float = 1.0, edge_certificates: bool = True,
-                 track_index: bool = False,
-                 max_regions: int = 20000, max_certificates: int = 100000,
-                 learn: bool = True):
-        if mode not in MODES:
-            raise ValueError(f"unknown mode {mode!r} (known: {', '.join(MODES)})")
+    mode: str = "certified"
+    free_space: bool = False
+    influence: float = 0.25
+    certificate_source: str = "bound"
+    padding: float = 0.12
+    bound_influence: float = 1.0
+    advance_stride: int = 5
+    edge_certificates: bool = True
+    track_index: bool = False
+    solver: str = "numpy"
+    max_regions: int = 20000
+    max_certificates: int = 100000
+    learn: bool = True
+
+    def __post_init__(self) -> None:
+        def bad(field_name, value, known=None):
+            more = f" (known: {', '.join(known)})" if known else ""
+            raise ValueError(f"CacheOptions.{field_name}: {value!r} is not valid{more}")
+
+        if self.mode not in MODES:
+            bad("mode", self.mode, MODES)
+        if self.certificate_source not in CERTIFICATE_SOURCES:
+            bad("certificate_source", self.certificate_source, CERTIFICATE_SOURCES)
+        if self.solver not in SOLVERS:
+            bad("solver", self.solver, SOLVERS)
+        for name in ("influence", "padding", "bound_influence"):
+            if not getattr(self, name) > 0:
+                bad(name, getattr(self, name))
+        if self.advance_stride < 0:
+            bad("advance_stride", self.advance_stride)
+        for name in ("max_regions", "max_certificates"):
+            if getattr(self, name) < 1:
+                bad(name, getattr(self, name))
+
+
+class CachedChecker:
+    """Collision checker with a learned cache of configuration space (the checker contract).
+
+    Args:
+        scenario: the scene.
+        options: the tunables (:class:`CacheOptions`; defaults when None).
+        exact: the exact checker to fall back on, whose scene model and space the cache
+            shares (built at the default edge step when None).
+        overrides: fields of :class:`CacheOptions` to change (``CachedChecker(scenario,
+            free_space=True)`` is ``CachedChecker(scenario, CacheOptions(free_space=True))``).
+    """
+
+    def __init__(self, scenario: Scenario, options: CacheOptions | None = None, *,
+                 exact: ClassicalChecker | None = None, **overrides):
+        options = options or CacheOptions()
+        if overrides:
+            options = dataclasses.replace(options, **overrides)
+        self.options = options
         self.scenario = scenario
-        self.mode = mode
-        self.free_space = free_space
-        self.exact = classical or ClassicalChecker(scenario, edge_step=edge_step)
-        self.space = self.exact.space
-        self.model = self.exact.model
-        self.is_static = self.exact.is_static
-        self.influence = influence
-        self.advance_stride = advance_stride
-        self.edge_certificates = edge_certificates
-        self.track_index = track_index
-        self.solver = solver
-        self.learn = learn
-        if certificate_source not in ("bound", "padding", "clearance"):
-            raise ValueError(f"unknown certificate_source {certificate_source!r}")
-        self.certificate_source = certificate_source
-        self.padding = padding
+        self.mode = options.mode
+        self.free_space = options.free_space
+        self._exact = exact or ClassicalChecker(scenario)
+        self.space = self._exact.space
+        self.model = self._exact.model
+        self.is_static = self._exact.is_static
+        self.influence = options.influence
+        self.advance_stride = options.advance_stride
+        self.edge_certificates = options.edge_certificates
+        self.track_index = options.track_index
+        self.solver = options.solver
+        self.learn = options.learn
+        self.certificate_source = options.certificate_source
+        self.padding = options.padding
         self.primitives = {p.name: p for p in resolve(scenario)}
         moving = [p.name for p in self.model.moving]
         self.robot_pairs = self._robot_pairs()
         self.cache = CSpaceCache(self.space.lower, self.space.upper, moving=moving,
-                                 position=self._obstacle_position, max_regions=max_regions,
-                                 max_certificates=max_certificates,
+                                 position=self._obstacle_position,
+                                 max_regions=options.max_regions,
+                                 max_certificates=options.max_certificates,
                                  robot_pairs=self.robot_pairs)
         self.bound = ClearanceBound(list(self.primitives.values()), self.robot_pairs,
-                                    influence=bound_influence)
-        self.key = cache_key(export(scenario), mode=mode, certificate_source=certificate_source,
-                             edge_step=self.space.edge_step, influence=influence,
-                             bound_influence=bound_influence, padding=padding)
+                                    influence=options.bound_influence)
+        self.key = cache_key(export(scenario), mode=options.mode,
+                             certificate_source=options.certificate_source,
+                             edge_step=self.space.edge_step, influence=options.influence,
+                             bound_influence=options.bound_influence, padding=options.padding)
         warm_kernels()
         self._node_cert: dict[bytes, int] = {}
         self._node_epoch = 0
         self.reset_stats()
+
+    @property
+    def exact(self) -> ClassicalChecker:
+        """The exact checker behind the cache (its fallback; shares the scene model)."""
+        return self._exact
+
+    def set_learning(self, enabled: bool) -> None:
+        """Learn from exact answers (True) or keep the cache frozen (False)."""
+        self.learn = bool(enabled)
+
+    def region_bodies(self, region_ids) -> np.ndarray:
+        """BODY_NAMES index of the colliding body of each region id (-1 for ids < 0)."""
+        ids = np.asarray(region_ids, dtype=np.int64)
+        out = np.full(ids.shape, -1, dtype=np.int64)
+        ok = ids >= 0
+        out[ok] = self.cache.regions["body"][ids[ok]]
+        return out
 
     def _robot_pairs(self) -> list[tuple[int, int]]:
         """Robot body pairs (a < b, BODY_NAMES indices) the exact checker tests."""
@@ -147,26 +215,29 @@ class CachedChecker:
         self._cache_time = 0.0
 
     @property
-    def stats(self) -> dict:
+    def stats(self) -> CheckerStats:
         ex = self.exact.stats
-        return {
-            "classical_checks": ex["classical_checks"],
-            "cache_hits": self._hits + self._free_hits,
-            "cache_collision_hits": self._hits,
-            "cache_free_hits": self._free_hits,
-            "cache_size": self.cache.num_regions + self.cache.num_certificates,
-            "regions": self.cache.num_regions,
-            "certificates": self.cache.num_certificates,
-            "queries": self._queries,
-            "region_build_time_s": self._build_time,
-            "regions_built": self._regions_built,
-            "clearance_queries": self._clearance_queries,
-            "bound_queries": self._bound_queries,
-            "bound_time_s": self._bound_time,
-            "classical_time_s": ex["classical_time_s"],
-            "cache_time_s": self._cache_time,
-            "hits_by_body": dict(zip(BODY_NAMES, self._hits_by_body.tolist(), strict=True)),
-        }
+        return CheckerStats(
+            classical_checks=ex.classical_checks,
+            classical_calls=ex.classical_calls,
+            classical_time_s=ex.classical_time_s,
+            classical_colliding=ex.classical_colliding,
+            classical_fallbacks=ex.classical_fallbacks,
+            cache_hits=self._hits + self._free_hits,
+            cache_collision_hits=self._hits,
+            cache_free_hits=self._free_hits,
+            cache_size=self.cache.num_regions + self.cache.num_certificates,
+            regions=self.cache.num_regions,
+            certificates=self.cache.num_certificates,
+            queries=self._queries,
+            region_build_time_s=self._build_time,
+            regions_built=self._regions_built,
+            clearance_queries=self._clearance_queries,
+            bound_queries=self._bound_queries,
+            bound_time_s=self._bound_time,
+            cache_time_s=self._cache_time,
+            hits_by_body=dict(zip(BODY_NAMES, self._hits_by_body.tolist(), strict=True)),
+        )
 
     # --- learning ----------------------------------------------------------------------
 

@@ -5,6 +5,19 @@ releases the GIL and spreads the configurations over the machine's cores. Edges 
 interpolated here (so the metric and S^1 wrap-around come from
 :class:`highfive.space.ConfigurationSpace`) and checked coarse-to-fine in a few rounds:
 an edge whose coarse points already collide is not checked further.
+
+Drake's signed-distance query (behind ``CheckConfigsCollisionFree``,
+``ClassifyBodyCollisions`` and ``CalcRobotClearance``) fails on a few configurations near
+contact. For two boxes (the hand and a wall, a strip of an arch, a torso) whose distance is
+within a few 1e-16 m of +-1e-14 m, ``BoxBoxGradient()`` in
+``geometry/proximity/distance_to_shape_touching.cc`` fails a ``DRAKE_DEMAND``, which
+pydrake raises as ``SystemExit``: the process ends with status 1, Drake's message and no
+traceback. For the upper arm (a cylinder) nearly touching the hand, FCL's EPA throws
+``RuntimeError`` ("The origin is outside of the polytope"). Every query here that reaches
+that code catches the failure and decides the failing configuration without it: with the
+penetration query (FCL's separating-axis box-box test, MPR for other pairs) on one of the
+checker's own model contexts, so the same pairs are filtered, or pair by pair. Nothing is
+perturbed; wherever Drake's query works its answer is returned unchanged.
 """
 
 from __future__ import annotations
@@ -15,9 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common import Parallelism
+from pydrake.geometry import Role
 from pydrake.planning import RobotCollisionType, SceneGraphCollisionChecker
 
 from highfive.collision.model import SceneModel, build_scene_model
+from highfive.collision.protocol import CheckerStats
 from highfive.robot.model import BODY_NAMES
 from highfive.scene.model import Scenario
 from highfive.space import ConfigurationSpace
@@ -25,6 +40,25 @@ from highfive.space import ConfigurationSpace
 # Strides of the coarse-to-fine rounds over an edge's interpolated points.
 _ROUNDS = (8, 4, 2, 1)
 SINGLE_ROUND_POINTS = 16  # at most this many points: check them all in one call
+
+
+class DrakeQueryError(RuntimeError):
+    """A Drake geometry query failed at a configuration (a Drake assertion or an FCL error)."""
+
+
+def drake_query(call, *args):
+    """Call a Drake query; its failures come back as :class:`DrakeQueryError`.
+
+    pydrake turns a failed ``DRAKE_DEMAND`` into ``SystemExit`` (which ``except Exception``
+    does not catch); FCL's own failures arrive as ``RuntimeError``. Both become a
+    :class:`DrakeQueryError` carrying Drake's message.
+    """
+    try:
+        return call(*args)
+    except SystemExit as err:
+        raise DrakeQueryError(str(err)) from None
+    except RuntimeError as err:
+        raise DrakeQueryError(str(err)) from err
 
 
 @dataclass
@@ -90,6 +124,9 @@ class ClassicalChecker:
             implicit_context_parallelism=Parallelism(self.threads))
         self.is_static = not self.model.moving
         self._query_context = self.model.diagram.CreateDefaultContext()
+        # the checker's collision filters apply to this context too
+        self._fallback_context = self.checker.MakeStandaloneModelContext()
+        self._pairs = None
         self._body_row = {}
         for idx, name in self.model.robot_body_indices.items():
             self._body_row[int(idx)] = BODY_NAMES.index(name)
@@ -107,26 +144,90 @@ class ClassicalChecker:
         self._calls = 0
         self._time = 0.0
         self._colliding_checks = 0
+        self._fallbacks = 0
 
     @property
-    def stats(self) -> dict:
-        return {"classical_checks": self._checks, "cache_hits": 0, "cache_size": 0,
-                "classical_calls": self._calls, "classical_time_s": self._time,
-                "classical_colliding": self._colliding_checks}
+    def stats(self) -> CheckerStats:
+        return CheckerStats(classical_checks=self._checks, classical_calls=self._calls,
+                            classical_time_s=self._time,
+                            classical_colliding=self._colliding_checks,
+                            classical_fallbacks=self._fallbacks)
 
-    def are_configs_free(self, Q, t=0.0) -> np.ndarray:
-        """Exact verdicts for (n, 7) configurations at scene time(s) t; True = free."""
+    @property
+    def exact(self) -> ClassicalChecker:
+        """The exact checker behind this one: itself."""
+        return self
+
+    def are_configs_free(self, Q, t=0.0, *, obstacle_offsets=None) -> np.ndarray:
+        """Exact verdicts for (n, 7) configurations at scene time(s) t; True = free.
+
+        Args:
+            Q: (n, 7) configurations.
+            t: scene time(s), seconds.
+            obstacle_offsets: optional (M, 3) displacements, metres, added to each moving
+                obstacle's scripted position (obstacles observed off their known motion).
+        """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         if len(Q) == 0:
             return np.zeros(0, dtype=bool)
         full = self.model.full_positions(Q, t)
+        if obstacle_offsets is not None:
+            offsets = np.asarray(obstacle_offsets, dtype=float).reshape(-1, 3)
+            for k, idx in enumerate(self.model.moving_position_indices):
+                full[:, idx] += offsets[k]
         start = time.perf_counter()
-        out = np.fromiter(self.checker.CheckConfigsCollisionFree(list(full)), dtype=bool,
-                          count=len(full))
+        out = self._batch_free(full, padded=False)
         self._time += time.perf_counter() - start
         self._checks += len(Q)
         self._calls += 1
         self._colliding_checks += int(len(out) - out.sum())
+        return out
+
+    def _batch_free(self, full: np.ndarray, *, padded: bool) -> np.ndarray:
+        """Drake's batch check of plant positions; failing configurations decided apart.
+
+        A batch on which Drake's query fails is split in halves until each failing
+        configuration is alone. Unpadded, that configuration is free iff the penetration
+        query finds no robot contact (:meth:`_contacts`). Padded, it is reported not clear:
+        Drake fails only on a pair close to contact, so this is the conservative answer.
+        """
+        try:
+            return np.fromiter(drake_query(self.checker.CheckConfigsCollisionFree, list(full)),
+                               dtype=bool, count=len(full))
+        except DrakeQueryError:
+            if len(full) > 1:
+                half = len(full) // 2
+                return np.concatenate([self._batch_free(full[:half], padded=padded),
+                                       self._batch_free(full[half:], padded=padded)])
+        self._fallbacks += 1
+        if padded:
+            return np.zeros(1, dtype=bool)
+        return np.array([not self._contacts(full[0])])
+
+    def _contacts(self, full_q: np.ndarray) -> list[tuple]:
+        """Robot contacts at one plant position vector, without the signed-distance code.
+
+        Drake's penetration query (FCL's box-box separating-axis test, MPR for other convex
+        pairs) on the checker's own model context, whose collision filters are the
+        checker's; pairs that do not involve the robot or that the checker filters are
+        dropped.
+
+        Returns:
+            (geometry A, geometry B, body index A, body index B, depth) per penetrating pair.
+        """
+        self.checker.UpdateContextPositions(self._fallback_context, full_q)
+        query = self._fallback_context.GetQueryObject()
+        inspector = query.inspector()
+        plant = self.model.plant
+        out = []
+        for pen in drake_query(query.ComputePointPairPenetration):
+            a = plant.GetBodyFromFrameId(inspector.GetFrameId(pen.id_A))
+            b = plant.GetBodyFromFrameId(inspector.GetFrameId(pen.id_B))
+            if not (self.checker.IsPartOfRobot(a) or self.checker.IsPartOfRobot(b)):
+                continue
+            if self.checker.IsCollisionFilteredBetween(a.index(), b.index()):
+                continue
+            out.append((pen.id_A, pen.id_B, int(a.index()), int(b.index()), float(pen.depth)))
         return out
 
     def are_configs_clear(self, Q, t=0.0, *, padding: float) -> np.ndarray:
@@ -144,8 +245,7 @@ class ClassicalChecker:
         self.checker.SetPaddingAllRobotEnvironmentPairs(padding)
         self.checker.SetPaddingAllRobotRobotPairs(padding)
         try:
-            out = np.fromiter(self.checker.CheckConfigsCollisionFree(list(full)), dtype=bool,
-                              count=len(full))
+            out = self._batch_free(full, padded=padding > 0)
         finally:
             self.checker.SetPaddingAllRobotEnvironmentPairs(0.0)
             self.checker.SetPaddingAllRobotRobotPairs(0.0)
@@ -221,7 +321,7 @@ class ClassicalChecker:
         inspector = query.inspector()
         plant = self.model.plant
         out = []
-        for pen in query.ComputePointPairPenetration():
+        for pen in drake_query(query.ComputePointPairPenetration):
             names = []
             for gid in (pen.id_A, pen.id_B):
                 body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
@@ -243,8 +343,16 @@ class ClassicalChecker:
     def colliding_bodies(self, q, t: float = 0.0) -> np.ndarray:
         """(6,) bool: which robot bodies (BODY_NAMES order) collide at q."""
         full = self.model.full_positions(q, t)[0]
-        kinds = self.checker.ClassifyBodyCollisions(full)
         out = np.zeros(len(BODY_NAMES), dtype=bool)
+        try:
+            kinds = drake_query(self.checker.ClassifyBodyCollisions, full)
+        except DrakeQueryError:
+            self._fallbacks += 1
+            for *_, a, b, _depth in self._contacts(full):
+                for idx in (a, b):
+                    if idx in self._body_row:
+                        out[self._body_row[idx]] = True
+            return out
         for idx, row in self._body_row.items():
             out[row] = kinds[idx] != RobotCollisionType.kNoCollision
         return out
@@ -269,14 +377,10 @@ class ClassicalChecker:
         moving = np.full((len(Q), M, nb), influence) if (per_moving and M) else None
         start = time.perf_counter()
         for n, qf in enumerate(full):
-            c = self.checker.CalcRobotClearance(qf, influence)
-            if c.size() == 0:
+            robots, others, is_self, d = self._robot_clearance(qf, influence)
+            if len(d) == 0:
                 continue
-            rows = np.array([self._body_row[int(i)] for i in c.robot_indices()])
-            d = np.asarray(c.distances())
-            kinds = c.collision_types()
-            is_self = np.array([k == RobotCollisionType.kSelfCollision for k in kinds])
-            others = np.array([int(i) for i in c.other_indices()])
+            rows = np.array([self._body_row[i] for i in robots])
             env_rows = ~is_self
             if moving is not None:
                 m_of = np.array([self._moving_body.get(o, -1) for o in others])
@@ -296,6 +400,81 @@ class ClassicalChecker:
         if per_moving:
             return env, self_, moving
         return env, self_
+
+    def _robot_clearance(self, full_q: np.ndarray, influence: float):
+        """Drake's robot clearance at one plant position vector, as arrays.
+
+        Returns:
+            (robot body indices, other body indices, is-self flags, padded distances) of
+            every pair within ``influence``. Where Drake's query fails, from
+            :meth:`_pairwise_clearance` instead.
+        """
+        try:
+            c = drake_query(self.checker.CalcRobotClearance, full_q, influence)
+        except DrakeQueryError:
+            self._fallbacks += 1
+            return self._pairwise_clearance(full_q, influence)
+        kinds = c.collision_types()
+        return ([int(i) for i in c.robot_indices()],
+                np.array([int(i) for i in c.other_indices()], dtype=np.int64),
+                np.array([k == RobotCollisionType.kSelfCollision for k in kinds], dtype=bool),
+                np.asarray(c.distances(), dtype=float).reshape(-1))
+
+    def _candidate_pairs(self):
+        """Every geometry pair with a robot body that the checker does not filter.
+
+        Returns:
+            (geometry A, geometry B, robot body index, other body index, is self) per pair.
+        """
+        if self._pairs is None:
+            inspector = self.model.diagram.scene_graph().model_inspector()
+            plant = self.model.plant
+            geoms = []
+            for gid in inspector.GetAllGeometryIds(Role.kProximity):
+                body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+                geoms.append((gid, body, self.checker.IsPartOfRobot(body)))
+            pairs = []
+            for i, (ga, ba, ra) in enumerate(geoms):
+                for gb, bb, rb in geoms[i + 1:]:
+                    if not (ra or rb) or ba.index() == bb.index():
+                        continue
+                    if self.checker.IsCollisionFilteredBetween(ba.index(), bb.index()):
+                        continue
+                    robot, other = (ba, bb) if ra else (bb, ba)
+                    pairs.append((ga, gb, robot.index(), other.index(), ra and rb))
+            self._pairs = pairs
+        return self._pairs
+
+    def _pairwise_clearance(self, full_q: np.ndarray, influence: float):
+        """Robot clearance pair by pair, for a configuration where Drake's batch query fails.
+
+        One signed-distance query per unfiltered geometry pair. A pair on which that query
+        fails too is close to contact (the only place Drake fails): its distance is minus
+        the penetration query's depth for the pair, or 0 if that finds none, which never
+        overstates the clearance.
+        """
+        self.checker.UpdateContextPositions(self._fallback_context, full_q)
+        query = self._fallback_context.GetQueryObject()
+        contacts = None
+        robots, others, is_self, dist = [], [], [], []
+        for ga, gb, robot, other, self_pair in self._candidate_pairs():
+            try:
+                d = drake_query(query.ComputeSignedDistancePairClosestPoints, ga, gb).distance
+            except DrakeQueryError:
+                if contacts is None:
+                    contacts = {frozenset((g1, g2)): depth
+                                for g1, g2, *_, depth in self._contacts(full_q)}
+                    query = self._fallback_context.GetQueryObject()
+                depth = contacts.get(frozenset((ga, gb)))
+                d = 0.0 if depth is None else -depth
+            d -= self.checker.GetPaddingBetween(robot, other)
+            if d <= influence:
+                robots.append(int(robot))
+                others.append(int(other))
+                is_self.append(self_pair)
+                dist.append(d)
+        return (robots, np.array(others, dtype=np.int64), np.array(is_self, dtype=bool),
+                np.array(dist, dtype=float))
 
 
 def edge_samples(space: ConfigurationSpace, A, B, t_a=0.0, t_b=None):

@@ -87,22 +87,52 @@ class SceneModel:
             self.plant.SetPositions(plant_context, q)
 
 
-def build_scene_model(scenario: Scenario, *, visual: bool = True,
-                      primitives: list[Primitive] | None = None) -> SceneModel:
-    """Build the robot and the scene into a finalised :class:`RobotDiagram`."""
-    builder = RobotDiagramBuilder(time_step=0.0)
-    plant = builder.plant()
-    parser = builder.parser()
+@dataclass
+class PlantLayout:
+    """Where the robot and the moving obstacles live in a plant built by
+    :func:`add_scene_to_plant`.
+
+    Attributes:
+        robot_instance: the robot's model instance.
+        robot_position_indices: (7,) plant position index of q1..q7.
+        moving: the moving primitives, in the order of their joints.
+        moving_position_indices: (M, 3) plant position indices of each moving
+            primitive's x, y, z joints.
+    """
+
+    robot_instance: object
+    robot_position_indices: np.ndarray
+    moving: list[Primitive]
+    moving_position_indices: np.ndarray
+
+
+def add_scene_to_plant(plant, primitives: list[Primitive], *, visual: bool = True
+                       ) -> PlantLayout:
+    """Add the robot and the primitives to an unfinalised plant, and finalise it.
+
+    The one plant builder of the project: the checkers' RobotDiagram
+    (:func:`build_scene_model`) and the simulation diagram (:mod:`highfive.systems`)
+    both use it, so their geometry and joint layout are the same by construction.
+    Static primitives are welded to the world; a moving primitive hangs from the
+    world on three prismatic joints x, y, z in its own model instance.
+
+    Args:
+        plant: an unfinalised ``MultibodyPlant`` (registered with a SceneGraph).
+        primitives: the scene's resolved primitives.
+        visual: also register visual geometry.
+    """
+    from pydrake.multibody.parsing import Parser
+
+    parser = Parser(plant)
     parser.package_map().Add("highfive", str(MODELS_DIR))
     (robot,) = parser.AddModels(str(URDF_PATH))
-    prims = resolve(scenario) if primitives is None else primitives
     world = plant.world_body()
     moving: list[Primitive] = []
     moving_joints = []
-    for p in prims:
+    for p in primitives:
         shape = shape_of(p)
-        X = RigidTransform(RollPitchYaw(*p.rpy), np.asarray(p.position, float))
         if not p.moving:
+            X = RigidTransform(RollPitchYaw(*p.rpy), np.asarray(p.position, float))
             plant.RegisterCollisionGeometry(world, X, shape, p.name, _friction())
             if visual:
                 plant.RegisterVisualGeometry(world, X, shape, p.name + "/visual",
@@ -110,15 +140,14 @@ def build_scene_model(scenario: Scenario, *, visual: bool = True,
             continue
         instance = plant.AddModelInstance(f"obstacle_{p.name}")
         inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.1))
-        frames = [world.body_frame()]
+        frame = world.body_frame()
         joints = []
         for axis_name, axis in (("x", [1, 0, 0]), ("y", [0, 1, 0]), ("z", [0, 0, 1])):
             body_name = p.name if axis_name == "z" else f"{p.name}__{axis_name}"
             body = plant.AddRigidBody(body_name, instance, inertia)
-            joint = plant.AddJoint(PrismaticJoint(f"{p.name}__{axis_name}", frames[-1],
-                                                  body.body_frame(), np.array(axis, float)))
-            joints.append(joint)
-            frames.append(body.body_frame())
+            joints.append(plant.AddJoint(PrismaticJoint(
+                f"{p.name}__{axis_name}", frame, body.body_frame(), np.array(axis, float))))
+            frame = body.body_frame()
         X_rot = RigidTransform(RollPitchYaw(*p.rpy), np.zeros(3))
         plant.RegisterCollisionGeometry(body, X_rot, shape, p.name, _friction())
         if visual:
@@ -127,17 +156,29 @@ def build_scene_model(scenario: Scenario, *, visual: bool = True,
         moving.append(p)
         moving_joints.append(joints)
     plant.Finalize()
-    diagram = builder.Build()
     robot_idx = np.array([plant.GetJointByName(n, robot).position_start() for n in JOINT_NAMES])
     moving_idx = np.array([[j.position_start() for j in js] for js in moving_joints],
                           dtype=int).reshape(-1, 3)
+    return PlantLayout(robot, robot_idx, moving, moving_idx)
+
+
+def build_scene_model(scenario: Scenario, *, visual: bool = True,
+                      primitives: list[Primitive] | None = None) -> SceneModel:
+    """Build the robot and the scene into a finalised :class:`RobotDiagram`."""
+    builder = RobotDiagramBuilder(time_step=0.0)
+    plant = builder.plant()
+    prims = resolve(scenario) if primitives is None else primitives
+    layout = add_scene_to_plant(plant, prims, visual=visual)
+    diagram = builder.Build()
     inspector = diagram.scene_graph().model_inspector()
     geometry_names = {}
     for gid in inspector.GetAllGeometryIds():
         name = inspector.GetName(gid)
         geometry_names[gid] = name.split("::")[-1]
-    robot_bodies = {plant.GetBodyByName(n, robot).index(): n for n in BODY_NAMES}
-    return SceneModel(diagram, robot, prims, robot_idx, moving, moving_idx, geometry_names,
+    robot_bodies = {plant.GetBodyByName(n, layout.robot_instance).index(): n
+                    for n in BODY_NAMES}
+    return SceneModel(diagram, layout.robot_instance, prims, layout.robot_position_indices,
+                      layout.moving, layout.moving_position_indices, geometry_names,
                       robot_bodies)
 
 

@@ -51,11 +51,17 @@ from highfive.experiments.runner import (
     Job,
     dask_available,
     ompl_available,
-    quiet_drake,
     run_jobs,
 )
-from highfive.missions import CHECKER_NAMES
-from highfive.util import atomic_write_json, atomic_write_text, git_commit, machine, versions
+from highfive.problem import CHECKER_NAMES
+from highfive.util import (
+    atomic_write_json,
+    atomic_write_text,
+    git_commit,
+    machine,
+    quiet_drake_logging,
+    versions,
+)
 
 DEFAULT_TRIALS = 10
 DEFAULT_TIME_LIMIT_S = 20.0
@@ -428,7 +434,7 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args, argv, jobs, scenes, config, previous, guard, state) -> int:
     from highfive.scene import export, get_scenario
 
-    quiet_drake()
+    quiet_drake_logging()
     out = Path(args.out)
     host = machine()
     now = datetime.now(UTC).isoformat(timespec="seconds")
@@ -491,11 +497,12 @@ def _run(args, argv, jobs, scenes, config, previous, guard, state) -> int:
         write_figures(out, rows)
         if any(r["scenario"] == "arch" for r in rows):
             # the C-space slice of the learned obstacle (python -m highfive.viz.cspace)
+            from highfive.problem import make_problem
             from highfive.scene import generate
             from highfive.viz.cspace import slice_figure
 
-            arch = generate("arch", args.seed)
-            slice_figure(arch, (0, 1), np.asarray(arch.robot.start, float),
+            arch = make_problem(generate("arch", args.seed), "cached")
+            slice_figure(arch, (0, 1), np.asarray(arch.scenario.robot.start, float),
                          str(Path(out) / "figures" / "cspace_arch_q1q2.png"), seed=args.seed)
     except ImportError as error:
         print(f"compare: figures skipped: {error}", file=sys.stderr)

@@ -1,9 +1,11 @@
 """Jobs of the checker comparison and the worker that runs one.
 
-A job is one (scenario, trial, checker): it plans every mission of the scenario in
-order with one checker object (so its cache is carried from mission to mission),
-writes the path file, audits every mission's path with an independent exact checker
-at a fine edge step, and returns one row per mission. Jobs are independent and
+A job is one (scenario, trial, checker): it builds the scenario's problem
+(:func:`highfive.problem.make_problem`), plans every mission in order with the
+problem's checker (so its cache is carried from mission to mission), writes the path
+file, audits every mission's path with an independent exact checker at a fine edge
+step, and returns one row per mission. The reference peer's jobs (:data:`OMPL_CHECKER`)
+plan with OMPL's RRTstar (:mod:`highfive.peers.ompl`). Jobs are independent and
 deterministic in their seeds, so they run in any order on any number of processes
 (:func:`run_jobs`: a local process pool, or a Dask cluster). Local workers leave the
 hangup and interrupt signals to the parent, which stops them, and die with the parent
@@ -13,7 +15,6 @@ even when it is killed outright.
 from __future__ import annotations
 
 import ctypes
-import logging
 import math
 import multiprocessing
 import os
@@ -29,8 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-# Edge step of the independent exact audit of every path (C-space metric units).
-AUDIT_EDGE_STEP = 0.01
+from highfive.constants import (
+    GOALS_PER_MISSION,
+    OMPL_GOAL_THRESHOLD,
+    STEERING_RANGE_FRACTION,
+    VERIFY_EDGE_STEP,
+)
+from highfive.peers.ompl import ompl_available
+from highfive.util import quiet_drake_logging
+
 # C-space step of the resampling used for the hand's path length.
 HAND_RESAMPLE_STEP = 0.02
 
@@ -44,11 +52,6 @@ ROW_KEYS = (
 
 # The reference peer's row name (``--with-ompl``): OMPL's RRTstar, our exact checker.
 OMPL_CHECKER = "ompl-rrtstar"
-# Goal configurations per mission (as highfive.missions.plan_missions' default); OMPL
-# gets the first of them.
-OMPL_N_GOALS = 6
-# OMPL's goal tolerance (C-space metric units), as highfive.bench's default.
-OMPL_GOAL_THRESHOLD = 0.01
 # prctl(2) option: the signal this process gets when its parent thread ends (Linux).
 PR_SET_PDEATHSIG = 1
 # Seconds between a worker's checks that its parent lives (where prctl is missing).
@@ -56,13 +59,9 @@ PARENT_POLL_S = 1.0
 # Seconds a stopped worker gets to end after SIGTERM before SIGKILL.
 STOP_GRACE_S = 3.0
 
-
-def ompl_available() -> bool:
-    try:
-        from ompl import base, geometric  # noqa: F401
-    except ImportError:
-        return False
-    return True
+__all__ = ["HAND_RESAMPLE_STEP", "OMPL_CHECKER", "ROW_KEYS", "Job", "ProgressFn",
+           "dask_available", "hand_path_length", "job_dict", "ompl_available", "peak_rss_mb",
+           "run_job", "run_jobs", "run_ompl_job"]
 
 
 @dataclass(frozen=True)
@@ -74,7 +73,8 @@ class Job:
         source: what :func:`highfive.scene.get_scenario` loads (a name or a file path).
         trial: trial index.
         seed: scene seed and planner seed (base seed + trial; the same for every checker).
-        checker: checker name (:data:`highfive.missions.CHECKER_NAMES`).
+        checker: a checker name of the registry (:data:`highfive.problem.CHECKERS`) or
+            :data:`OMPL_CHECKER`.
         time_limit_s: planner budget per mission attempt, seconds.
         out_dir: the results directory (path and scene files are relative to it).
         scene_file: the scene export of this trial, relative to ``out_dir``.
@@ -126,123 +126,149 @@ def _finite_or_none(x):
     return x if math.isfinite(x) else None
 
 
-def run_job(job: Job) -> list[dict]:
-    """Run one job in this process; one row per mission of the scenario."""
-    if job.checker == OMPL_CHECKER:
-        return run_ompl_job(job)
-    from highfive.collision.classical import ClassicalChecker
-    from highfive.missions import make_checker, plan_missions, write_path_json
-    from highfive.planning.path import path_cost, verify_path
+def _problem(job: Job, checker: str):
+    """The job's scene (its source at its seed) as a problem with checker ``checker``."""
+    from highfive.problem import make_problem
     from highfive.scene import get_scenario
 
-    scenario = get_scenario(job.source, job.seed)
-    checker = make_checker(job.checker, scenario)
+    return make_problem(get_scenario(job.source, job.seed), checker)
+
+
+def run_job(job: Job) -> list[dict]:
+    """Run one job in this process; one row per mission of the scenario.
+
+    The job's problem plans every mission (:func:`highfive.missions.plan_missions`);
+    every solved path is then audited by a separate exact checker at
+    :data:`~highfive.constants.VERIFY_EDGE_STEP` (its own counters).
+    """
+    if job.checker == OMPL_CHECKER:
+        return run_ompl_job(job)
+    from highfive.missions import MissionOptions, plan_missions, write_path_json
     from highfive.planning import RRTStarOptions
 
-    options = RRTStarOptions(time_limit_s=job.time_limit_s, anytime=job.improve_s > 0,
+    problem = _problem(job, job.checker)
+    planner = RRTStarOptions(time_limit_s=job.time_limit_s, anytime=job.improve_s > 0,
                              stop_after_first_solution_s=job.improve_s or None)
-    result = plan_missions(scenario, checker, seed=job.seed, time_limit_s=job.time_limit_s,
-                           options=options)
-    audit = ClassicalChecker(scenario, edge_step=AUDIT_EDGE_STEP)
-    space = audit.space
-    out = Path(job.out_dir)
+    result = plan_missions(problem, seed=job.seed, options=MissionOptions(planner=planner))
+    audit = problem.exact_checker(VERIFY_EDGE_STEP)
     history = [[list(map(float, h)) for h in (m.result.best_cost_history if m.result else [])]
                for m in result.missions]
-    write_path_json(out / job.path_file, result, scenario=job.scenario, trial=job.trial,
-                    checker=job.checker, scene_file=job.scene_file,
+    write_path_json(Path(job.out_dir) / job.path_file, result, scenario=job.scenario,
+                    trial=job.trial, checker=job.checker, scene_file=job.scene_file,
                     best_cost_history=history)
     rows = []
     previous = {"classical_checks": 0, "cache_hits": 0}
-    for index in range(len(scenario.missions)):
+    for index in range(len(problem.scenario.missions)):
         m = result.missions[index] if index < len(result.missions) else None
-        r = m.result if m is not None else None
-        stats = (r.checker_stats if r is not None else {}) or {}
-        checks = int(stats.get("classical_checks", previous["classical_checks"]))
-        hits = int(stats.get("cache_hits", previous["cache_hits"]))
-        solved = bool(m is not None and m.solved)
-        audited_collision = False
-        if solved and len(m.path):
-            audited_collision = not verify_path(audit, m.path, m.times)
-        rows.append({
-            "scenario": job.scenario, "trial": job.trial, "seed": job.seed,
-            "checker": job.checker, "mission": index,
-            "status": m.status.value if m is not None else "not_attempted",
-            "solved": solved,
-            "wall_time_s": float(sum(a.wall_time_s for a in m.attempts)) if m else None,
-            # the final exact re-check at a fine step, the same work for every checker
-            "verification_s": (float(sum(a.time_split.get("verification", 0.0)
-                                         for a in m.attempts)) if m else None),
-            "time_to_first_solution_s": _finite_or_none(r.time_to_first_solution_s if r else None),
-            "iterations": int(r.iterations) if r else 0,
-            "iterations_to_first_solution": r.iterations_to_first_solution if r else None,
-            "rejected_samples": int(r.rejected_samples) if r else 0,
-            "classical_checks": checks - previous["classical_checks"],
-            "cache_hits": hits - previous["cache_hits"],
-            "cache_size": int(stats.get("cache_size", 0)),
-            "path_cost": path_cost(space, m.path) if solved else None,
-            "hand_path_length_m": hand_path_length(space, m.path) if solved else None,
-            "path_file": job.path_file, "scene_file": job.scene_file,
-            "audited_collision": bool(audited_collision),
-            "peak_rss_mb": 0.0,
-        })
-        previous = {"classical_checks": checks, "cache_hits": hits}
+        row, previous = _mission_row(job, index, m, audit, previous)
+        rows.append(row)
+    return _with_peak_rss(rows)
+
+
+def _mission_row(job: Job, index: int, m, audit, previous: dict) -> tuple[dict, dict]:
+    """One mission's row, and the cumulative checker counters after it.
+
+    Args:
+        job: the job.
+        index: the mission's index.
+        m: its :class:`~highfive.missions.MissionOutcome` (None: not attempted).
+        audit: the independent exact checker at the audit's edge step.
+        previous: the cumulative ``classical_checks`` and ``cache_hits`` before it.
+    """
+    from highfive.planning.path import path_cost, verify_path
+
+    space = audit.space
+    r = m.result if m is not None else None
+    stats = (r.checker_stats if r is not None else {}) or {}
+    checks = int(stats.get("classical_checks", previous["classical_checks"]))
+    hits = int(stats.get("cache_hits", previous["cache_hits"]))
+    solved = bool(m is not None and m.solved)
+    audited_collision = False
+    if solved and len(m.path):
+        audited_collision = not verify_path(audit, m.path, m.times)
+    row = {
+        "scenario": job.scenario, "trial": job.trial, "seed": job.seed,
+        "checker": job.checker, "mission": index,
+        "status": m.status.value if m is not None else "not_attempted",
+        "solved": solved,
+        "wall_time_s": float(sum(a.wall_time_s for a in m.attempts)) if m else None,
+        # the final exact re-check at a fine step, the same work for every checker
+        "verification_s": (float(sum(a.time_split.get("verification", 0.0)
+                                     for a in m.attempts)) if m else None),
+        "time_to_first_solution_s": _finite_or_none(r.time_to_first_solution_s if r else None),
+        "iterations": int(r.iterations) if r else 0,
+        "iterations_to_first_solution": r.iterations_to_first_solution if r else None,
+        "rejected_samples": int(r.rejected_samples) if r else 0,
+        "classical_checks": checks - previous["classical_checks"],
+        "cache_hits": hits - previous["cache_hits"],
+        "cache_size": int(stats.get("cache_size", 0)),
+        "path_cost": path_cost(space, m.path) if solved else None,
+        "hand_path_length_m": hand_path_length(space, m.path) if solved else None,
+        "path_file": job.path_file, "scene_file": job.scene_file,
+        "audited_collision": bool(audited_collision),
+        "peak_rss_mb": 0.0,
+    }
+    return row, {"classical_checks": checks, "cache_hits": hits}
+
+
+def _with_peak_rss(rows: list[dict]) -> list[dict]:
     rss = peak_rss_mb()
     for row in rows:
         row["peak_rss_mb"] = rss
     return rows
 
 
+def _empty_ompl_row(job: Job, index: int) -> dict:
+    return {"scenario": job.scenario, "trial": job.trial, "seed": job.seed,
+            "checker": OMPL_CHECKER, "mission": index, "status": "not_attempted",
+            "solved": False, "wall_time_s": None, "time_to_first_solution_s": None,
+            "verification_s": None,
+            "iterations": None, "iterations_to_first_solution": None, "rejected_samples": None,
+            "classical_checks": 0, "cache_hits": 0, "cache_size": 0, "path_cost": None,
+            "hand_path_length_m": None, "path_file": job.path_file,
+            "scene_file": job.scene_file, "audited_collision": False, "peak_rss_mb": 0.0}
+
+
 def run_ompl_job(job: Job) -> list[dict]:
-    """OMPL's RRTstar (highfive.bench._run_ompl) on every mission of the scenario.
+    """OMPL's RRTstar (:func:`highfive.peers.ompl.run_ompl`) on every mission of the scenario.
 
     Same scene and seed as the checkers' jobs of the trial; mission i's goal is the
     first IK goal configuration drawn with ``mission_rng(seed, i)`` (as
-    highfive.missions does); the validity checker is our exact ClassicalChecker; OMPL
+    highfive.missions does); the validity checker is the problem's exact checker; OMPL
     stops at its first solution within ``time_limit_s``. Missions run in order from
     OMPL's own previous end configuration (its own chain; the first from the robot's
     start). OMPL's sampler is not seeded from Python. OMPL checks configurations
     without time, so moving obstacles are seen at t = 0.
     """
-    from highfive import bench
-    from highfive.collision.classical import ClassicalChecker
-    from highfive.missions import make_checker, mission_rng
+    from highfive.goals import NoGoalError
+    from highfive.missions import mission_rng
+    from highfive.peers.ompl import recheck_straight_path, run_ompl
     from highfive.planning.path import path_cost, time_parametrize
-    from highfive.robot.ik import NoGoalError, goal_configurations
     from highfive.robot.model import VELOCITY_LIMITS
-    from highfive.scene import get_scenario
     from highfive.util import atomic_write_json
 
-    scenario = get_scenario(job.source, job.seed)
-    exact = make_checker("classical", scenario)
-    space = exact.space
-    audit = ClassicalChecker(scenario, edge_step=AUDIT_EDGE_STEP)
-    range_ = 0.2 * space.extent  # as highfive.bench's planner comparison
-    q = np.asarray(scenario.robot.start, dtype=float).copy()
+    problem = _problem(job, "classical")
+    exact, space = problem.exact, problem.space
+    audit = problem.exact_checker(VERIFY_EDGE_STEP)
+    range_ = STEERING_RANGE_FRACTION * space.extent  # OMPL RRTstar's default range
+    q = np.asarray(problem.scenario.robot.start, dtype=float).copy()
     t = 0.0
     rows, missions, paths, times = [], [], [], []
     failed = False
-    for index in range(len(scenario.missions)):
-        row = {"scenario": job.scenario, "trial": job.trial, "seed": job.seed,
-               "checker": OMPL_CHECKER, "mission": index, "status": "not_attempted",
-               "solved": False, "wall_time_s": None, "time_to_first_solution_s": None,
-               "verification_s": None,
-               "iterations": None, "iterations_to_first_solution": None, "rejected_samples": None,
-               "classical_checks": 0, "cache_hits": 0, "cache_size": 0, "path_cost": None,
-               "hand_path_length_m": None, "path_file": job.path_file,
-               "scene_file": job.scene_file, "audited_collision": False, "peak_rss_mb": 0.0}
+    for index in range(len(problem.scenario.missions)):
+        row = _empty_ompl_row(job, index)
         rows.append(row)
         if failed:
             continue
         try:
-            goals = goal_configurations(scenario, index, mission_rng(job.seed, index),
-                                        OMPL_N_GOALS, checker=exact, t=t)
+            goals = problem.goals(index, mission_rng(job.seed, index), GOALS_PER_MISSION, t=t)
         except NoGoalError as error:
             row["status"] = "invalid_goal"
             missions.append({"mission": index, "status": "invalid_goal", "error": str(error)})
             failed = True
             continue
-        rec = bench._run_ompl(exact, space, q, goals[0], job.time_limit_s, range_,
-                              OMPL_GOAL_THRESHOLD, return_path=True)
+        rec = run_ompl(exact, space, q, goals[0], job.time_limit_s, range_,
+                       OMPL_GOAL_THRESHOLD, return_path=True)
         solved = bool(rec["solved"]) and "path" in rec
         row.update({"status": "solved" if solved else rec["status"], "solved": solved,
                     "wall_time_s": rec["wall_time_s"],
@@ -259,7 +285,7 @@ def run_ompl_job(job: Job) -> list[dict]:
         row["path_cost"] = path_cost(space, path)
         row["hand_path_length_m"] = hand_path_length(space, path)
         # OMPL moves straight in R^7 (no wrap of continuous joints): audit that motion
-        row["audited_collision"] = not bench._fine_recheck_linear(audit, path, AUDIT_EDGE_STEP)
+        row["audited_collision"] = not recheck_straight_path(audit, path, VERIFY_EDGE_STEP)
         paths.append(path if not paths else path[1:])
         times.append(seg_times if not times else seg_times[1:])
         q, t = path[-1].copy(), float(seg_times[-1])
@@ -274,10 +300,7 @@ def run_ompl_job(job: Job) -> list[dict]:
         "scenario": job.scenario, "trial": job.trial, "checker": OMPL_CHECKER,
         "scene_file": job.scene_file, "ompl_seeded": False,
         "interpolation": "straight lines in R^7 (OMPL's RealVectorStateSpace, no wrap)"})
-    rss = peak_rss_mb()
-    for row in rows:
-        row["peak_rss_mb"] = rss
-    return rows
+    return _with_peak_rss(rows)
 
 
 def _worker_init(parent_pid: int) -> None:
@@ -295,7 +318,7 @@ def _worker_init(parent_pid: int) -> None:
     if hasattr(signal, "SIGHUP"):
         signal.signal(signal.SIGHUP, signal.SIG_IGN)
     _die_with_parent(parent_pid)
-    quiet_drake()
+    quiet_drake_logging()
 
 
 def _die_with_parent(parent_pid: int) -> None:
@@ -329,18 +352,7 @@ def _watch_parent(parent_pid: int) -> None:
     os._exit(1)
 
 
-def quiet_drake() -> None:
-    """Drake's INFO lines (context allocation) would break the progress bar."""
-    try:
-        from pydrake.common import set_log_level
-
-        set_log_level("warn")
-    except ImportError:
-        pass
-    logging.getLogger("drake").setLevel(logging.WARNING)
-
-
-def run_jobs(jobs: list[Job], *, workers: int = 1, scheduler: str | None = None
+def run_jobs(jobs: list[Job], *, workers: int = 1, scheduler=None
              ) -> Iterator[tuple[Job, list[dict]]]:
     """Run jobs; yields (job, rows) as each completes (order: completion).
 
@@ -351,7 +363,8 @@ def run_jobs(jobs: list[Job], *, workers: int = 1, scheduler: str | None = None
     Args:
         jobs: the jobs.
         workers: local worker processes (ignored with a scheduler).
-        scheduler: ``tcp://HOST:PORT`` of a Dask scheduler, or None for local processes.
+        scheduler: ``tcp://HOST:PORT`` of a Dask scheduler (a client is opened and closed
+            here), a ``dask.distributed.Client`` (left open), or None for local processes.
 
     Raises:
         RuntimeError: a scheduler was given but ``dask.distributed`` is not installed.
@@ -394,6 +407,7 @@ def _stop(pool: ProcessPoolExecutor) -> None:
 
 
 def dask_available() -> bool:
+    """Whether ``dask.distributed`` (the ``cluster`` extra) imports."""
     try:
         import dask.distributed  # noqa: F401
     except ImportError:
@@ -402,6 +416,7 @@ def dask_available() -> bool:
 
 
 def _run_dask(jobs: list[Job], scheduler) -> Iterator[tuple[Job, list[dict]]]:
+    """Jobs on a Dask cluster (each a :func:`run_job` task); yields as they complete."""
     try:
         from dask.distributed import Client, as_completed
     except ImportError:
@@ -421,6 +436,7 @@ def _run_dask(jobs: list[Job], scheduler) -> Iterator[tuple[Job, list[dict]]]:
 
 
 def job_dict(job: Job) -> dict:
+    """The job's fields as a plain dict."""
     return asdict(job)
 
 

@@ -1,4 +1,4 @@
-"""Scenario dataclasses (DESIGN §4) and their strict YAML loader.
+"""Scenario dataclasses and their strict YAML loader (format: docs/design.md).
 
 A scenario file names a workspace, the robot's start, walls (with an optional
 ``arch`` or ``rect`` opening), obstacles (box, sphere, cylinder; optionally moving

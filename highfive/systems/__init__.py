@@ -1,12 +1,12 @@
 """Drake systems: the planner LeafSystem, trajectory following, obstacle motion, the diagram.
 
-A thin adapter over :mod:`highfive.planning` via :mod:`highfive.missions` (DESIGN §6).
+A thin adapter over :mod:`highfive.planning` via :mod:`highfive.missions`.
 Names are imported lazily so that ``python -m highfive.systems.diagram`` runs cleanly.
 """
 
 from __future__ import annotations
 
-import importlib
+from highfive.util import lazy_exports
 
 _EXPORTS = {
     "HighFiveDiagram": "diagram", "HighFiveRun": "diagram", "MakeHighFiveDiagram": "diagram",
@@ -19,8 +19,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        module = importlib.import_module(f"highfive.systems.{_EXPORTS[name]}")
-        return getattr(module, name)
-    raise AttributeError(f"module 'highfive.systems' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _EXPORTS)

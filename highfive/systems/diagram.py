@@ -14,7 +14,6 @@ that MultibodyPositionToGeometryPose poses (the robot follows its trajectory per
 
 from __future__ import annotations
 
-import argparse
 import math
 import re
 import shutil
@@ -25,75 +24,25 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import SceneGraph
-from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import PrismaticJoint, SpatialInertia, UnitInertia
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-from highfive.collision.model import color_of, shape_of
-from highfive.robot.model import JOINT_NAMES, MODELS_DIR, URDF_PATH, palm_pose
+from highfive.cli import EXIT_OK, OneLineParser, fail
+from highfive.collision.model import PlantLayout, add_scene_to_plant
+from highfive.missions import MissionOptions
+from highfive.problem import Problem, make_problem
+from highfive.robot.model import palm_pose
 from highfive.scene.geometry import resolve, targets
 from highfive.systems.planner_system import (
     ObstacleMotionSource,
     PlannerSystem,
     TrajectoryFollower,
 )
-from highfive.util import atomic_write_text
+from highfive.util import atomic_write_text, quiet_drake_logging
 
 DEFAULT_DIAGRAM_SCENARIO = "missions"  # shows every system (it has a moving obstacle)
-
-
-@dataclass
-class SceneGeometry:
-    """Where the robot and the moving obstacles live in the kinematic plant."""
-
-    robot_instance: object
-    robot_position_indices: np.ndarray
-    moving_position_indices: np.ndarray
-
-
-def add_scene_to_plant(plant: MultibodyPlant, scenario) -> SceneGeometry:
-    """Add the robot and every primitive of the scene to an unfinalised plant.
-
-    Same geometry and joint layout as :func:`highfive.collision.model.build_scene_model`
-    (a moving primitive hangs from the world on three prismatic joints x, y, z).
-    """
-    parser = Parser(plant)
-    parser.package_map().Add("highfive", str(MODELS_DIR))
-    (robot,) = parser.AddModels(str(URDF_PATH))
-    world = plant.world_body()
-    friction = CoulombFriction(0.5, 0.5)
-    moving_joints = []
-    for p in resolve(scenario):
-        shape = shape_of(p)
-        color = np.array(color_of(p))
-        if not p.moving:
-            X = RigidTransform(RollPitchYaw(*p.rpy), np.asarray(p.position, float))
-            plant.RegisterCollisionGeometry(world, X, shape, p.name, friction)
-            plant.RegisterVisualGeometry(world, X, shape, p.name + "/visual", color)
-            continue
-        instance = plant.AddModelInstance(f"obstacle_{p.name}")
-        inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.1))
-        frame = world.body_frame()
-        joints = []
-        for axis_name, axis in (("x", [1, 0, 0]), ("y", [0, 1, 0]), ("z", [0, 0, 1])):
-            body_name = p.name if axis_name == "z" else f"{p.name}__{axis_name}"
-            body = plant.AddRigidBody(body_name, instance, inertia)
-            joints.append(plant.AddJoint(PrismaticJoint(
-                f"{p.name}__{axis_name}", frame, body.body_frame(), np.array(axis, float))))
-            frame = body.body_frame()
-        X_rot = RigidTransform(RollPitchYaw(*p.rpy), np.zeros(3))
-        plant.RegisterCollisionGeometry(body, X_rot, shape, p.name, friction)
-        plant.RegisterVisualGeometry(body, X_rot, shape, p.name + "/visual", color)
-        moving_joints.append(joints)
-    plant.Finalize()
-    robot_idx = np.array([plant.GetJointByName(n, robot).position_start() for n in JOINT_NAMES])
-    moving_idx = np.array([[j.position_start() for j in js] for js in moving_joints],
-                          dtype=int).reshape(-1, 3)
-    return SceneGeometry(robot, robot_idx, moving_idx)
 
 
 @dataclass
@@ -110,39 +59,36 @@ class HighFiveDiagram:
     follower: TrajectoryFollower
     obstacle_motion: ObstacleMotionSource
     to_pose: MultibodyPositionToGeometryPose
-    geometry: SceneGeometry
+    geometry: PlantLayout
     visualizer: object | None = None
 
 
-def MakeHighFiveDiagram(scenario, checker, *, meshcat=None, seed: int = 0,
-                        time_limit_s: float = 5.0, replan_period_s: float = 0.5,
-                        options=None, progress=None, visualizer_params=None,
-                        **planner_kwargs) -> HighFiveDiagram:
-    """Build the highfive diagram for a scenario.
+def MakeHighFiveDiagram(problem: Problem, *, meshcat=None, seed: int = 0,
+                        options: MissionOptions | None = None, replan_period_s: float = 0.5,
+                        progress=None, visualizer_params=None) -> HighFiveDiagram:
+    """Build the highfive diagram for a problem.
 
     Args:
-        scenario: the scene and its missions.
-        checker: the planner's collision checker (any of the protocol).
+        problem: the scenario and its checkers (:func:`highfive.problem.make_problem`).
         meshcat: a ``pydrake.geometry.Meshcat``; adds a MeshcatVisualizer when given.
         seed: planner seed.
-        time_limit_s: planner budget per mission, seconds.
+        options: mission tunables (the planner's budget is ``options.planner.time_limit_s``).
         replan_period_s: period of the planner's validity check (scene seconds).
-        options: RRT* options.
         progress: optional callback for planning progress lines.
         visualizer_params: optional ``MeshcatVisualizerParams``.
-        planner_kwargs: further keyword arguments of :class:`PlannerSystem`.
     """
+    scenario = problem.scenario
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
     scene_graph.set_name("scene_graph")
     plant = MultibodyPlant(time_step=0.0)
     plant.set_name("plant")
     plant.RegisterAsSourceForSceneGraph(scene_graph)
-    geometry = add_scene_to_plant(plant, scenario)
+    geometry = add_scene_to_plant(plant, resolve(scenario))
 
     planner = builder.AddSystem(PlannerSystem(
-        scenario, checker, seed=seed, time_limit_s=time_limit_s, options=options,
-        replan_period_s=replan_period_s, progress=progress, **planner_kwargs))
+        problem, seed=seed, options=options, replan_period_s=replan_period_s,
+        progress=progress))
     obstacles = builder.AddSystem(ObstacleMotionSource(scenario))
     follower = builder.AddSystem(TrajectoryFollower(
         plant.num_positions(), geometry.robot_position_indices,
@@ -198,10 +144,10 @@ class HighFiveRun:
         return bool(self.met) and all(self.met)
 
 
-def RunHighFive(scenario, checker, *, meshcat=None, seed: int = 0, time_limit_s: float = 5.0,
-                replan_period_s: float = 0.5, options=None, progress=None,
-                hold_s: float = 0.5, record: bool = False, built: HighFiveDiagram | None = None,
-                **planner_kwargs) -> HighFiveRun:
+def RunHighFive(problem: Problem, *, meshcat=None, seed: int = 0,
+                options: MissionOptions | None = None, replan_period_s: float = 0.5,
+                progress=None, hold_s: float = 0.5, record: bool = False,
+                built: HighFiveDiagram | None = None, visualizer_params=None) -> HighFiveRun:
     """Simulate every mission of a scenario and report whether the hand met each palm.
 
     The palm is measured on the simulated plant positions (the follower's output) at
@@ -214,10 +160,11 @@ def RunHighFive(scenario, checker, *, meshcat=None, seed: int = 0, time_limit_s:
         built: a diagram from :func:`MakeHighFiveDiagram` to run (else one is built).
         Others: as :func:`MakeHighFiveDiagram`.
     """
+    scenario = problem.scenario
     built = built or MakeHighFiveDiagram(
-        scenario, checker, meshcat=meshcat, seed=seed, time_limit_s=time_limit_s,
-        replan_period_s=replan_period_s, options=options, progress=progress,
-        **planner_kwargs)
+        problem, meshcat=meshcat, seed=seed, options=options,
+        replan_period_s=replan_period_s, progress=progress,
+        visualizer_params=visualizer_params)
     diagram, planner, follower = built.diagram, built.planner, built.follower
     simulator = Simulator(diagram)
     simulator.set_target_realtime_rate(0.0)
@@ -307,11 +254,10 @@ def graphviz_source(diagram) -> str:
 
 def build_reference_diagram(scenario_name: str = DEFAULT_DIAGRAM_SCENARIO, seed: int = 0):
     """The diagram the committed ``diagrams/highfive.dot`` shows (no Meshcat, no planning)."""
-    from highfive.collision.classical import ClassicalChecker
     from highfive.scene import get_scenario
 
     scenario = get_scenario(scenario_name, seed)
-    return MakeHighFiveDiagram(scenario, ClassicalChecker(scenario), seed=seed)
+    return MakeHighFiveDiagram(make_problem(scenario, "classical"), seed=seed)
 
 
 def write_diagram(out_dir: str | Path, scenario_name: str = DEFAULT_DIAGRAM_SCENARIO) -> dict:
@@ -334,23 +280,20 @@ def write_diagram(out_dir: str | Path, scenario_name: str = DEFAULT_DIAGRAM_SCEN
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m highfive.systems.diagram",
-                                     description="Write the highfive diagram (dot and svg).")
+    parser = OneLineParser(prog="python -m highfive.systems.diagram",
+                           description="Write the highfive diagram (dot and svg).")
     parser.add_argument("--out", default="diagrams", help="output directory (default diagrams/)")
     parser.add_argument("--scenario", default=DEFAULT_DIAGRAM_SCENARIO,
                         help=f"scenario to build the diagram for (default "
                              f"{DEFAULT_DIAGRAM_SCENARIO})")
     args = parser.parse_args(argv)
-    from highfive.plan import quiet_drake_logging
-
     quiet_drake_logging()
     try:
         written = write_diagram(args.out, args.scenario)
     except (FileNotFoundError, subprocess.CalledProcessError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+        return fail(str(error))
     print(f"wrote {written['dot']} and {written['svg']}")
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

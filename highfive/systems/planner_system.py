@@ -25,7 +25,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from highfive.missions import MissionsResult, exact_checker_of, plan_missions
+from highfive.missions import MissionOptions, MissionsResult, plan_missions
+from highfive.problem import Problem
 from highfive.robot.model import CONTINUOUS
 from highfive.scene.geometry import resolve
 from highfive.space import wrap_angle
@@ -150,31 +151,29 @@ class PlannerSystem(LeafSystem):
     over scene time (first-order hold; continuous joints unwrapped).
 
     Args:
-        scenario: the scene and its missions.
-        checker: any checker of the protocol (the planner's).
+        problem: the scenario, the planner's checker and the exact checker
+            (:func:`highfive.problem.make_problem`).
         seed: planner seed (mission i uses ``default_rng([seed, i])``).
-        time_limit_s: planner budget per mission, seconds.
-        options: RRT* options (:class:`~highfive.planning.RRTStarOptions`).
+        options: mission tunables (:class:`~highfive.missions.MissionOptions`; the planner's
+            budget per mission is ``options.planner.time_limit_s``).
         replan_period_s: period of the validity check, seconds of scene time.
         lookahead_s: scene seconds of trajectory checked ahead at each period.
-        plan_kwargs: further keyword arguments for ``plan_missions``.
+        progress: optional callback for planning progress lines.
     """
 
-    def __init__(self, scenario, checker, *, seed: int = 0, time_limit_s: float = 5.0,
-                 options=None, replan_period_s: float = 0.5, lookahead_s: float = 2.0,
-                 progress=None, **plan_kwargs) -> None:
+    def __init__(self, problem: Problem, *, seed: int = 0, options: MissionOptions | None = None,
+                 replan_period_s: float = 0.5, lookahead_s: float = 2.0,
+                 progress=None) -> None:
         LeafSystem.__init__(self)
         self.set_name("planner")
+        scenario = problem.scenario
+        self.problem = problem
         self.scenario = scenario
-        self.checker = checker
-        self.exact = exact_checker_of(checker, scenario)
         self.seed = int(seed)
-        self.time_limit_s = float(time_limit_s)
-        self.options = options
+        self.options = options or MissionOptions()
         self.replan_period_s = float(replan_period_s)
         self.lookahead_s = float(lookahead_s)
         self.progress = progress
-        self.plan_kwargs = plan_kwargs
         self.num_missions = len(scenario.missions)
         self._moving = [p for p in resolve(scenario) if p.moving]
         self._start = np.asarray(scenario.robot.start, dtype=float)
@@ -218,10 +217,9 @@ class PlannerSystem(LeafSystem):
     def plan_from(self, current: PlannerState, q, t: float, first_mission: int, *,
                   replan: bool = False) -> PlannerState:
         """Plan missions ``first_mission``.. from configuration q at scene time t."""
-        result = plan_missions(self.scenario, self.checker, seed=self.seed,
-                               time_limit_s=self.time_limit_s, options=self.options,
+        result = plan_missions(self.problem, seed=self.seed, options=self.options,
                                progress=self.progress, start=q, t_start=t,
-                               first_mission=first_mission, **self.plan_kwargs)
+                               first_mission=first_mission)
         ends = {m.index: m.t_end for m in result.missions if m.solved}
         if len(result.path):
             trajectory = make_trajectory(result.path, result.times)
@@ -251,11 +249,7 @@ class PlannerSystem(LeafSystem):
         n = max(2, int(math.ceil((end - t) / LOOKAHEAD_STEP_S)) + 1)
         times = np.linspace(t, max(end, t), n)
         Q = np.array([wrap_continuous(trajectory_value(current.trajectory, s)) for s in times])
-        model = self.exact.model
-        full = model.full_positions(Q, times)
-        for k, idx in enumerate(model.moving_position_indices):
-            full[:, idx] += offset[k]
-        free = self.exact.checker.CheckConfigsCollisionFree(list(full))
+        free = self.problem.exact.are_configs_free(Q, times, obstacle_offsets=offset)
         return bool(np.all(free))
 
     def _observed_poses(self, context):

@@ -16,24 +16,28 @@ import sys
 
 import numpy as np
 
+from highfive.cli import EXIT_OK, OneLineParser, fail
 from highfive.robot.model import BODY_NAMES, JOINT_NAMES
 
 BODY_COLORS = ["#1f77b4", "#17becf", "#ff7f0e", "#d62728", "#9467bd", "#e377c2"]
 
 
-def slice_figure(scenario, joints: tuple[int, int], at: np.ndarray, out: str, *,
-                 samples: int = 4000, seed: int = 0, resolution: int = 160,
-                 free_space: bool = False) -> dict:
-    """Draw the slice and return counts (true obstacle cells, claimed, false claims)."""
+def slice_figure(problem, joints: tuple[int, int], at: np.ndarray, out: str, *,
+                 samples: int = 4000, seed: int = 0, resolution: int = 160) -> dict:
+    """Draw the slice and return counts (true obstacle cells, claimed, false claims).
+
+    Args:
+        problem: a :class:`~highfive.problem.Problem` whose checker is a learned one
+            (``cached``, or ``cached-free`` to draw the certificates too).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
-    from highfive.collision.cached import CachedChecker
-
-    checker = CachedChecker(scenario, free_space=free_space)
+    checker = problem.checker
+    free_space = checker.free_space
     space = checker.space
     i, j = joints
     lo, hi = space.lower.copy(), space.upper.copy()
@@ -52,7 +56,7 @@ def slice_figure(scenario, joints: tuple[int, int], at: np.ndarray, out: str, *,
     grid[:, i], grid[:, j] = X.ravel(), Y.ravel()
     exact_free = checker.exact.are_configs_free(grid).reshape(X.shape)
     claimed, which = checker.cache.contains(grid, return_region=True)
-    body = np.where(claimed, checker.cache.regions["body"][np.maximum(which, 0)], -1)
+    body = np.where(claimed, checker.region_bodies(which), -1)
     fig, ax = plt.subplots(figsize=(7.5, 6))
     extent = (lo[i], hi[i], lo[j], hi[j])
     ax.imshow(~exact_free, origin="lower", extent=extent, cmap=ListedColormap(["white", "0.55"]),
@@ -70,7 +74,7 @@ def slice_figure(scenario, joints: tuple[int, int], at: np.ndarray, out: str, *,
     true_obstacle = int((~exact_free).sum())
     n_claimed = int(claimed.sum())
     false_claims = int((claimed & exact_free.ravel()).sum())
-    ax.set_title(f"{scenario.name}: C-obstacle slice ({JOINT_NAMES[i]}, {JOINT_NAMES[j]}); "
+    ax.set_title(f"{problem.scenario.name}: C-obstacle slice ({JOINT_NAMES[i]}, {JOINT_NAMES[j]}); "
                  f"cache claims {n_claimed}/{true_obstacle} obstacle cells, {false_claims} false",
                  fontsize=9)
     handles = [plt.Rectangle((0, 0), 1, 1, color="0.55", label="true C-obstacle (exact)")]
@@ -100,8 +104,8 @@ def slice_figure(scenario, joints: tuple[int, int], at: np.ndarray, out: str, *,
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m highfive.viz.cspace", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = OneLineParser(prog="python -m highfive.viz.cspace", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", required=True, help="arch|rooms|missions or a file")
     parser.add_argument("--seed", type=int, default=0, help="scenario and sampling seed")
     parser.add_argument("--joints", default="q1,q2", help="two joints, e.g. q1,q2")
@@ -112,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--free-space", action="store_true")
     parser.add_argument("--out", required=True)
     args = parser.parse_args(argv)
-    from highfive.scene import ScenarioError, get_scenario
+    from highfive.problem import load_problem
 
     try:
         names = [s.strip() for s in args.joints.split(",")]
@@ -121,16 +125,16 @@ def main(argv: list[str] | None = None) -> int:
                              f"got {args.joints!r}")
         if args.samples < 1 or args.resolution < 2:
             raise ValueError("--samples and --resolution must be positive")
-        scenario = get_scenario(args.scenario, args.seed)
-    except (ValueError, ScenarioError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    at = np.asarray(args.at if args.at is not None else scenario.robot.start, float)
-    info = slice_figure(scenario, (JOINT_NAMES.index(names[0]), JOINT_NAMES.index(names[1])),
+        problem = load_problem(args.scenario, args.seed,
+                               "cached-free" if args.free_space else "cached")
+    except ValueError as e:
+        return fail(str(e))
+    at = np.asarray(args.at if args.at is not None else problem.scenario.robot.start, float)
+    info = slice_figure(problem, (JOINT_NAMES.index(names[0]), JOINT_NAMES.index(names[1])),
                         at, args.out, samples=args.samples, seed=args.seed,
-                        resolution=args.resolution, free_space=args.free_space)
+                        resolution=args.resolution)
     print(f"wrote {args.out}: {info}")
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ MeshcatVisualizer), the goal palms (small spheres at the high-five targets), eac
 mission's RRT* tree as hand-position line segments, and the hand's trace along the
 executed trajectory; records the simulated missions so the static HTML replays them.
 
-Meshcat listens on localhost only (DESIGN §6), never on all interfaces.
+Meshcat listens on localhost only, never on all interfaces.
 """
 
 from __future__ import annotations
@@ -86,10 +86,11 @@ class VisualizationResult:
     html: str | None = None
 
 
-def visualize_run(scenario, checker, meshcat: Meshcat, *, seed: int = 0,
-                  time_limit_s: float = 10.0, options=None,
+def visualize_run(problem, meshcat: Meshcat, *, seed: int = 0, options=None,
                   progress: Callable[[str], None] | None = None) -> VisualizationResult:
-    """Simulate every mission with the diagram on ``meshcat`` and record it.
+    """Simulate every mission of a :class:`~highfive.problem.Problem` on ``meshcat``.
+
+    ``options``: :class:`~highfive.missions.MissionOptions` (planner budget included).
 
     Draws the targets, the RRT* trees of the final plan, the planned hand path and the
     simulated hand trace (the trace is drawn after the run, so it shows in the
@@ -100,14 +101,14 @@ def visualize_run(scenario, checker, meshcat: Meshcat, *, seed: int = 0,
     from highfive.systems import RunHighFive
 
     say = progress or (lambda _message: None)
+    scenario = problem.scenario
     meshcat.Delete()
     draw_targets(meshcat, scenario)
     params = MeshcatVisualizerParams()
     params.publish_period = 1.0 / 30.0
     say("planning and simulating the missions")
-    run = RunHighFive(scenario, checker, meshcat=meshcat, seed=seed, time_limit_s=time_limit_s,
-                      options=options, progress=progress, record=True,
-                      visualizer_params=params)
+    run = RunHighFive(problem, meshcat=meshcat, seed=seed, options=options, progress=progress,
+                      record=True, visualizer_params=params)
     plan = run.planner_state.plan
     segments = 0
     if plan is not None:
@@ -118,7 +119,7 @@ def visualize_run(scenario, checker, meshcat: Meshcat, *, seed: int = 0,
         if len(plan.path):
             from highfive.planning import resample
 
-            dense = resample(checker.space, plan.path, 0.05)
+            dense = resample(problem.space, plan.path, 0.05)
             draw_line(meshcat, "/highfive/planned_hand_path", hand_positions(dense), PATH_COLOR,
                       2.0)
     draw_line(meshcat, "/highfive/hand_trace", run.hand_trace, TRACE_COLOR, 4.0)
