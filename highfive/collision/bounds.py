@@ -86,7 +86,7 @@ _DH = None
 def compiled_segments(Q: np.ndarray):
     """:func:`robot_segments` from the compiled kernel."""
     global _DH
-    from highfive.collision.kernels import capsule_segments
+    from highfive.collision.ckernels import capsule_segments
     from highfive.robot.model import dh_table
 
     if _DH is None:
@@ -250,7 +250,7 @@ class ClearanceBound:
 
     def _flat(self, prims):
         """Obstacles as flat arrays for the compiled kernel."""
-        from highfive.collision.kernels import BOX, CYLINDER, SPHERE
+        from highfive.collision.ckernels import BOX, CYLINDER, SPHERE
 
         K = len(prims)
         kinds = np.zeros(K, np.int64)
@@ -277,8 +277,14 @@ class ClearanceBound:
         return kinds, centers, rot, size, ext
 
     def compiled(self, Q, t=0.0):
-        """The same bounds as :meth:`__call__`, from the compiled kernels."""
-        from highfive.collision.kernels import env_bounds, self_bounds
+        """Lower bounds from the compiled kernels (:mod:`highfive.collision.ckernels`).
+
+        The moving-obstacle and self bounds equal :meth:`__call__`'s; the static bounds
+        may differ from it (the kernel's branch and bound visits the obstacles in index
+        order, the numpy one closest box first, and skips on a box gap), but each is a
+        lower bound on the true distance, which is all a certificate needs.
+        """
+        from highfive.collision.ckernels import env_bounds, self_bounds
 
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         if not hasattr(self, "_flat_static"):

@@ -486,7 +486,7 @@ class CSpaceCache:
                 pos = self.position(self.obstacles[oid], tt[sel])
                 mshift[sel] = np.atleast_2d(pos) - R["ref"][ri[moving]][sel]
             shift[moving] = mshift
-        from highfive.collision.kernels import region_pairs
+        from highfive.collision.ckernels import region_pairs
 
         m = R.n
         region_pairs(np.ascontiguousarray(Q), qi, ri, shift, R.cols["s"][:m], R.cols["tau"][:m],
@@ -706,7 +706,7 @@ class CSpaceCache:
 
     def in_certificate(self, Q, cert_ids, t=0.0) -> np.ndarray:
         """Is Q[i] inside certificate cert_ids[i] (ids < 0: False)? Compiled kernel."""
-        from highfive.collision.kernels import cert_slack
+        from highfive.collision.ckernels import cert_slack
 
         Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, dtype=float)))
         ids = np.ascontiguousarray(np.asarray(cert_ids, dtype=np.int64))

@@ -26,24 +26,6 @@ from highfive.scene.geometry import export, resolve
 from highfive.scene.model import Scenario
 
 MODES = ("certified", "seed")
-_WARM = False
-
-
-def warm_kernels() -> None:
-    """Load (or compile) the numba kernels once per process, outside any timed query."""
-    global _WARM
-    if _WARM:
-        return
-    from highfive.collision import kernels
-    from highfive.collision.bounds import compiled_segments
-
-    P0, P1 = compiled_segments(np.zeros((1, 7)))
-    kernels.env_bounds(P0, P1, np.ones(6), np.zeros(1, np.int64), np.zeros((1, 1, 3)), False,
-                       np.eye(3)[None], np.ones((1, 3)), np.ones((1, 3)), 1.0)
-    kernels.self_bounds(P0, P1, np.ones(6), np.zeros((1, 2), np.int64), 1.0)
-    _WARM = True
-
-
 CERTIFICATE_SOURCES = ("bound", "padding", "clearance")
 SOLVERS = ("numpy", "cvxpy")
 
@@ -164,7 +146,6 @@ class CachedChecker:
                              certificate_source=options.certificate_source,
                              edge_step=self.space.edge_step, influence=options.influence,
                              bound_influence=options.bound_influence, padding=options.padding)
-        warm_kernels()
         self._node_cert: dict[bytes, int] = {}
         self._node_epoch = 0
         self.reset_stats()

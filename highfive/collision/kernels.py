@@ -1,9 +1,11 @@
-"""Compiled (numba) inner loops of the cache: clearance lower bounds and certificate tests.
+"""The numba reference of the compiled kernels: clearance lower bounds, certificate tests.
 
-These are line-for-line the computations documented in :mod:`highfive.collision.bounds`
-and :mod:`highfive.collision.cache`, written as loops so that a query costs a few
-hundred nanoseconds instead of a chain of numpy calls; the tests compare them with the
-numpy reference implementations.
+The planner's checkers call the C extension (:mod:`highfive.collision.ckernels`, built at
+install, cheap to load); these numba loops are the same computations, kept as an
+independent implementation that the C kernels are tested against bit for bit
+(``tests/test_ckernels.py``), and that is itself tested against the numpy references of
+:mod:`highfive.collision.bounds` and :mod:`highfive.collision.cache`. Only the tests import
+this module (numba is in the test extra).
 """
 
 from __future__ import annotations
