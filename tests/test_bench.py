@@ -43,6 +43,7 @@ def test_checkers_json(capsys):
     assert data["false_free_edges"] == 0 and data["edge_disagreements"]["cached"] == 0
     assert 0 <= data["colliding_share_of_exact_time"] <= 1
     assert data["samples"] == 300 and data["scenario"] == "arch"
+    assert data["edge_points"] > data["edges"] and data["cache_us_per_point"] > 0
 
 
 def test_planner_json(capsys):

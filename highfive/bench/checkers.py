@@ -463,7 +463,8 @@ def _free_space_learning(b: _Bench) -> None:
         got[sl] = fc.are_edges_free(A2[sl], B2[sl])
 
     fc.set_learning(True)
-    k0 = {k: stat(fc, k) for k in ("classical_checks", "clearance_queries")}
+    k0 = {k: stat(fc, k) for k in ("classical_checks", "clearance_queries",
+                                   "classical_time_s")}
     e0 = stat(exact, "classical_checks")
     t = interleaved({"classical": lambda sl: exact.are_edges_free(A2[sl], B2[sl]),
                      "cached_free": learning_fn}, len(A2), args.edge_batch, 1)
@@ -472,6 +473,12 @@ def _free_space_learning(b: _Bench) -> None:
     out["edge_cached_free_learning_us"] = 1e6 * t["cached_free"] / len(A2)
     out["edge_classical_us_same_edges"] = 1e6 * t["classical"] / len(A2)
     out["edge_cached_free_learning_ratio"] = ratio(t["cached_free"], t["classical"])
+    # our own time per interpolated edge point: the cached checker's time less Drake's
+    # batch checks (the witness queries that learning makes stay in)
+    n_points = len(edge_samples(b.space, A2, B2)[0])
+    own_s = t["cached_free"] - dk["classical_time_s"]
+    out["cache_us_per_point"] = 1e6 * own_s / n_points if n_points else None
+    out["edge_points"] = n_points
     out["edge_free_learning_queries_per_edge"] = {
         "classical_point_checks": n_exact / len(A2),
         "cached_free_point_checks": dk["classical_checks"] / len(A2),
