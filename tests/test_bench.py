@@ -136,3 +136,15 @@ def test_anytime_executed_cost_unwraps():
     w = float(space.weights[j])
     assert path_cost(space, np.stack([a, b])) < 1.0 * w
     assert abs(straight_path_cost(space, np.stack([a, b])) - 6.0 * w) < 1e-9
+
+
+def test_floor_json(capsys):
+    code, out, _ = _run(capsys, ["floor", "--scenario", "arch", "--nodes", "100", "200",
+                                 "--window", "30", "--reps", "1", "--json", "--quiet"])
+    assert code == 0
+    data = json.loads(out)
+    assert [p["tree_size"] for p in data["points"]] == [100, 200]
+    for point in data["points"]:
+        assert point["own_us_per_iteration"] > 0
+    assert set(data["time_split_share"]) == {"sampling", "nearest", "rewire", "other"}
+    assert 0 < sum(data["time_split_share"].values()) <= 1

@@ -9,6 +9,11 @@ across runs).
     ``--free-space``, the two-sided cache with free-space certificates); the protocol
     is in :mod:`highfive.bench.checkers`.
 
+``floor``
+    The planner's own cost per iteration (nearest neighbours, near set, bookkeeping)
+    at 1k / 5k / 20k iterations, with a checker that costs nothing; see
+    :mod:`highfive.bench.floor`.
+
 ``planner``
     RRT* on the scenario's first mission for ``--seeds`` seeds with one checker (paired
     with the exact checker for a cached one), optionally OMPL's RRTstar on the same
@@ -114,11 +119,22 @@ def _planner_options(p: argparse.ArgumentParser) -> None:
                         "at its first solution); best path cost at S s in our metric")
 
 
+def _floor_options(f: argparse.ArgumentParser) -> None:
+    from highfive.bench.floor import FLOOR_NODES, FLOOR_WINDOW
+
+    f.add_argument("--nodes", type=_positive_int, nargs="+", default=list(FLOOR_NODES),
+                   help="iteration counts to measure at (default 1000 5000 20000)")
+    f.add_argument("--window", type=_positive_int, default=FLOOR_WINDOW,
+                   help=f"iterations measured at each point (default {FLOOR_WINDOW})")
+    f.add_argument("--reps", type=_positive_int, default=3,
+                   help="repetitions (seeds), median reported (default 3)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The command line: ``checkers`` and ``planner`` subcommands."""
+    """The command line: ``checkers``, ``planner`` and ``floor`` subcommands."""
     parser = OneLineParser(prog="python -m highfive.bench",
                      description="Micro-benchmarks of the collision checkers and the planner.")
-    sub = parser.add_subparsers(dest="command", metavar="{checkers,planner}",
+    sub = parser.add_subparsers(dest="command", metavar="{checkers,planner,floor}",
                                 parser_class=OneLineParser)
     sub.required = True
     c = sub.add_parser("checkers", help="exact checker vs the learned cache")
@@ -127,6 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("planner", help="RRT* with a checker (and OMPL's RRTstar)")
     _common_options(p)
     _planner_options(p)
+    f = sub.add_parser("floor", help="the planner's own cost per iteration, checks aside")
+    _common_options(f)
+    _floor_options(f)
     return parser
 
 
@@ -160,6 +179,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from highfive.bench.checkers import run_checkers
 
             result = run_checkers(args, problem, progress)
+        elif args.command == "floor":
+            from highfive.bench.floor import run_floor
+
+            result = run_floor(args, problem, progress)
         else:
             from highfive.bench.planner import run_planner
 
