@@ -8,6 +8,13 @@
  * (tests/test_ckernels.py checks that); see kernels.py, bounds.py and cache.py for what
  * is computed and why it is sound.
  *
+ * edge_pass (with edge_point_counts and _interp) has no numba counterpart: it fuses the
+ * numpy path of the cached-free edge check (classical.edge_samples, the end-certificate
+ * tests, the probes' ClearanceBound.compiled bounds, the tests between probes) into one
+ * call on the kernels above, reproducing that path's floating-point operations (np.interp,
+ * the einsum's summation order, the int / int divisions); tests/test_edge_pass.py checks
+ * it bit for bit against the Python code.
+ *
  * Layout. The first part is plain C on raw pointers (no Python): static inline
  * functions a fused kernel can call directly. The second part is the Python glue: one
  * call per batch, arguments parsed with PyArg_ParseTuple, arrays taken through the
@@ -496,6 +503,269 @@ static void hf_capsule_segments(Py_ssize_t n, const double *Q, double l0, const 
     }
 }
 
+/* ------------------------------------------------------------------------------------ */
+/* The first half of the cached-free edge check, fused (edge_pass)                       */
+/* ------------------------------------------------------------------------------------ */
+/*
+ * One call per planner batch does what CachedChecker.are_edges_free + _check_points do
+ * (free_space, learn, edge_certificates, track_index=False, certificate_source="bound")
+ * before the region step, with the same floating-point operations as the numpy code:
+ *
+ *   1. edge_samples: n = max(1, ceil(distance / step - 1e-12)) segments per edge, the
+ *      points a + (k / n) d (d the S^1-wrapped difference; continuous joints are not
+ *      re-wrapped after interpolation), their times (t_a when t_a == t_b for every edge,
+ *      else t_a + (k / n) (t_b - t_a));
+ *   2. each point against its edge's end certificates (cert_slack), a then b;
+ *   3. probes: every stride-th still-undecided point of an edge and its last one; their
+ *      clearance bounds (capsule segments, env_bounds against the static obstacles and
+ *      each moving obstacle at the probe's time, self_bounds), proved free when every
+ *      bound exceeds the margin;
+ *   4. the inner undecided points against the certificates the proved probes become.
+ */
+
+/* np.interp(x, xp, fp) (numpy's arr_interp, the same operations and branches) for
+ * strictly increasing xp of n >= 1 entries; fp[k * fs] is the k-th value. With strictly
+ * increasing xp, numpy's binary search with a guess finds the same index as this plain
+ * one: the largest j with xp[j] <= x. */
+static inline double hf_interp(double x, const double *xp, const double *fp, Py_ssize_t fs,
+                               Py_ssize_t n)
+{
+    double lval = fp[0], rval = fp[(n - 1) * fs];
+    if (n == 1)
+        return x < xp[0] ? lval : (x > xp[0] ? rval : fp[0]);
+    if (isnan(x))
+        return x;
+    if (x > xp[n - 1])
+        return rval;
+    if (x < xp[0])
+        return lval;
+    Py_ssize_t lo = 0, hi = n; /* xp[lo] <= x < xp[hi] (xp[n] = +inf) */
+    while (hi - lo > 1) {
+        Py_ssize_t mid = lo + ((hi - lo) >> 1);
+        if (x >= xp[mid])
+            lo = mid;
+        else
+            hi = mid;
+    }
+    Py_ssize_t j = lo;
+    if (j == n - 1 || xp[j] == x)
+        return fp[j * fs];
+    double slope = (fp[(j + 1) * fs] - fp[j * fs]) / (xp[j + 1] - xp[j]);
+    double r = slope * (x - xp[j]) + fp[j * fs];
+    if (isnan(r)) {
+        r = slope * (x - xp[j + 1]) + fp[(j + 1) * fs];
+        if (isnan(r) && fp[j * fs] == fp[(j + 1) * fs])
+            r = fp[j * fs];
+    }
+    return r;
+}
+
+/* ConfigurationSpace.steps for one edge (7 joints): writes the difference b - a (the
+ * continuous joints wrapped as wrap_angle does) to diff and returns
+ * max(1, ceil(|w * diff| / step - 1e-12)), or -1.0 when that is not finite. The squared
+ * norm is summed in the order of np.einsum("...i,...i->...") on 7 contiguous float64
+ * (numpy's contig_contig_outstride0_two loop on 2-lane SIMD, x86-64 baseline, no FMA:
+ * lane 0 takes the even terms, lane 1 the odd ones, then lane 0 + lane 1;
+ * tests/test_edge_pass.py checks the counts against numpy on adversarial magnitudes). */
+static inline double hf_edge_steps(const double *a, const double *b, const double *w,
+                                   const unsigned char *cont, double step, double *diff)
+{
+    double sq[7];
+    for (int j = 0; j < 7; j++) {
+        double x = b[j] - a[j];
+        if (cont[j])
+            x = hf_wrap(x);
+        diff[j] = x;
+        double y = x * w[j];
+        sq[j] = y * y;
+    }
+    double lane0 = ((sq[0] + sq[2]) + sq[4]) + sq[6];
+    double lane1 = ((sq[1] + sq[3]) + sq[5]) + 0.0;
+    double dist = sqrt(0.0 + (lane0 + lane1));
+    double v = ceil(dist / step - 1e-12);
+    v = v > 1.0 ? v : (isnan(v) ? v : 1.0); /* np.maximum(1, v): NaN propagates */
+    return isfinite(v) ? v : -1.0;
+}
+
+typedef struct {
+    Py_ssize_t E, nb, P, M, K, W, nC;
+    /* edges */
+    const double *A, *B, *ta, *tb, *weights;
+    const unsigned char *space_cont;
+    double step;
+    const int64_t *cert_a, *cert_b;
+    /* the certificate store (as in_certificate hands it to cert_slack) */
+    const double *S, *D, *DS, *RXY, *DM, *REF, *lever, *pair_w;
+    const unsigned char *cont;
+    /* moving obstacles' waypoints: times (M, W), positions (M, W, 3), counts (M,) */
+    const double *wp_t, *wp_x;
+    const int64_t *wp_n;
+    /* the clearance bound */
+    double l0;
+    const double *dh_d, *dh_off, *dh_r, *dh_alpha;
+    const int64_t *dh_joint;
+    const double *cap;
+    const int64_t *kinds;
+    const double *centers, *rot, *size, *ext;
+    const int64_t *mkinds;
+    const double *mrot, *msize, *mext;
+    const int64_t *pairs;
+    double influence, margin;
+    int64_t stride;
+    /* outputs (rows >= m; the bound rows are the probes in point order) */
+    double *points, *times;
+    int64_t *edge_index;
+    unsigned char *known_free, *is_probe, *proved;
+    int64_t *probe;
+    double *env, *moving, *self_;
+    /* scratch: per edge steps (E,) and differences (E, 7); per point positions (m, M, 3),
+     * the certificate each proved probe becomes (cD (m, nb), cDS (m, P), cRXY (m,),
+     * cDM (m, M, nb), indexed by point), the undecided points of one edge (m,) */
+    const double *steps, *diffs;
+    double *pos, *cD, *cDS, *cRXY, *cDM;
+    int64_t *und;
+} HfEdgePass;
+
+/* The pass over every edge; returns the number of probes. */
+static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
+{
+    const Py_ssize_t nb = X->nb, P = X->P, M = X->M, W = X->W;
+    double P0[18], P1[18], v;
+    /* edge_samples: times = t_a exactly when t_a == t_b for ALL edges */
+    int same_time = 1;
+    for (Py_ssize_t e = 0; e < X->E; e++)
+        if (!(X->ta[e] == X->tb[e]))
+            same_time = 0;
+    Py_ssize_t base = 0, nprobes = 0;
+    for (Py_ssize_t e = 0; e < X->E; e++) {
+        const int64_t n = (int64_t)X->steps[e];
+        const double *a = X->A + e * 7, *d = X->diffs + e * 7;
+        const double ta = X->ta[e], dt = X->tb[e] - X->ta[e];
+        Py_ssize_t nu = 0;
+        for (int64_t k = 0; k <= n; k++) {
+            const Py_ssize_t i = base + k;
+            /* (arange - starts) / n and / maximum(counts - 1, 1): int64 / int64 in
+             * float64, i.e. (double)k / (double)n */
+            const double s = (double)k / (double)n;
+            double *q = X->points + i * 7;
+            for (int j = 0; j < 7; j++)
+                q[j] = a[j] + s * d[j];
+            const double t = same_time ? ta : ta + s * dt;
+            X->times[i] = t;
+            X->edge_index[i] = e;
+            X->is_probe[i] = 0;
+            X->proved[i] = 0;
+            double *pi = X->pos + i * M * 3;
+            if (M && k > 0 && memcmp(&t, &X->times[i - 1], sizeof t) == 0) {
+                /* the same time (bit for bit) as the previous point: the same positions */
+                memcpy(pi, pi - M * 3, (size_t)M * 3 * sizeof(double));
+            } else {
+                for (Py_ssize_t m = 0; m < M; m++)
+                    for (int c = 0; c < 3; c++)
+                        pi[m * 3 + c] = hf_interp(t, X->wp_t + m * W,
+                                                  X->wp_x + m * W * 3 + c, 3,
+                                                  (Py_ssize_t)X->wp_n[m]);
+            }
+            /* the edge's end certificates: a, then b for the points not inside a */
+            hf_cert_slack(1, nb, P, M, q, X->cert_a + e, X->S, X->D, X->DS, X->RXY, X->DM,
+                          X->REF, pi, X->lever, X->pair_w, X->cont, &v);
+            int free_ = v > 0;
+            if (!free_ && X->cert_b[e] >= 0) {
+                hf_cert_slack(1, nb, P, M, q, X->cert_b + e, X->S, X->D, X->DS, X->RXY, X->DM,
+                              X->REF, pi, X->lever, X->pair_w, X->cont, &v);
+                free_ = v > 0;
+            }
+            X->known_free[i] = (unsigned char)free_;
+            if (!free_)
+                X->und[nu++] = i;
+        }
+        base += n + 1;
+        if (X->stride <= 0 || nu == 0)
+            continue;
+        const int64_t stride = X->stride;
+        /* probes: undecided-local index a multiple of the stride, or the last */
+        for (Py_ssize_t u = 0; u < nu; u++) {
+            if (!(u % stride == 0 || u == nu - 1))
+                continue;
+            const Py_ssize_t i = X->und[u];
+            X->is_probe[i] = 1;
+            X->probe[nprobes] = i;
+            /* ClearanceBound.compiled on this one row */
+            hf_capsule_segments(1, X->points + i * 7, X->l0, X->dh_d, X->dh_off, X->dh_r,
+                                X->dh_alpha, X->dh_joint, P0, P1);
+            double *env = X->env + nprobes * nb, *mov = X->moving + nprobes * M * nb,
+                   *sb = X->self_ + nprobes * P;
+            hf_env_bounds(1, nb, X->K, P0, P1, X->cap, X->kinds, X->centers, 0, X->rot, X->size,
+                          X->ext, X->influence, env);
+            for (Py_ssize_t m = 0; m < M; m++)
+                hf_env_bounds(1, nb, 1, P0, P1, X->cap, X->mkinds + m, X->pos + (i * M + m) * 3,
+                              0, X->mrot + m * 9, X->msize + m * 3, X->mext + m * 3,
+                              X->influence, mov + m * nb);
+            hf_self_bounds(1, nb, P, P0, P1, X->cap, X->pairs, X->influence, sb);
+            nprobes++;
+            /* _proved_free: every bound above the margin */
+            int ok = 1;
+            for (Py_ssize_t k = 0; k < nb; k++)
+                ok &= env[k] > X->margin;
+            for (Py_ssize_t k = 0; k < M * nb; k++)
+                ok &= mov[k] > X->margin;
+            for (Py_ssize_t k = 0; k < P; k++)
+                ok &= sb[k] > X->margin;
+            if (!ok)
+                continue;
+            X->proved[i] = 1;
+            X->known_free[i] = 1;
+            /* the certificate add_certificates appends for this probe: D = env - margin,
+             * d_moving = moving - margin, d_self = self - margin, r_xy = min(min D,
+             * min d_moving), s = the probe, ref = the moving obstacles at its time (= pos
+             * of the probe's row), t0 = its time. Every value is > 0 here (Sterbenz), so
+             * the minimum is exact in any order, as numpy's. */
+            double r = INFINITY;
+            for (Py_ssize_t k = 0; k < nb; k++) {
+                X->cD[i * nb + k] = env[k] - X->margin;
+                r = hf_min(r, X->cD[i * nb + k]);
+            }
+            for (Py_ssize_t k = 0; k < M * nb; k++) {
+                X->cDM[i * M * nb + k] = mov[k] - X->margin;
+                r = hf_min(r, X->cDM[i * M * nb + k]);
+            }
+            for (Py_ssize_t k = 0; k < P; k++)
+                X->cDS[i * P + k] = sb[k] - X->margin;
+            X->cRXY[i] = r;
+        }
+        /* the points between two probes against the previous probe's certificate, then
+         * the next one's. Python appends the probes' certificates (add_certificates)
+         * before it tests these points against the appended ids; eviction runs before an
+         * append and never removes the certificates being appended, so those ids hold
+         * exactly these values and testing the values directly is the same test. The
+         * first and the last undecided point of an edge are probes, so both neighbours
+         * are of the same edge (as _check_points' accumulate over the flat list). */
+        for (Py_ssize_t u = 0; u < nu; u++) {
+            if (u % stride == 0 || u == nu - 1)
+                continue;
+            const Py_ssize_t i = X->und[u];
+            const Py_ssize_t up = (u / stride) * stride;
+            const Py_ssize_t un = up + stride < nu - 1 ? up + stride : nu - 1;
+            const int64_t before = X->und[up], after = X->und[un];
+            const double *q = X->points + i * 7, *pi = X->pos + i * M * 3;
+            int free_ = 0;
+            if (X->proved[before]) {
+                hf_cert_slack(1, nb, P, M, q, &before, X->points, X->cD, X->cDS, X->cRXY,
+                              X->cDM, X->pos, pi, X->lever, X->pair_w, X->cont, &v);
+                free_ = v > 0;
+            }
+            if (!free_ && X->proved[after]) {
+                hf_cert_slack(1, nb, P, M, q, &after, X->points, X->cD, X->cDS, X->cRXY,
+                              X->cDM, X->pos, pi, X->lever, X->pair_w, X->cont, &v);
+                free_ = v > 0;
+            }
+            if (free_)
+                X->known_free[i] = 1;
+        }
+    }
+    return nprobes;
+}
+
 /* ==================================================================================== */
 /* Part 2: Python glue                                                                   */
 /* ==================================================================================== */
@@ -526,7 +796,7 @@ static int format_ok(const Py_buffer *v, char kind)
 }
 
 /* The buffers of one call, released together. */
-#define HF_MAXBUF 16
+#define HF_MAXBUF 64
 typedef struct {
     const char *fn;
     int n;
@@ -550,6 +820,10 @@ static void *take(Bufs *B, PyObject *obj, const char *name, char kind, int ndim,
                      "%s(): %s must be a %s numpy array (an object with the buffer "
                      "protocol), not %.200s", B->fn, name, kind_name(kind),
                      Py_TYPE(obj)->tp_name);
+        return NULL;
+    }
+    if (B->n >= HF_MAXBUF) {
+        PyErr_Format(PyExc_SystemError, "%s(): more than %d buffers", B->fn, HF_MAXBUF);
         return NULL;
     }
     Py_buffer *v = &B->v[B->n];
@@ -729,6 +1003,34 @@ static PyObject *py_seg_box(PyObject *self, PyObject *args)
         || SHAPE(5, "alpha", "(6,)", 6) || SHAPE(6, "beta", "(6,)", 6))
         goto fail;
     res = hf_seg_box(p, q, c, R, h, alpha, beta);
+    bufs_release(&B);
+    return PyFloat_FromDouble(res);
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
+static PyObject *py_interp(PyObject *self, PyObject *args)
+{
+    PyObject *o[2];
+    double x, res;
+    Bufs B;
+    B.fn = "_interp";
+    B.n = 0;
+    double *xp, *fp;
+    if (!PyArg_ParseTuple(args, "dOO:_interp", &x, &o[0], &o[1]))
+        return NULL;
+    TAKE(xp, o[0], "xp", 'd', 1, 0);
+    TAKE(fp, o[1], "fp", 'd', 1, 0);
+    Py_ssize_t n = dim(&B, 0, 0);
+    if (SHAPE(0, "xp", "(n,) with n >= 1", n > 0 ? n : 1) || SHAPE(1, "fp", "(n,) as xp", n))
+        goto fail;
+    for (Py_ssize_t k = 1; k < n; k++)
+        if (!(xp[k] > xp[k - 1])) {
+            PyErr_Format(PyExc_ValueError, "_interp(): xp must increase strictly (xp[%zd])", k);
+            goto fail;
+        }
+    res = hf_interp(x, xp, fp, 1, n);
     bufs_release(&B);
     return PyFloat_FromDouble(res);
 fail:
@@ -941,6 +1243,284 @@ fail:
     return NULL;
 }
 
+/* --- the fused edge pass ------------------------------------------------------------- */
+
+/* Largest number of segments of one edge (a larger count is an error, not an allocation) */
+#define HF_MAX_EDGE_STEPS 10000000.0
+
+/* steps (E,) of the edges A -> B and the total number of points; -1 with an exception */
+static Py_ssize_t edge_steps_all(Bufs *B, Py_ssize_t E, const double *A, const double *Bq,
+                                 const double *w, const unsigned char *cont, double step,
+                                 double *steps, double *diffs)
+{
+    if (!(step > 0.0) || !isfinite(step)) {
+        char txt[64];
+        snprintf(txt, sizeof txt, "%.17g", step);
+        PyErr_Format(PyExc_ValueError, "%s(): step must be positive and finite, got %s",
+                     B->fn, txt);
+        return -1;
+    }
+    Py_ssize_t m = 0;
+    for (Py_ssize_t e = 0; e < E; e++) {
+        double n = hf_edge_steps(A + e * 7, Bq + e * 7, w, cont, step, diffs + e * 7);
+        if (n < 0.0 || n > HF_MAX_EDGE_STEPS) {
+            PyErr_Format(PyExc_ValueError,
+                         "%s(): edge %zd has %s segments (A, B, weights must be finite and "
+                         "the edge at most %.0f steps long)", B->fn, e,
+                         n < 0.0 ? "a non-finite number of" : "too many", HF_MAX_EDGE_STEPS);
+            return -1;
+        }
+        steps[e] = n;
+        m += (Py_ssize_t)n + 1;
+    }
+    return m;
+}
+
+static PyObject *py_edge_point_counts(PyObject *self, PyObject *args)
+{
+    PyObject *o[5];
+    double step;
+    Bufs B;
+    B.fn = "edge_point_counts";
+    B.n = 0;
+    double *A, *Bq, *w, *steps = NULL, *diffs = NULL;
+    unsigned char *cont;
+    int64_t *counts;
+    if (!PyArg_ParseTuple(args, "OOOOdO:edge_point_counts", &o[0], &o[1], &o[2], &o[3], &step,
+                          &o[4]))
+        return NULL;
+    TAKE(A, o[0], "A", 'd', 2, 0);
+    TAKE(Bq, o[1], "B", 'd', 2, 0);
+    TAKE(w, o[2], "weights", 'd', 1, 0);
+    TAKE(cont, o[3], "continuous", '?', 1, 0);
+    counts = NULL;
+    if (o[4] != Py_None)
+        TAKE(counts, o[4], "counts", 'q', 1, 1);
+    Py_ssize_t E = dim(&B, 0, 0);
+    if (SHAPE(0, "A", "(E, 7)", -1, 7) || SHAPE(1, "B", "(E, 7) as A", E, 7)
+        || SHAPE(2, "weights", "(7,)", 7) || SHAPE(3, "continuous", "(7,)", 7)
+        || (counts && SHAPE(4, "counts", "(E,)", E)))
+        goto fail;
+    steps = PyMem_Malloc((size_t)(E + 1) * 8 * sizeof(double));
+    if (!steps) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    diffs = steps + E + 1;
+    Py_ssize_t m = edge_steps_all(&B, E, A, Bq, w, cont, step, steps, diffs);
+    if (m < 0)
+        goto fail;
+    if (counts)
+        for (Py_ssize_t e = 0; e < E; e++)
+            counts[e] = (int64_t)steps[e] + 1;
+    PyMem_Free(steps);
+    bufs_release(&B);
+    return PyLong_FromSsize_t(m);
+fail:
+    PyMem_Free(steps);
+    bufs_release(&B);
+    return NULL;
+}
+
+/* argument (and buffer) positions of edge_pass */
+enum {
+    EP_A, EP_B, EP_TA, EP_TB, EP_W, EP_SCONT, EP_CA, EP_CB,
+    EP_S, EP_D, EP_DS, EP_RXY, EP_DM, EP_REF, EP_LEVER, EP_PAIRW, EP_CONT,
+    EP_WPT, EP_WPX, EP_WPN,
+    EP_DHD, EP_DHOFF, EP_DHR, EP_DHALPHA, EP_DHJOINT, EP_CAP,
+    EP_KINDS, EP_CENTERS, EP_ROT, EP_SIZE, EP_EXT,
+    EP_MKINDS, EP_MROT, EP_MSIZE, EP_MEXT, EP_PAIRS,
+    EP_POINTS, EP_TIMES, EP_EDGE, EP_FREE, EP_ISPROBE, EP_PROVED, EP_PROBE,
+    EP_ENV, EP_MOVING, EP_SELF,
+    EP_NBUF
+};
+
+static PyObject *py_edge_pass(PyObject *self, PyObject *args)
+{
+    PyObject *o[EP_NBUF];
+    double step, l0, influence, margin;
+    long long stride;
+    Bufs B;
+    B.fn = "edge_pass";
+    B.n = 0;
+    HfEdgePass X;
+    double *scratch = NULL;
+    int64_t *und = NULL;
+    if (!PyArg_ParseTuple(
+            args,
+            "OOOOOOdOO" "OOOOOOOOO" "OOO" "dOOOOOO" "OOOOO" "OOOOO" "dLd" "OOOOOOOOOO"
+            ":edge_pass",
+            &o[EP_A], &o[EP_B], &o[EP_TA], &o[EP_TB], &o[EP_W], &o[EP_SCONT], &step, &o[EP_CA],
+            &o[EP_CB], &o[EP_S], &o[EP_D], &o[EP_DS], &o[EP_RXY], &o[EP_DM], &o[EP_REF],
+            &o[EP_LEVER], &o[EP_PAIRW], &o[EP_CONT], &o[EP_WPT], &o[EP_WPX], &o[EP_WPN], &l0,
+            &o[EP_DHD], &o[EP_DHOFF], &o[EP_DHR], &o[EP_DHALPHA], &o[EP_DHJOINT], &o[EP_CAP],
+            &o[EP_KINDS], &o[EP_CENTERS], &o[EP_ROT], &o[EP_SIZE], &o[EP_EXT], &o[EP_MKINDS],
+            &o[EP_MROT], &o[EP_MSIZE], &o[EP_MEXT], &o[EP_PAIRS], &influence, &stride, &margin,
+            &o[EP_POINTS], &o[EP_TIMES], &o[EP_EDGE], &o[EP_FREE], &o[EP_ISPROBE],
+            &o[EP_PROVED], &o[EP_PROBE], &o[EP_ENV], &o[EP_MOVING], &o[EP_SELF]))
+        return NULL;
+    double *A, *Bq, *ta, *tb, *w, *S, *D, *DS, *RXY, *DM, *REF, *lever, *pair_w, *wp_t, *wp_x;
+    double *dh_d, *dh_off, *dh_r, *dh_alpha, *cap, *centers, *rot, *size, *ext, *mrot, *msize;
+    double *mext, *points, *times, *env, *moving, *self_;
+    int64_t *ca, *cb, *wp_n, *dh_joint, *kinds, *mkinds, *pairs, *edge_index, *probe;
+    unsigned char *scont, *cont, *known_free, *is_probe, *proved;
+    /* taken in enum order: buffer i is argument i */
+    TAKE(A, o[EP_A], "A", 'd', 2, 0);
+    TAKE(Bq, o[EP_B], "B", 'd', 2, 0);
+    TAKE(ta, o[EP_TA], "t_a", 'd', 1, 0);
+    TAKE(tb, o[EP_TB], "t_b", 'd', 1, 0);
+    TAKE(w, o[EP_W], "weights", 'd', 1, 0);
+    TAKE(scont, o[EP_SCONT], "space_continuous", '?', 1, 0);
+    TAKE(ca, o[EP_CA], "cert_a", 'q', 1, 0);
+    TAKE(cb, o[EP_CB], "cert_b", 'q', 1, 0);
+    TAKE(S, o[EP_S], "S", 'd', 2, 0);
+    TAKE(D, o[EP_D], "D", 'd', 2, 0);
+    TAKE(DS, o[EP_DS], "DS", 'd', 2, 0);
+    TAKE(RXY, o[EP_RXY], "RXY", 'd', 1, 0);
+    TAKE(DM, o[EP_DM], "DM", 'd', 3, 0);
+    TAKE(REF, o[EP_REF], "REF", 'd', 3, 0);
+    TAKE(lever, o[EP_LEVER], "lever", 'd', 2, 0);
+    TAKE(pair_w, o[EP_PAIRW], "pair_w", 'd', 2, 0);
+    TAKE(cont, o[EP_CONT], "continuous", '?', 1, 0);
+    TAKE(wp_t, o[EP_WPT], "wp_t", 'd', 2, 0);
+    TAKE(wp_x, o[EP_WPX], "wp_x", 'd', 3, 0);
+    TAKE(wp_n, o[EP_WPN], "wp_n", 'q', 1, 0);
+    TAKE(dh_d, o[EP_DHD], "dh_d", 'd', 1, 0);
+    TAKE(dh_off, o[EP_DHOFF], "dh_off", 'd', 1, 0);
+    TAKE(dh_r, o[EP_DHR], "dh_r", 'd', 1, 0);
+    TAKE(dh_alpha, o[EP_DHALPHA], "dh_alpha", 'd', 1, 0);
+    TAKE(dh_joint, o[EP_DHJOINT], "dh_joint", 'q', 1, 0);
+    TAKE(cap, o[EP_CAP], "cap", 'd', 1, 0);
+    TAKE(kinds, o[EP_KINDS], "kinds", 'q', 1, 0);
+    TAKE(centers, o[EP_CENTERS], "centers", 'd', 3, 0);
+    TAKE(rot, o[EP_ROT], "rot", 'd', 3, 0);
+    TAKE(size, o[EP_SIZE], "size", 'd', 2, 0);
+    TAKE(ext, o[EP_EXT], "ext", 'd', 2, 0);
+    TAKE(mkinds, o[EP_MKINDS], "mkinds", 'q', 1, 0);
+    TAKE(mrot, o[EP_MROT], "mrot", 'd', 3, 0);
+    TAKE(msize, o[EP_MSIZE], "msize", 'd', 2, 0);
+    TAKE(mext, o[EP_MEXT], "mext", 'd', 2, 0);
+    TAKE(pairs, o[EP_PAIRS], "pairs", 'q', 2, 0);
+    TAKE(points, o[EP_POINTS], "points", 'd', 2, 1);
+    TAKE(times, o[EP_TIMES], "times", 'd', 1, 1);
+    TAKE(edge_index, o[EP_EDGE], "edge_index", 'q', 1, 1);
+    TAKE(known_free, o[EP_FREE], "known_free", '?', 1, 1);
+    TAKE(is_probe, o[EP_ISPROBE], "is_probe", '?', 1, 1);
+    TAKE(proved, o[EP_PROVED], "proved", '?', 1, 1);
+    TAKE(probe, o[EP_PROBE], "probe", 'q', 1, 1);
+    TAKE(env, o[EP_ENV], "env", 'd', 2, 1);
+    TAKE(moving, o[EP_MOVING], "moving", 'd', 3, 1);
+    TAKE(self_, o[EP_SELF], "self_", 'd', 2, 1);
+    Py_ssize_t E = dim(&B, EP_A, 0), nC = dim(&B, EP_S, 0), P = dim(&B, EP_PAIRW, 1);
+    Py_ssize_t M = dim(&B, EP_WPT, 0), W = dim(&B, EP_WPT, 1), K = dim(&B, EP_KINDS, 0);
+    Py_ssize_t L = dim(&B, EP_POINTS, 0);
+    const Py_ssize_t nb = 6; /* the capsule segments' six bodies */
+    if (SHAPE(EP_A, "A", "(E, 7)", -1, 7) || SHAPE(EP_B, "B", "(E, 7) as A", E, 7)
+        || SHAPE(EP_TA, "t_a", "(E,)", E) || SHAPE(EP_TB, "t_b", "(E,)", E)
+        || SHAPE(EP_W, "weights", "(7,)", 7) || SHAPE(EP_SCONT, "space_continuous", "(7,)", 7)
+        || SHAPE(EP_CA, "cert_a", "(E,)", E) || SHAPE(EP_CB, "cert_b", "(E,)", E)
+        || SHAPE(EP_S, "S", "(nC, 7)", -1, 7) || SHAPE(EP_D, "D", "(nC, 6)", nC, nb)
+        || SHAPE(EP_PAIRW, "pair_w", "(7, P)", 7, -1) || SHAPE(EP_DS, "DS", "(nC, P)", nC, P)
+        || SHAPE(EP_RXY, "RXY", "(nC,)", nC)
+        || SHAPE(EP_WPT, "wp_t", "(M, W)", -1, -1)
+        || SHAPE(EP_DM, "DM", "(nC, M, 6)", nC, M, nb)
+        || SHAPE(EP_REF, "REF", "(nC, M, 3)", nC, M, 3)
+        || SHAPE(EP_LEVER, "lever", "(7, 6)", 7, nb)
+        || SHAPE(EP_CONT, "continuous", "(7,)", 7)
+        || SHAPE(EP_WPX, "wp_x", "(M, W, 3)", M, W, 3) || SHAPE(EP_WPN, "wp_n", "(M,)", M)
+        || SHAPE(EP_DHD, "dh_d", "(6,)", 6) || SHAPE(EP_DHOFF, "dh_off", "(6,)", 6)
+        || SHAPE(EP_DHR, "dh_r", "(6,)", 6) || SHAPE(EP_DHALPHA, "dh_alpha", "(6,)", 6)
+        || SHAPE(EP_DHJOINT, "dh_joint", "(6,)", 6) || SHAPE(EP_CAP, "cap", "(6,)", nb)
+        || SHAPE(EP_KINDS, "kinds", "(K,)", -1)
+        || SHAPE(EP_CENTERS, "centers", "(1, K, 3)", 1, K, 3)
+        || SHAPE(EP_ROT, "rot", "(K, 3, 3)", K, 3, 3) || SHAPE(EP_SIZE, "size", "(K, 3)", K, 3)
+        || SHAPE(EP_EXT, "ext", "(K, 3)", K, 3) || SHAPE(EP_MKINDS, "mkinds", "(M,)", M)
+        || SHAPE(EP_MROT, "mrot", "(M, 3, 3)", M, 3, 3)
+        || SHAPE(EP_MSIZE, "msize", "(M, 3)", M, 3) || SHAPE(EP_MEXT, "mext", "(M, 3)", M, 3)
+        || SHAPE(EP_PAIRS, "pairs", "(P, 2)", P, 2)
+        || SHAPE(EP_POINTS, "points", "(L, 7)", -1, 7) || SHAPE(EP_TIMES, "times", "(L,)", L)
+        || SHAPE(EP_EDGE, "edge_index", "(L,)", L) || SHAPE(EP_FREE, "known_free", "(L,)", L)
+        || SHAPE(EP_ISPROBE, "is_probe", "(L,)", L) || SHAPE(EP_PROVED, "proved", "(L,)", L)
+        || SHAPE(EP_PROBE, "probe", "(L,)", L) || SHAPE(EP_ENV, "env", "(L, 6)", L, nb)
+        || SHAPE(EP_MOVING, "moving", "(L, M, 6)", L, M, nb)
+        || SHAPE(EP_SELF, "self_", "(L, P)", L, P))
+        goto fail;
+    if (indices_ok(&B, ca, E, 1, INT64_MIN, nC, "cert_a", "a certificate row or < 0")
+        || indices_ok(&B, cb, E, 1, INT64_MIN, nC, "cert_b", "a certificate row or < 0")
+        || indices_ok(&B, wp_n, M, 1, 1, W + 1, "wp_n", "1 .. W waypoints")
+        || indices_ok(&B, dh_joint, 6, 1, INT64_MIN, 7, "dh_joint", "a joint 0..6 or < 0")
+        || indices_ok(&B, pairs, 2 * P, 1, 0, nb, "pairs.ravel()", "bodies are 0 .. 5"))
+        goto fail;
+    for (Py_ssize_t m = 0; m < M; m++)
+        for (Py_ssize_t k = 1; k < wp_n[m]; k++)
+            if (!(wp_t[m * W + k] > wp_t[m * W + k - 1])) {
+                PyErr_Format(PyExc_ValueError,
+                             "edge_pass(): wp_t[%zd] must increase strictly over its first "
+                             "wp_n[%zd] = %lld entries (entry %zd does not)", m, m,
+                             (long long)wp_n[m], k);
+                goto fail;
+            }
+    if (stride < 0) {
+        PyErr_Format(PyExc_ValueError, "edge_pass(): stride must be >= 0 (0: no probes), got %lld",
+                     stride);
+        goto fail;
+    }
+    /* per edge: steps (E,) and differences (E, 7), then the per-point scratch */
+    scratch = PyMem_Malloc((size_t)(E + 1) * 8 * sizeof(double));
+    if (!scratch) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    Py_ssize_t m = edge_steps_all(&B, E, A, Bq, w, scont, step, scratch, scratch + E + 1);
+    if (m < 0)
+        goto fail;
+    if (L < m) {
+        PyErr_Format(PyExc_ValueError,
+                     "edge_pass(): the outputs have %zd rows, the edges have %zd points", L, m);
+        goto fail;
+    }
+    /* pos (m, M, 3), cD (m, nb), cDS (m, P), cRXY (m,), cDM (m, M, nb) */
+    size_t per_point = (size_t)(M * 3 + nb + P + 1 + M * nb);
+    double *big = PyMem_Malloc(((size_t)m * per_point + 1) * sizeof(double));
+    und = PyMem_Malloc(((size_t)m + 1) * sizeof(int64_t));
+    if (!big || !und) {
+        PyMem_Free(big);
+        PyErr_NoMemory();
+        goto fail;
+    }
+    X.E = E, X.nb = nb, X.P = P, X.M = M, X.K = K, X.W = W, X.nC = nC;
+    X.A = A, X.B = Bq, X.ta = ta, X.tb = tb, X.weights = w, X.space_cont = scont;
+    X.step = step, X.cert_a = ca, X.cert_b = cb;
+    X.S = S, X.D = D, X.DS = DS, X.RXY = RXY, X.DM = DM, X.REF = REF, X.lever = lever;
+    X.pair_w = pair_w, X.cont = cont, X.wp_t = wp_t, X.wp_x = wp_x, X.wp_n = wp_n;
+    X.l0 = l0, X.dh_d = dh_d, X.dh_off = dh_off, X.dh_r = dh_r, X.dh_alpha = dh_alpha;
+    X.dh_joint = dh_joint, X.cap = cap, X.kinds = kinds, X.centers = centers, X.rot = rot;
+    X.size = size, X.ext = ext, X.mkinds = mkinds, X.mrot = mrot, X.msize = msize;
+    X.mext = mext, X.pairs = pairs, X.influence = influence, X.margin = margin;
+    X.stride = (int64_t)stride;
+    X.points = points, X.times = times, X.edge_index = edge_index, X.known_free = known_free;
+    X.is_probe = is_probe, X.proved = proved, X.probe = probe, X.env = env;
+    X.moving = moving, X.self_ = self_;
+    X.steps = scratch, X.diffs = scratch + E + 1;
+    X.pos = big;
+    X.cD = X.pos + (size_t)m * M * 3;
+    X.cDS = X.cD + (size_t)m * nb;
+    X.cRXY = X.cDS + (size_t)m * P;
+    X.cDM = X.cRXY + m;
+    X.und = und;
+    Py_ssize_t nprobes = hf_edge_pass(&X);
+    PyMem_Free(big);
+    PyMem_Free(und);
+    PyMem_Free(scratch);
+    bufs_release(&B);
+    return Py_BuildValue("nn", m, nprobes);
+fail:
+    PyMem_Free(und);
+    PyMem_Free(scratch);
+    bufs_release(&B);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"_point_seg_sq", py_point_seg_sq, METH_VARARGS,
      "_point_seg_sq(x, y, z, px, py, pz, dx, dy, dz) -> squared point-segment distance"},
@@ -948,6 +1528,8 @@ static PyMethodDef methods[] = {
      "_seg_seg_xyz(p1x, p1y, p1z, q1x, q1y, q1z, p2x, p2y, p2z, q2x, q2y, q2z) -> distance"},
     {"_seg_seg", py_seg_seg, METH_VARARGS, "_seg_seg(p1, q1, p2, q2) -> distance (3-vectors)"},
     {"_point_seg", py_point_seg, METH_VARARGS, "_point_seg(x, p, q) -> distance (3-vectors)"},
+    {"_interp", py_interp, METH_VARARGS,
+     "_interp(x, xp, fp) -> np.interp(x, xp, fp) for strictly increasing xp"},
     {"_seg_box", py_seg_box, METH_VARARGS,
      "_seg_box(p, q, c, R, h, alpha, beta) -> bound; alpha, beta (6,) scratch, written"},
     {"env_bounds", py_env_bounds, METH_VARARGS,
@@ -960,6 +1542,16 @@ static PyMethodDef methods[] = {
      "region_pairs(Q, qi, ri, shift, S, TAU, A, B, C, TLO, THI, continuous, hit, which)"},
     {"capsule_segments", py_capsule_segments, METH_VARARGS,
      "capsule_segments(Q, l0, d, off, r, alpha, joint, P0, P1)"},
+    {"edge_point_counts", py_edge_point_counts, METH_VARARGS,
+     "edge_point_counts(A, B, weights, continuous, step, counts) -> m: points per edge "
+     "(counts (E,) int64, written; None: not wanted) and in all"},
+    {"edge_pass", py_edge_pass, METH_VARARGS,
+     "edge_pass(A, B, t_a, t_b, weights, space_continuous, step, cert_a, cert_b, S, D, DS, "
+     "RXY, DM, REF, lever, pair_w, continuous, wp_t, wp_x, wp_n, l0, dh_d, dh_off, dh_r, "
+     "dh_alpha, dh_joint, cap, kinds, centers, rot, size, ext, mkinds, mrot, msize, mext, "
+     "pairs, influence, stride, margin, points, times, edge_index, known_free, is_probe, "
+     "proved, probe, env, moving, self_) -> (m, probes): the first half of the cached-free "
+     "edge check (see highfive/collision/ckernels.py)"},
     {NULL, NULL, 0, NULL},
 };
 

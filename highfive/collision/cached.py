@@ -148,6 +148,7 @@ class CachedChecker:
                              bound_influence=options.bound_influence, padding=options.padding)
         self._node_cert: dict[bytes, int] = {}
         self._node_epoch = 0
+        self._edge_scene = None  # the fused edge pass's constant arrays, built on first use
         self.reset_stats()
 
     @property
@@ -425,6 +426,9 @@ class CachedChecker:
     def are_edges_free(self, A, B, t_a=0.0, t_b=None) -> np.ndarray:
         A = np.atleast_2d(np.asarray(A, dtype=float))
         B = np.atleast_2d(np.asarray(B, dtype=float))
+        if (self.free_space and self.learn and self.edge_certificates
+                and not self.track_index and self.certificate_source == "bound"):
+            return self._edges_fused(A, B, t_a, t_b)
         points, edge_index, times = edge_samples(self.space, A, B, t_a, t_b)
         ends = None
         if self.free_space and self.learn and self.edge_certificates:
@@ -436,6 +440,40 @@ class CachedChecker:
             self._cache_time += time.perf_counter() - start
             ends = (ends[:n], ends[n:])
         return self._check_points(points, edge_index, times, len(A), ends)
+
+    def _edges_fused(self, A, B, t_a, t_b) -> np.ndarray:
+        """The free-space edge check with its first half in one compiled call.
+
+        :func:`highfive.collision.ckernels.edge_pass` interpolates the edges, tests
+        each point against its edge's end certificates, bounds the probes' clearance and
+        tests the points between probes against the certificates the proved probes
+        become, with the same operations as the numpy path of :meth:`_check_points`
+        (``tests/test_edge_pass.py`` checks them bit for bit); the proved probes are
+        appended as certificates in one call, then the region step and Drake's check of
+        the residue run as in :meth:`_check_points`.
+        """
+        from highfive.collision import ckernels
+
+        n = len(A)
+        ta = np.broadcast_to(np.asarray(t_a, dtype=float), (n,))
+        tb = ta if t_b is None else np.broadcast_to(np.asarray(t_b, dtype=float), (n,))
+        start = time.perf_counter()
+        ends = self._end_certificates(np.concatenate([A, B]), np.concatenate([ta, tb]))
+        if self._edge_scene is None:
+            self._edge_scene = ckernels.edge_pass_scene(self.space, self.cache, self.bound,
+                                                        CERT_MARGIN)
+        # its time (probe bounds included) counts as cache time, not bound time
+        r = ckernels.edge_pass(self._edge_scene, A, B, ta, tb, ends[:n], ends[n:],
+                               ckernels.cert_store(self.cache), self.advance_stride)
+        if len(r.probe):
+            self._add_certificates(r.points[r.probe], r.proved[r.probe], r.env,
+                                   r.times[r.probe], d_self=r.self_,
+                                   d_moving=r.moving if r.moving.shape[1] else None)
+            self._bound_queries += len(r.probe)
+        self._cache_time += time.perf_counter() - start
+        self._queries += len(r.points)
+        free = np.ones(n, dtype=bool)
+        return self._finish_points(r.points, r.edge_index, r.times, n, free, r.known_free)
 
     def _check_points(self, points, edge_index, times, num_edges, ends=None) -> np.ndarray:
         """Decide edges from their interpolated points: cache first, Drake for the rest.
@@ -513,6 +551,13 @@ class CachedChecker:
                                                          times[pts[todo]])
                 known_free[pts[ok]] = True
                 self._cache_time += time.perf_counter() - start
+        return self._finish_points(points, edge_index, times, num_edges, free, known_free)
+
+    def _finish_points(self, points, edge_index, times, num_edges, free, known_free
+                       ) -> np.ndarray:
+        """The second half of an edge check: the points not known free are looked up in
+        the obstacle regions (one hit decides its edge), the rest of the undecided edges
+        go to Drake's coarse-to-fine check, and what it finds is learned."""
         start = time.perf_counter()
         rest = np.flatnonzero(~known_free)
         if len(rest) and self.cache.num_regions:

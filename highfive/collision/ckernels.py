@@ -11,9 +11,17 @@ non-contiguous array or a wrong shape ValueError, an index out of range IndexErr
 instead of the numba kernels' undefined behaviour). This module only allocates the
 outputs with numpy; callers that keep their own output buffers can call
 :mod:`highfive.collision._ckernels` directly (same arguments plus the outputs).
+
+:func:`edge_pass` has no numba counterpart: it fuses the first half of the cached-free
+edge check (``CachedChecker.are_edges_free`` and ``_check_points``: edge samples, end
+certificates, probes and their bounds, the points between probes) into one call, with
+the numpy path's floating-point operations; ``tests/test_edge_pass.py`` checks it bit for
+bit against that path.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,6 +31,8 @@ BOX, SPHERE, CYLINDER = _c.BOX, _c.SPHERE, _c.CYLINDER
 assert (BOX, SPHERE, CYLINDER) == (0, 1, 2)
 
 _empty = np.empty
+_INT = np.dtype(np.int64)
+_BOOL = np.dtype(bool)
 
 # the scalar kernels and the in-place one take exactly the numba arguments
 _point_seg_sq = _c._point_seg_sq
@@ -61,3 +71,184 @@ def capsule_segments(Q, l0, d, off, r, alpha, joint):
     P1 = _empty(shape)
     _c.capsule_segments(Q, l0, d, off, r, alpha, joint, P0, P1)
     return P0, P1
+
+
+# --- the fused edge pass --------------------------------------------------------------
+
+
+def edge_point_counts(A, B, weights, continuous, step):
+    """(E,) number of interpolated points of each edge A[i] -> B[i], and their total.
+
+    The counts of :meth:`highfive.space.ConfigurationSpace.edges_points` (n + 1 with
+    n = max(1, ceil(distance / step - 1e-12)), the same floating-point operations):
+    the size of :func:`edge_pass`'s outputs. A, B (E, 7) float64; weights (7,) float64;
+    continuous (7,) bool.
+    """
+    counts = _empty(A.shape[0], dtype=np.int64)
+    m = _c.edge_point_counts(A, B, weights, continuous, float(step), counts)
+    return counts, m
+
+
+def _per_edge(t, E: int) -> np.ndarray:
+    """t (a scalar or (E,)) as a contiguous (E,) float64 array, cheaply."""
+    if type(t) is np.ndarray and t.dtype == np.float64 and t.shape == (E,) \
+            and t.flags.c_contiguous:
+        return t
+    if np.ndim(t) == 0:
+        return np.full(E, float(t))
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(t, dtype=float), (E,)))
+
+
+class EdgePassScene(NamedTuple):
+    """What :func:`edge_pass` needs that does not change between calls: the space's
+    metric, the certificates' lever arms, the moving obstacles' trajectories, the
+    clearance bound's obstacles, DH rows and robot pairs (:func:`edge_pass_scene`)."""
+
+    weights: np.ndarray  # (7,) the space's metric weights
+    space_continuous: np.ndarray  # (7,) bool, the space's S^1 joints (edge interpolation)
+    step: float  # the space's edge step
+    lever: np.ndarray  # (7, 6) LEVER_ARMS
+    pair_w: np.ndarray  # (7, P) the cache's pair weights
+    continuous: np.ndarray  # (7,) bool, CONTINUOUS (certificate test)
+    wp_t: np.ndarray  # (M, W) waypoint times of each moving obstacle (padded)
+    wp_x: np.ndarray  # (M, W, 3) waypoint positions
+    wp_n: np.ndarray  # (M,) int64 waypoints of each
+    l0: float
+    dh: tuple  # (d, off, r, alpha, joint) of the DH rows
+    cap: np.ndarray  # (6,) capsule radii
+    static: tuple  # (kinds, centers (1, K, 3), rot, size, ext) of the static obstacles
+    moving: tuple  # (kinds (M,), rot (M, 3, 3), size (M, 3), ext (M, 3))
+    pairs: np.ndarray  # (P, 2) int64 robot pairs of the bound
+    influence: float  # the bound's distance cap
+    margin: float  # CERT_MARGIN
+
+
+def edge_pass_scene(space, cache, bound, margin) -> EdgePassScene:
+    """The :class:`EdgePassScene` of a cached checker (its space, ``CSpaceCache`` and
+    ``ClearanceBound``), read once.
+
+    The moving obstacles are ``bound.moving`` with the trajectories of their
+    ``position_at`` (``np.interp`` over the waypoints, reproduced in C); they must be
+    the cache's moving obstacles, in the cache's order, and the cache's ``position``
+    must be theirs (as in :class:`highfive.collision.cached.CachedChecker`).
+    """
+    from highfive.collision.bounds import CAPSULE_RADIUS
+    from highfive.collision.kinematics import LEVER_ARMS
+    from highfive.robot.model import CONTINUOUS, LINK_LENGTHS, dh_table
+
+    names = [p.name for p in bound.moving]
+    if names != list(cache.moving):
+        raise ValueError(f"edge_pass_scene: the bound's moving obstacles {names} are not the "
+                         f"cache's {list(cache.moving)}")
+    M = len(bound.moving)
+    W = max([len(p.waypoints) for p in bound.moving], default=1)
+    wp_t = np.zeros((M, W))
+    wp_x = np.zeros((M, W, 3))
+    wp_n = np.zeros(M, dtype=np.int64)
+    for m, p in enumerate(bound.moving):
+        w = np.asarray(p.waypoints, dtype=float)
+        wp_t[m, :len(w)], wp_x[m, :len(w)], wp_n[m] = w[:, 0], w[:, 1:4], len(w)
+    kinds, centers, rot, size, ext = bound._flat(bound.static)
+    flat = [bound._flat([p]) for p in bound.moving]
+    moving = (np.array([f[0][0] for f in flat], dtype=np.int64).reshape(M),
+              np.array([f[2][0] for f in flat]).reshape(M, 3, 3),
+              np.array([f[3][0] for f in flat]).reshape(M, 3),
+              np.array([f[4][0] for f in flat]).reshape(M, 3))
+    rows = dh_table()
+    dh = (np.array([r.d for r in rows]), np.array([r.theta_offset for r in rows]),
+          np.array([r.r for r in rows]), np.array([r.alpha for r in rows]),
+          np.array([-1 if r.joint is None else r.joint for r in rows], dtype=np.int64))
+    pair_w = cache.pair_weights if cache.robot_pairs else np.zeros((7, 0))
+    c = np.ascontiguousarray
+    return EdgePassScene(
+        weights=c(space.weights, dtype=float), space_continuous=c(space.continuous, dtype=bool),
+        step=float(space.edge_step), lever=c(LEVER_ARMS, dtype=float), pair_w=c(pair_w),
+        continuous=c(CONTINUOUS, dtype=bool), wp_t=wp_t, wp_x=wp_x, wp_n=wp_n,
+        l0=float(LINK_LENGTHS["l0"]), dh=dh, cap=c(CAPSULE_RADIUS, dtype=float),
+        static=(c(kinds), c(centers), c(rot), c(size), c(ext)), moving=moving,
+        pairs=c(bound.robot_pairs.astype(np.int64)), influence=float(bound.influence),
+        margin=float(margin))
+
+
+def cert_store(cache) -> tuple:
+    """(S, D, DS, RXY, DM, REF) of a ``CSpaceCache``'s certificates: the arrays
+    :meth:`~highfive.collision.cache.CSpaceCache.in_certificate` hands to
+    :func:`cert_slack` (views, valid until the next append or eviction)."""
+    C = cache.certs
+    n = C.n
+    M = len(cache.moving)
+    NB = C.cols["d"].shape[1]
+    DM = C.cols["d_moving"][:n, :M] if M else np.zeros((n, 0, NB))
+    REF = C.cols["ref"][:n, :M] if M else np.zeros((n, 0, 3))
+    DS = C.cols["d_self"][:n] if cache.robot_pairs else np.zeros((n, 0))
+    c = np.ascontiguousarray
+    return (C.cols["s"][:n], C.cols["d"][:n], c(DS), C.cols["r_xy"][:n], c(DM), c(REF))
+
+
+class EdgePass(NamedTuple):
+    """What :func:`edge_pass` found; m points, P probes (rows in point order)."""
+
+    points: np.ndarray  # (m, 7) the edges' points (edge_samples)
+    times: np.ndarray  # (m,) their scene times
+    edge_index: np.ndarray  # (m,) int64 their edges
+    known_free: np.ndarray  # (m,) bool: in an end certificate, a proved probe, or a
+    #                          point inside its neighbouring probes' certificates
+    is_probe: np.ndarray  # (m,) bool
+    proved: np.ndarray  # (m,) bool: probes whose every bound exceeds the margin
+    probe: np.ndarray  # (P,) int64 the probes' point indices
+    env: np.ndarray  # (P, 6) the probes' bounds to the static obstacles
+    moving: np.ndarray  # (P, M, 6) to each moving obstacle, at the probe's time
+    self_: np.ndarray  # (P, npairs) per robot pair
+
+
+def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, stride) -> EdgePass:
+    """The first half of the cached-free edge check of a batch of edges, in one call.
+
+    Exactly what ``CachedChecker.are_edges_free`` and ``_check_points`` compute before
+    the region step (``free_space``, ``learn``, ``edge_certificates``, no
+    ``track_index``, ``certificate_source="bound"``, ``advance_stride=stride``; 0: no
+    probes), with the same floating-point operations: the points, times and edges of
+    ``edge_samples``; each point tested against its edge's end certificates
+    (``cert_a``, ``cert_b``, -1: none); the probes (every stride-th still-undecided point
+    of an edge and its last) with the bounds of ``ClearanceBound.compiled`` at their
+    times, proved free when every bound exceeds ``scene.margin``; the undecided points
+    between two probes tested against the certificates the proved probes become.
+
+    The caller appends those certificates, in probe order, as ``_add_certificates``
+    does: ``Q = points[probe]``, proved rows ``proved[probe]``, bounds ``env``,
+    ``self_``, ``moving`` (None without moving obstacles), ``t0 = times[probe]``.
+
+    Args:
+        scene: :func:`edge_pass_scene`.
+        A, B: (E, 7) edge ends; t_a, t_b: (E,) their scene times (float64).
+        cert_a, cert_b: (E,) int64 certificate ids of the ends.
+        certs: :func:`cert_store` of the cache (before this batch's certificates).
+        stride: the advance stride.
+    """
+    A = np.ascontiguousarray(A, dtype=float)
+    B = np.ascontiguousarray(B, dtype=float)
+    E = A.shape[0]
+    t_a = _per_edge(t_a, E)
+    t_b = _per_edge(t_b, E)
+    cert_a = np.ascontiguousarray(cert_a, dtype=np.int64)
+    cert_b = np.ascontiguousarray(cert_b, dtype=np.int64)
+    m = _c.edge_point_counts(A, B, scene.weights, scene.space_continuous, scene.step, None)
+    M, P = scene.wp_t.shape[0], scene.pairs.shape[0]
+    points = _empty((m, 7))
+    times = _empty(m)
+    edge_index = _empty(m, _INT)
+    known_free = _empty(m, _BOOL)
+    is_probe = _empty(m, _BOOL)
+    proved = _empty(m, _BOOL)
+    probe = _empty(m, _INT)
+    env = _empty((m, 6))
+    moving = _empty((m, M, 6))
+    self_ = _empty((m, P))
+    _, k = _c.edge_pass(A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step,
+                        cert_a, cert_b, *certs, scene.lever, scene.pair_w, scene.continuous,
+                        scene.wp_t, scene.wp_x, scene.wp_n, scene.l0, *scene.dh, scene.cap,
+                        *scene.static, *scene.moving, scene.pairs, scene.influence, int(stride),
+                        scene.margin, points, times, edge_index, known_free, is_probe, proved,
+                        probe, env, moving, self_)
+    return EdgePass(points, times, edge_index, known_free, is_probe, proved, probe[:k],
+                    env[:k], moving[:k], self_[:k])

@@ -1,0 +1,531 @@
+"""The fused edge pass (highfive.collision.ckernels.edge_pass) against today's Python
+pieces of the cached-free edge check (CachedChecker.are_edges_free + the first half of
+_check_points, before the region step): the same points, times and edges bit for bit, the
+same end-certificate, probe and inner verdicts, the same bounds bit for bit, and the same
+certificates appended, on arch, rooms, missions (a moving obstacle: times matter) and a
+box scene, with RRT-like batches (short edges near tree nodes, long ones, edges across
++-pi on q3 and q7, zero-length edges, t_a != t_b and t_a == t_b), with and without
+eviction.
+
+``python tests/test_edge_pass.py`` also prints the per-call time of both paths for a
+20-edge batch (median of 200 interleaved calls).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from highfive.collision import _ckernels, ckernels
+from highfive.collision.cache import CERT_MARGIN
+from highfive.collision.cached import CachedChecker
+from highfive.collision.classical import edge_samples
+
+TWO_PI = 2 * math.pi
+
+
+def identical(got, want, what="") -> None:
+    """Bit-for-bit the same values (NaN where NaN, the same sign of zero)."""
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape, f"{what}: shape {got.shape} != {want.shape}"
+    assert got.dtype == want.dtype, f"{what}: dtype {got.dtype} != {want.dtype}"
+    if got.dtype.kind != "f":
+        bad = got != want
+    else:
+        bad = ~(((got == want) & (np.signbit(got) == np.signbit(want)))
+                | (np.isnan(got) & np.isnan(want)))
+    assert not bad.any(), (f"{what}: {int(bad.sum())} of {bad.size} differ, e.g. "
+                           f"{got[bad][:3]} != {want[bad][:3]}")
+
+
+# --- today's path ------------------------------------------------------------------------
+
+
+def end_certificates(checker, A, B, t_a, t_b):
+    """The edge ends' certificate ids, as are_edges_free makes them."""
+    n = len(A)
+    ta = np.broadcast_to(np.asarray(t_a, dtype=float), (n,))
+    tb = ta if t_b is None else np.broadcast_to(np.asarray(t_b, dtype=float), (n,))
+    ends = checker._end_certificates(np.concatenate([A, B]), np.concatenate([ta, tb]))
+    return ends[:n], ends[n:]
+
+
+def reference(checker, A, B, t_a, t_b, ends):
+    """The first half of today's cached-free edge check (are_edges_free with
+    free_space, learn, edge_certificates, no track_index, certificate_source "bound",
+    then _check_points up to the region step), copied from cached.py. Appends the probes'
+    certificates to the cache, as today."""
+    cache = checker.cache
+    points, edge_index, times = edge_samples(checker.space, A, B, t_a, t_b)
+    m = len(points)
+    cert_a, cert_b = ends[0][edge_index], ends[1][edge_index]
+    known_free = cache.in_certificate(points, cert_a, times)
+    todo = np.flatnonzero(~known_free & (cert_b >= 0))
+    if len(todo):
+        known_free[todo] = cache.in_certificate(points[todo], cert_b[todo], times[todo])
+    out = {"points": points, "edge_index": edge_index, "times": times,
+           "end_free": known_free.copy(), "is_probe": np.zeros(m, bool),
+           "proved": np.zeros(m, bool), "probe": np.zeros(0, np.int64), "ids": None}
+    undecided = ~known_free
+    stride = checker.advance_stride
+    if stride > 0 and undecided.any():
+        idx = np.flatnonzero(undecided)
+        e = edge_index[idx]
+        first = np.r_[True, e[1:] != e[:-1]]
+        last = np.r_[e[1:] != e[:-1], True]
+        group_start = np.flatnonzero(first)
+        local = np.arange(len(idx)) - np.repeat(group_start, np.diff(np.r_[group_start,
+                                                                           len(idx)]))
+        is_probe = (local % stride == 0) | last
+        probe = idx[is_probe]
+        # certify(points[probe], times[probe]) = _certify_bound, unrolled to keep the bounds
+        Q, tt = points[probe], times[probe]
+        env, moving, d_self = checker.bound.compiled(Q, tt)
+        free = checker._proved_free(env, d_self, moving)
+        ids = checker._add_certificates(Q, free, env, tt, d_self=d_self,
+                                        d_moving=moving if moving.shape[1] else None)
+        known_free[probe[ids >= 0]] = True
+        cert = np.full(len(idx), -1, dtype=np.int64)
+        cert[is_probe] = ids
+        pos = np.arange(len(idx))
+        prev = np.maximum.accumulate(np.where(is_probe, pos, -1))
+        nxt = np.minimum.accumulate(np.where(is_probe, pos, len(idx))[::-1])[::-1]
+        inner = np.flatnonzero(~is_probe)
+        if len(inner):
+            pts = idx[inner]
+            ok = cache.in_certificate(points[pts], cert[prev[inner]], times[pts])
+            after = cert[nxt[inner]]
+            todo = np.flatnonzero(~ok & (after >= 0))
+            if len(todo):
+                ok[todo] = cache.in_certificate(points[pts[todo]], after[todo],
+                                                times[pts[todo]])
+            known_free[pts[ok]] = True
+        out["is_probe"][probe] = True
+        out["proved"][probe[free]] = True
+        out.update(probe=probe, env=env, moving=moving, self_=d_self, ids=ids)
+    out["known_free"] = known_free
+    return out
+
+
+# --- the certificate store: snapshot and restore ------------------------------------------
+
+
+def snapshot(cache):
+    C = cache.certs
+    return ({k: v.copy() for k, v in C.cols.items()}, C.n, C.cap, cache._clock,
+            cache.cert_epoch, cache.evicted_certificates)
+
+
+def restore(cache, snap):
+    cols, n, cap, clock, epoch, evicted = snap
+    C = cache.certs
+    C.cols = {k: v.copy() for k, v in cols.items()}
+    C.n, C.cap = n, cap
+    cache._clock, cache.cert_epoch, cache.evicted_certificates = clock, epoch, evicted
+    cache._cert_grid.clear()
+    cache._indexed_certs = 0
+
+
+def cert_rows(cache, ids):
+    return {k: cache.certs[k][ids].copy() for k in cache.certs.cols if k != "born"}
+
+
+# --- the comparison -------------------------------------------------------------------------
+
+
+def compare(checker, scene, A, B, t_a, t_b, stats):
+    """edge_pass against today's path on one batch; leaves the cache as today's would."""
+    cache = checker.cache
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.atleast_2d(np.asarray(B, dtype=float))
+    n = len(A)
+    ends = end_certificates(checker, A, B, t_a, t_b)
+    ta = np.broadcast_to(np.asarray(t_a, dtype=float), (n,))
+    tb = ta if t_b is None else np.broadcast_to(np.asarray(t_b, dtype=float), (n,))
+    got = ckernels.edge_pass(scene, A, B, ta, tb, ends[0], ends[1],
+                             ckernels.cert_store(cache), checker.advance_stride)
+    snap = snapshot(cache)
+    want = reference(checker, A, B, t_a, t_b, ends)
+    identical(got.points, want["points"], "points")
+    identical(got.times, want["times"], "times")
+    identical(got.edge_index, want["edge_index"].astype(np.int64), "edge_index")
+    identical(got.is_probe, want["is_probe"], "is_probe")
+    identical(got.proved, want["proved"], "proved")
+    identical(got.probe, want["probe"].astype(np.int64), "probe")
+    identical(got.known_free, want["known_free"], "known_free")
+    # the end-certificate verdicts: the points that are neither probes nor inner points
+    inner = ~want["end_free"] & ~want["is_probe"]
+    if len(want["probe"]):
+        identical(got.env, want["env"], "env")
+        identical(got.moving, want["moving"], "moving")
+        identical(got.self_, want["self_"], "self")
+    # the certificates Python appends from edge_pass's outputs are today's, and the
+    # inner points inside them are edge_pass's
+    if want["ids"] is not None:
+        ref_ids = want["ids"]
+        ref_rows = cert_rows(cache, ref_ids[ref_ids >= 0])
+        restore(cache, snap)
+        Q, tt = got.points[got.probe], got.times[got.probe]
+        ids = checker._add_certificates(Q, got.proved[got.probe], got.env, tt,
+                                        d_self=got.self_,
+                                        d_moving=got.moving if got.moving.shape[1] else None)
+        identical(ids, ref_ids, "certificate ids")
+        rows = cert_rows(cache, ids[ids >= 0])
+        for k in rows:
+            identical(rows[k], ref_rows[k], f"certificate column {k}")
+        # today's inner test against the appended ids, from edge_pass's probes
+        und = np.flatnonzero(~want["end_free"])
+        cert = np.full(got.points.shape[0], -1, dtype=np.int64)
+        cert[got.probe] = ids
+        pos_probe = np.where(got.is_probe[und], np.arange(len(und)), -1)
+        prev = np.maximum.accumulate(pos_probe)
+        nxt = np.minimum.accumulate(np.where(got.is_probe[und], np.arange(len(und)),
+                                             len(und))[::-1])[::-1]
+        sel = np.flatnonzero(~got.is_probe[und])
+        pts = und[sel]
+        ok = cache.in_certificate(got.points[pts], cert[und[prev[sel]]], got.times[pts])
+        after = cert[und[np.minimum(nxt[sel], len(und) - 1)]]
+        todo = ~ok & (after >= 0)
+        if todo.any():
+            ok[todo] = cache.in_certificate(got.points[pts[todo]], after[todo],
+                                            got.times[pts[todo]])
+        identical(got.known_free[pts], ok, "inner verdicts after the append")
+        assert inner.sum() == len(pts)
+    stats["points"] += len(got.points)
+    stats["end_free"] += int(want["end_free"].sum())
+    stats["probes"] += len(got.probe)
+    stats["proved"] += int(got.proved.sum())
+    stats["inner_free"] += int((got.known_free & ~want["end_free"] & ~got.is_probe).sum())
+    stats["evicted"] = cache.evicted_certificates
+
+
+# --- RRT-like batches ------------------------------------------------------------------------
+
+
+def batches(space, rng, moving: bool, count: int):
+    """Batches of edges as the planner makes them, and the awkward ones."""
+    extent = space.extent
+    rng_range = 0.2 * extent
+    nodes = space.sample(rng, 40)
+    for b in range(count):
+        kind = b % 6
+        E = int(rng.integers(1, 21))
+        A = nodes[rng.integers(0, len(nodes), E)].copy()
+        if kind == 0:  # short edges near tree nodes
+            B = A + rng.normal(0, 0.05, A.shape) * (rng.random(A.shape) < 0.5)
+        elif kind == 1:  # steered edges of at most `range`
+            target = space.sample(rng, E)
+            d = space.difference(A, target)
+            dist = np.linalg.norm(d, axis=1)
+            scale = np.minimum(1.0, rng_range / np.maximum(dist, 1e-12))
+            B = A + d * scale[:, None]
+        elif kind == 2:  # long edges (whole-space pairs)
+            B = space.sample(rng, E)
+        elif kind == 3:  # across +-pi on q3 and q7, and wrapped representatives
+            B = A.copy()
+            A[:, 2] = math.pi - rng.uniform(0, 0.1, E)
+            B[:, 2] = -math.pi + rng.uniform(0, 0.1, E)
+            A[:, 6] = -math.pi + rng.uniform(0, 0.1, E)
+            B[:, 6] = math.pi - rng.uniform(0, 0.1, E)
+            B[: E // 2, 2] += TWO_PI * rng.integers(-2, 3, E // 2)
+            A[: E // 3, 6] -= TWO_PI
+        elif kind == 4:  # zero-length edges and duplicates
+            B = A.copy()
+            B[E // 2:] = A[E // 2:] + rng.normal(0, 0.02, (E - E // 2, 7))
+            if E > 2:
+                A[1], B[1] = A[0], B[0]
+        else:  # edges exactly one step long, or a hair beyond a multiple of it
+            d = rng.normal(size=(E, 7))
+            d /= np.linalg.norm(d, axis=1)[:, None]
+            k = rng.integers(1, 6, E)[:, None]
+            B = A + d * space.edge_step * k * (1 + rng.choice([0.0, 1e-13, -1e-13, 1e-9], (E, 1)))
+        B[:, :2] = np.clip(B[:, :2], space.lower[:2], space.upper[:2])
+        if moving and b % 2 == 0:
+            t_a = rng.choice([0.0, -0.0, 10.0, 20.0, 25.0, -1.0, rng.uniform(0, 20)], E)
+            t_b = t_a + rng.choice([0.0, rng.uniform(0, 5), 10.0 - t_a[0]], E)
+        elif moving:
+            t_a = np.full(E, rng.choice([0.0, 10.0, rng.uniform(0, 20)]))
+            t_b = t_a.copy()  # t_a == t_b for all edges
+        else:
+            t_a, t_b = 0.0, None
+        yield A, B, t_a, t_b
+
+
+SCENARIOS = ["box", "arch", "rooms", "missions"]
+
+
+@pytest.fixture(scope="module")
+def scenarios(box_scenario, arch_scenario, rooms_scenario, missions_scenario):
+    return {"box": box_scenario, "arch": arch_scenario, "rooms": rooms_scenario,
+            "missions": missions_scenario}
+
+
+def warm(checker, rng, moving, n=6):
+    """Some are_edges_free calls first, so that the cache holds certificates."""
+    for A, B, t_a, t_b in batches(checker.space, rng, moving, n):
+        checker.are_edges_free(A, B, t_a, t_b)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_edge_pass_equals_todays_path(scenarios, name):
+    checker = CachedChecker(scenarios[name], free_space=True)
+    moving = not checker.is_static
+    assert moving == (name == "missions")
+    rng = np.random.default_rng(7)
+    warm(checker, rng, moving)
+    assert checker.cache.num_certificates > 0
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free"], 0)
+    for A, B, t_a, t_b in batches(checker.space, rng, moving, 36):
+        compare(checker, scene, A, B, t_a, t_b, stats)
+    # the comparison exercised every kind of verdict
+    assert stats["end_free"] > 0 and stats["proved"] > 0 and stats["inner_free"] > 0, stats
+    assert stats["probes"] > stats["proved"], stats  # some probes not proved
+
+
+def test_edge_pass_two_moving_obstacles_and_round_shapes():
+    """Two moving obstacles with different numbers of waypoints (a box and a cylinder),
+    a static sphere and cylinder: the per-obstacle positions, the waypoint padding and
+    every narrow phase."""
+    from highfive.scene import scenario_from_dict
+
+    scenario = scenario_from_dict({
+        "name": "two-movers",
+        "workspace": {"x": [-2.0, 2.0], "y": [-2.0, 2.0]},
+        "robot": {"start": [-1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]},
+        "obstacles": [
+            {"name": "ball", "shape": "sphere", "size": [0.25], "position": [0.8, 0.8, 1.0]},
+            {"name": "post", "shape": "cylinder", "size": [0.1, 1.5],
+             "position": [-0.8, 0.9, 0.75]},
+            {"name": "cart", "shape": "box", "size": [0.5, 0.4, 0.6],
+             "position": [0.0, -1.0, 0.3],
+             "motion": {"waypoints": [[0.0, 0.0, -1.0, 0.3], [4.0, 0.5, 0.0, 0.3],
+                                      [8.0, -0.5, 1.0, 0.3]]}},
+            {"name": "pole", "shape": "cylinder", "size": [0.08, 1.2],
+             "position": [1.0, -0.5, 0.6], "rpy": [0.3, 0.0, 0.0],
+             "motion": {"waypoints": [[1.0, 1.0, -0.5, 0.6], [6.0, -1.0, -0.5, 0.9]]}},
+        ],
+    })
+    checker = CachedChecker(scenario, free_space=True)
+    assert len(checker.bound.moving) == 2
+    rng = np.random.default_rng(2)
+    warm(checker, rng, True, 6)
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    assert scene.wp_n.tolist() == [3, 2]
+    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free"], 0)
+    for A, B, t_a, t_b in batches(checker.space, rng, True, 24):
+        if np.ndim(t_a):
+            t_a = t_a * 0.4  # the movers' trajectories span 0..8 s
+            t_b = t_b * 0.4
+        compare(checker, scene, A, B, t_a, t_b, stats)
+    assert stats["proved"] > 0 and stats["inner_free"] > 0, stats
+
+
+def test_edge_pass_no_edges(box_scenario):
+    checker = CachedChecker(box_scenario, free_space=True)
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    none = np.zeros(0, dtype=np.int64)
+    got = ckernels.edge_pass(scene, np.zeros((0, 7)), np.zeros((0, 7)), np.zeros(0),
+                             np.zeros(0), none, none, ckernels.cert_store(checker.cache), 5)
+    assert got.points.shape == (0, 7) and got.probe.shape == (0,) and got.env.shape == (0, 6)
+
+
+def test_edge_pass_with_eviction(box_scenario):
+    """A small certificate cap: appends evict; edge_pass's verdicts stay today's."""
+    checker = CachedChecker(box_scenario, free_space=True, max_certificates=150)
+    rng = np.random.default_rng(3)
+    warm(checker, rng, False, 4)
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free"], 0)
+    before = checker.cache.evicted_certificates
+    for A, B, t_a, t_b in batches(checker.space, rng, False, 24):
+        compare(checker, scene, A, B, t_a, t_b, stats)
+    assert checker.cache.evicted_certificates > before
+
+
+@pytest.mark.parametrize("stride", [0, 1, 2, 7])
+def test_edge_pass_strides(box_scenario, stride):
+    # 0: no probes (today's code skips the probe step)
+    checker = CachedChecker(box_scenario, free_space=True, advance_stride=stride)
+    rng = np.random.default_rng(11 + stride)
+    warm(checker, rng, False, 3)
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free"], 0)
+    for A, B, t_a, t_b in batches(checker.space, rng, False, 12):
+        compare(checker, scene, A, B, t_a, t_b, stats)
+    assert (stats["probes"] == 0) == (stride == 0)
+
+
+def test_edge_pass_empty_store_and_no_ends(box_scenario):
+    """No certificates yet and ends without certificates (-1): only probes decide."""
+    checker = CachedChecker(box_scenario, free_space=True)
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    rng = np.random.default_rng(5)
+    A = checker.space.sample(rng, 8)
+    B = A + rng.normal(0, 0.2, A.shape)
+    none = np.full(8, -1, dtype=np.int64)
+    got = ckernels.edge_pass(scene, A, B, 0.0, 0.0, none, none, ckernels.cert_store(checker.cache),
+                             5)
+    want = reference(checker, A, B, 0.0, None, (none, none))
+    identical(got.known_free, want["known_free"])
+    identical(got.proved, want["proved"])
+    identical(got.env, want["env"])
+    assert not want["end_free"].any()
+
+
+# --- the pieces reproduced in C: edge counts and np.interp --------------------------------------
+
+
+def test_edge_point_counts_match_the_space(arch_scenario):
+    """Counts and interpolation against space.steps / edges_points: adversarial
+    magnitudes (the einsum's summation order matters), weights, distances a hair off a
+    multiple of the step, single edges."""
+    from highfive.space import ConfigurationSpace
+
+    rng = np.random.default_rng(0)
+    for trial in range(40):
+        weights = np.ones(7) if trial % 2 else rng.uniform(0.1, 3.0, 7)
+        step = float(rng.choice([0.05, 0.01, 0.3, 1e-3]))
+        space = ConfigurationSpace(-np.full(7, 3.0), np.full(7, 3.0), weights=weights,
+                                   edge_step=step)
+        E = int(rng.integers(1, 50))
+        A = rng.uniform(-3, 3, (E, 7))
+        D = rng.normal(size=(E, 7)) * np.exp(rng.uniform(-12, 1, (E, 7)))
+        if trial % 3 == 0:  # a hair off a multiple of the step
+            dist = space.distance(A, A + D)
+            D *= (step * np.maximum(1, np.round(dist / step)) / np.maximum(dist, 1e-300)
+                  * (1 + rng.choice([0.0, 2e-16, -2e-16, 1e-12, -1e-12], E)))[:, None]
+        B = A + D
+        counts, m = ckernels.edge_point_counts(np.ascontiguousarray(A), np.ascontiguousarray(B),
+                                               space.weights, space.continuous, step)
+        identical(counts, space.steps(A, B).astype(np.int64) + 1, "counts")
+        assert m == counts.sum()
+        for e in range(min(E, 3)):  # one edge at a time (einsum on a (1, 7) array)
+            c1, _ = ckernels.edge_point_counts(np.ascontiguousarray(A[e:e + 1]),
+                                               np.ascontiguousarray(B[e:e + 1]),
+                                               space.weights, space.continuous, step)
+            identical(c1, space.steps(A[e], B[e]).astype(np.int64) + 1)
+
+
+def test_interp_matches_numpy():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        n = int(rng.integers(1, 7))
+        xp = np.cumsum(rng.uniform(1e-3, 10, n)) - rng.uniform(0, 20)
+        fp = rng.normal(size=n) * rng.choice([1.0, 1e-8, 1e8])
+        if rng.random() < 0.2:
+            fp[:] = fp[0]
+        xs = np.concatenate([xp, xp - 1e-12, np.nextafter(xp, np.inf), rng.uniform(-30, 30, 20),
+                             [-np.inf, np.inf, np.nan, xp[0] - 1, xp[-1] + 1]])
+        for x in xs:
+            identical(_ckernels._interp(float(x), xp, fp), np.interp(x, xp, fp), f"{x}")
+
+
+# --- strict arguments ---------------------------------------------------------------------------
+
+
+def test_edge_pass_rejects_bad_arguments(box_scenario):
+    checker = CachedChecker(box_scenario, free_space=True)
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    certs = ckernels.cert_store(checker.cache)
+    A = np.zeros((2, 7))
+    B = np.full((2, 7), 0.1)
+    ok = np.full(2, -1, dtype=np.int64)
+    ckernels.edge_pass(scene, A, B, 0.0, 0.0, ok, ok, certs, 5)
+    with pytest.raises(IndexError, match="cert_a"):
+        ckernels.edge_pass(scene, A, B, 0.0, 0.0, np.array([0, -1]), ok, certs, 5)
+    with pytest.raises(ValueError, match="cert_b must have shape"):
+        ckernels.edge_pass(scene, A, B, 0.0, 0.0, ok, np.full(3, -1), certs, 5)
+    with pytest.raises(ValueError, match="B must have shape"):
+        ckernels.edge_pass(scene, A, np.zeros((3, 7)), 0.0, 0.0, ok, ok, certs, 5)
+    with pytest.raises(ValueError, match="stride"):
+        ckernels.edge_pass(scene, A, B, 0.0, 0.0, ok, ok, certs, -1)
+    with pytest.raises(ValueError, match="non-finite"):
+        ckernels.edge_pass(scene, A, B + np.array([np.nan] + [0.0] * 6), 0.0, 0.0, ok, ok, certs, 5)
+    with pytest.raises(ValueError, match="too many"):
+        ckernels.edge_pass(scene, A, B * 1e9, 0.0, 0.0, ok, ok, certs, 5)
+    with pytest.raises(ValueError, match="step"):
+        ckernels.edge_point_counts(A, B, scene.weights, scene.space_continuous, 0.0)
+    with pytest.raises(TypeError, match="dtype bool"):
+        ckernels.edge_point_counts(A, B, scene.weights, scene.space_continuous.astype(float),
+                                   0.05)
+    bad = scene._replace(wp_t=np.zeros((1, 2)), wp_x=np.zeros((1, 2, 3)),
+                         wp_n=np.array([2]), moving=(np.zeros(1, np.int64), np.zeros((1, 3, 3)),
+                                                     np.zeros((1, 3)), np.zeros((1, 3))))
+    with pytest.raises(ValueError, match="DM must have shape"):
+        ckernels.edge_pass(bad, A, B, 0.0, 0.0, ok, ok, certs, 5)
+    n = certs[0].shape[0]
+    certs1 = certs[:4] + (np.zeros((n, 1, 6)), np.zeros((n, 1, 3)))
+    with pytest.raises(ValueError, match="increase strictly"):
+        ckernels.edge_pass(bad, A, B, 0.0, 0.0, ok, ok, certs1, 5)
+    # outputs too small for the edges' points
+    out = [np.empty((3, 7)), np.empty(3), np.empty(3, np.int64), np.empty(3, bool),
+           np.empty(3, bool), np.empty(3, bool), np.empty(3, np.int64), np.empty((3, 6)),
+           np.empty((3, 0, 6)), np.empty((3, scene.pairs.shape[0]))]
+    with pytest.raises(ValueError, match="the outputs have 3 rows"):
+        _ckernels.edge_pass(A, B, np.zeros(2), np.zeros(2), scene.weights,
+                            scene.space_continuous, scene.step, ok, ok, *certs, scene.lever,
+                            scene.pair_w, scene.continuous, scene.wp_t, scene.wp_x, scene.wp_n,
+                            scene.l0, *scene.dh, scene.cap, *scene.static, *scene.moving,
+                            scene.pairs, scene.influence, 5, scene.margin, *out)
+
+
+# --- timing ------------------------------------------------------------------------------------
+
+
+def timing(name="rooms", edges=20, calls=200, seed=0, near=False):
+    """Per-call time of today's path and of edge_pass (+ the Python append), interleaved.
+
+    A batch as the planner makes it: edges from one new node to ``edges`` tree nodes, of
+    at most the steering range (``near``: tree nodes within 0.3 of the new node)."""
+    from highfive.scene import generate
+
+    checker = CachedChecker(generate(name, seed), free_space=True)
+    rng = np.random.default_rng(seed)
+    warm(checker, rng, not checker.is_static, 10)
+    space = checker.space
+    target = space.sample(rng, 1)[0]
+    if near:
+        d = rng.normal(size=(edges, 7))
+        d *= (rng.uniform(0.05, 0.3, edges) / np.linalg.norm(d, axis=1))[:, None]
+    else:
+        d = space.difference(target, space.sample(rng, edges))
+        dist = np.linalg.norm(d, axis=1)
+        d *= np.minimum(1.0, 0.2 * space.extent / dist)[:, None]
+    B = target + d
+    A = np.repeat(target[None], edges, axis=0)
+    ends = end_certificates(checker, A, B, 0.0, None)
+    scene = ckernels.edge_pass_scene(space, checker.cache, checker.bound, CERT_MARGIN)
+    t_ref, t_new, t_kernel = [], [], []
+    zeros = np.zeros(edges)
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        reference(checker, A, B, 0.0, None, ends)
+        t1 = time.perf_counter()
+        got = ckernels.edge_pass(scene, A, B, zeros, zeros, ends[0], ends[1],
+                                 ckernels.cert_store(checker.cache), checker.advance_stride)
+        t2 = time.perf_counter()
+        if len(got.probe):
+            checker._add_certificates(got.points[got.probe], got.proved[got.probe], got.env,
+                                      got.times[got.probe], d_self=got.self_,
+                                      d_moving=got.moving if got.moving.shape[1] else None)
+        t3 = time.perf_counter()
+        t_ref.append(t1 - t0)
+        t_kernel.append(t2 - t1)
+        t_new.append(t3 - t1)
+    med = lambda x: 1e6 * float(np.median(x))  # noqa: E731
+    kind = "near" if near else "range"
+    print(f"{name} ({kind} edges): {edges} edges, {len(got.points)} points, "
+          f"{len(got.probe)} probes ({int(got.proved.sum())} proved), "
+          f"{int(got.known_free.sum())} known free; median of {calls}: today's path "
+          f"{med(t_ref):.0f} us, edge_pass {med(t_kernel):.0f} us, edge_pass + append "
+          f"{med(t_new):.0f} us")
+
+
+if __name__ == "__main__":
+    for scenario in ("rooms", "missions"):
+        for near in (False, True):
+            timing(scenario, near=near)
