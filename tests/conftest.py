@@ -66,3 +66,17 @@ def box_checker(box_scenario):
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+def identical(got, want, what="") -> None:
+    """Bit-for-bit the same values (NaN where NaN, the same sign of zero)."""
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape, f"{what}: shape {got.shape} != {want.shape}"
+    assert got.dtype == want.dtype, f"{what}: dtype {got.dtype} != {want.dtype}"
+    if got.dtype.kind != "f":
+        bad = got != want
+    else:
+        bad = ~(((got == want) & (np.signbit(got) == np.signbit(want)))
+                | (np.isnan(got) & np.isnan(want)))
+    assert not bad.any(), (f"{what}: {int(bad.sum())} of {bad.size} differ, e.g. "
+                           f"{got[bad][:3]} != {want[bad][:3]}")

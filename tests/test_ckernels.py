@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import identical
 
 from highfive.collision import _ckernels, bounds, ckernels, kernels
 from highfive.collision.bounds import CAPSULE_RADIUS, ClearanceBound, pair_weights
@@ -30,20 +31,6 @@ DH = (np.array([r.d for r in _rows]), np.array([r.theta_offset for r in _rows]),
       np.array([r.r for r in _rows]), np.array([r.alpha for r in _rows]),
       np.array([-1 if r.joint is None else r.joint for r in _rows], dtype=np.int64))
 PAIRS = [(a, b) for a in range(6) for b in range(a + 2, 6)]
-
-
-def identical(got, want, what="") -> None:
-    """Bit-for-bit the same values (NaN where NaN, the same sign of zero)."""
-    got, want = np.asarray(got), np.asarray(want)
-    assert got.shape == want.shape, f"{what}: shape {got.shape} != {want.shape}"
-    assert got.dtype == want.dtype, f"{what}: dtype {got.dtype} != {want.dtype}"
-    if got.dtype.kind != "f":
-        bad = got != want
-    else:
-        bad = ~(((got == want) & (np.signbit(got) == np.signbit(want)))
-                | (np.isnan(got) & np.isnan(want)))
-    assert not bad.any(), (f"{what}: {int(bad.sum())} of {bad.size} differ, e.g. "
-                           f"{got[bad][:3]} != {want[bad][:3]}")
 
 
 def rotation(rng) -> np.ndarray:

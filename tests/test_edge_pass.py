@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import identical
 
 from highfive.collision import _ckernels, ckernels
 from highfive.collision.cache import CERT_MARGIN
@@ -25,20 +26,6 @@ from highfive.collision.cached import CachedChecker
 from highfive.collision.classical import edge_samples
 
 TWO_PI = 2 * math.pi
-
-
-def identical(got, want, what="") -> None:
-    """Bit-for-bit the same values (NaN where NaN, the same sign of zero)."""
-    got, want = np.asarray(got), np.asarray(want)
-    assert got.shape == want.shape, f"{what}: shape {got.shape} != {want.shape}"
-    assert got.dtype == want.dtype, f"{what}: dtype {got.dtype} != {want.dtype}"
-    if got.dtype.kind != "f":
-        bad = got != want
-    else:
-        bad = ~(((got == want) & (np.signbit(got) == np.signbit(want)))
-                | (np.isnan(got) & np.isnan(want)))
-    assert not bad.any(), (f"{what}: {int(bad.sum())} of {bad.size} differ, e.g. "
-                           f"{got[bad][:3]} != {want[bad][:3]}")
 
 
 # --- today's path ------------------------------------------------------------------------
