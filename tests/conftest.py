@@ -8,6 +8,17 @@ import pytest
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A skipped test fails: what a test needs, the test extra and ``make test`` install,
+    so a skip can only hide a missing install step."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.skipped and not hasattr(report, "wasxfail"):
+        report.outcome = "failed"
+        report.longrepr = f"skipped, which this project does not allow: {report.longrepr}"
+
+
 @pytest.fixture(scope="session")
 def box_scenario():
     """A low box at the origin that only the robot's base can touch."""

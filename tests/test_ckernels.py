@@ -630,8 +630,7 @@ def test_import_does_not_load_numba():
 
 def test_extension_is_built_from_this_source():
     source = Path(ckernels.__file__).with_name("_ckernels.c")
-    if not source.exists():
-        pytest.skip("installed without its source")
+    assert source.exists(), f"{source} is missing (the tests run on the source tree)"
     sha = hashlib.sha256(source.read_bytes()).hexdigest()
     assert sha == _ckernels.SOURCE_SHA256, \
         "highfive/collision/_ckernels.c changed since the extension was built: " \

@@ -27,8 +27,6 @@ ARCH_FILE = ROOT / "experiments" / "scenarios" / "arch.yaml"
 # Row fields measured in wall-clock time or memory: they differ from run to run.
 TIMING_KEYS = {"wall_time_s", "verification_s", "time_to_first_solution_s", "peak_rss_mb"}
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
-                                reason="reads process groups from /proc")
 
 
 @pytest.fixture

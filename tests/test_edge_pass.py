@@ -41,59 +41,20 @@ def end_certificates(checker, A, B, t_a, t_b):
 
 
 def reference(checker, A, B, t_a, t_b, ends):
-    """The first half of today's cached-free edge check (are_edges_free with
-    free_space, learn, edge_certificates, no track_index, certificate_source "bound",
-    then _check_points up to the region step), copied from cached.py. Appends the probes'
-    certificates to the cache, as today."""
-    cache = checker.cache
+    """The first half of the numpy cached-free edge check: ``edge_samples`` and
+    ``CachedChecker._free_side`` (end certificates, probes, inner points; it appends the
+    probes' certificates to the cache), with the probes' bounds recomputed by
+    ``ClearanceBound.compiled`` (deterministic: the values ``certify`` used)."""
     points, edge_index, times = edge_samples(checker.space, A, B, t_a, t_b)
-    m = len(points)
-    cert_a, cert_b = ends[0][edge_index], ends[1][edge_index]
-    known_free = cache.in_certificate(points, cert_a, times)
-    todo = np.flatnonzero(~known_free & (cert_b >= 0))
-    if len(todo):
-        known_free[todo] = cache.in_certificate(points[todo], cert_b[todo], times[todo])
+    side = checker._free_side(points, edge_index, times, len(A), ends)
     out = {"points": points, "edge_index": edge_index, "times": times,
-           "end_free": known_free.copy(), "is_probe": np.zeros(m, bool),
-           "proved": np.zeros(m, bool), "probe": np.zeros(0, np.int64), "ids": None}
-    undecided = ~known_free
-    stride = checker.advance_stride
-    if stride > 0 and undecided.any():
-        idx = np.flatnonzero(undecided)
-        e = edge_index[idx]
-        first = np.r_[True, e[1:] != e[:-1]]
-        last = np.r_[e[1:] != e[:-1], True]
-        group_start = np.flatnonzero(first)
-        local = np.arange(len(idx)) - np.repeat(group_start, np.diff(np.r_[group_start,
-                                                                           len(idx)]))
-        is_probe = (local % stride == 0) | last
-        probe = idx[is_probe]
-        # certify(points[probe], times[probe]) = _certify_bound, unrolled to keep the bounds
-        Q, tt = points[probe], times[probe]
-        env, moving, d_self = checker.bound.compiled(Q, tt)
-        free = checker._proved_free(env, d_self, moving)
-        ids = checker._add_certificates(Q, free, env, tt, d_self=d_self,
-                                        d_moving=moving if moving.shape[1] else None)
-        known_free[probe[ids >= 0]] = True
-        cert = np.full(len(idx), -1, dtype=np.int64)
-        cert[is_probe] = ids
-        pos = np.arange(len(idx))
-        prev = np.maximum.accumulate(np.where(is_probe, pos, -1))
-        nxt = np.minimum.accumulate(np.where(is_probe, pos, len(idx))[::-1])[::-1]
-        inner = np.flatnonzero(~is_probe)
-        if len(inner):
-            pts = idx[inner]
-            ok = cache.in_certificate(points[pts], cert[prev[inner]], times[pts])
-            after = cert[nxt[inner]]
-            todo = np.flatnonzero(~ok & (after >= 0))
-            if len(todo):
-                ok[todo] = cache.in_certificate(points[pts[todo]], after[todo],
-                                                times[pts[todo]])
-            known_free[pts[ok]] = True
-        out["is_probe"][probe] = True
-        out["proved"][probe[free]] = True
-        out.update(probe=probe, env=env, moving=moving, self_=d_self, ids=ids)
-    out["known_free"] = known_free
+           "end_free": side.end_free, "is_probe": side.is_probe,
+           "proved": np.zeros(len(points), bool), "probe": side.probe, "ids": side.ids,
+           "known_free": side.known_free}
+    if side.ids is not None:
+        env, moving, d_self = checker.bound.compiled(points[side.probe], times[side.probe])
+        out["proved"][side.probe[side.ids >= 0]] = True
+        out.update(env=env, moving=moving, self_=d_self)
     return out
 
 

@@ -103,7 +103,6 @@ def test_bad_input_exits_2_with_one_line(args, tmp_path):
 
 @pytest.mark.parametrize("checker", ["cached", "seed", "cached-free"])
 def test_cached_checkers_plan_arch(checker, tmp_path):
-    pytest.importorskip("highfive.collision.cached")
     proc = run_plan("--scenario", "arch", "--checker", checker, "--time-limit", 10,
                     "--improve", 0.2, "--out", tmp_path, "--quiet")
     assert proc.returncode == 0, proc.stderr

@@ -19,8 +19,15 @@ pytestmark = pytest.mark.browser
 
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium"
                                         if os.path.exists("/usr/bin/chromium") else None)
-needs_chromium = pytest.mark.skipif(CHROMIUM is None,
-                                    reason="chromium is not installed (make debs installs it)")
+
+needs_chromium = pytest.mark.usefixtures("chromium")
+
+
+@pytest.fixture
+def chromium() -> str:
+    """The headless browser (Debian's chromium, which ``make test`` installs)."""
+    assert CHROMIUM is not None, "chromium is not installed: run `make debs` (make test does)"
+    return CHROMIUM
 STARTUP_TIMEOUT_S = 150
 
 

@@ -48,7 +48,7 @@ from highfive.bench.common import (
     timed,
 )
 from highfive.collision.classical import edge_samples
-from highfive.constants import STEERING_RANGE_FRACTION
+from highfive.planning import default_steering_range
 from highfive.robot.model import BODY_NAMES
 
 if TYPE_CHECKING:
@@ -168,7 +168,7 @@ def _setup(args, problem: Problem, progress) -> _Bench:
     if args.free_space:
         labels[FREE_SPACE_CHECKER[0]] = FREE_SPACE_CHECKER[1]
     checkers = {label: problem.new_checker(name) for label, name in labels.items()}
-    edge_range = args.edge_range or STEERING_RANGE_FRACTION * space.extent
+    edge_range = args.edge_range or default_steering_range(space)
     n_warm_edges = args.warm_edges if args.warm_edges is not None else max(50, args.samples // 40)
     out: dict[str, Any] = {"command": "checkers", "samples": args.samples,
                            "test_samples": args.test_samples, "edges": args.edges,

@@ -29,7 +29,7 @@ from highfive.bench.common import BadInput, median_or_none, ratio
 from highfive.constants import FINE_RECHECK_STEP, STEERING_RANGE_FRACTION
 from highfive.goals import NoGoalError
 from highfive.peers.ompl import ompl_available, run_ompl, run_ompl_anytime
-from highfive.planning import RRTStarOptions, verify_path
+from highfive.planning import RRTStarOptions, default_steering_range, verify_path
 from highfive.planning.path import path_cost
 
 if TYPE_CHECKING:
@@ -123,7 +123,7 @@ def _start(problem: Problem) -> np.ndarray:
 
 def _steering_range(problem: Problem) -> float:
     """OMPL RRTstar's default steering range on our space (ours derives the same)."""
-    return STEERING_RANGE_FRACTION * problem.space.extent
+    return default_steering_range(problem.space)
 
 
 def _first_solution_run(args, problem: Problem, name: str, goals, seed: int, fine) -> dict:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,6 +27,26 @@ from highfive.scene.model import Scenario
 
 MODES = ("certified", "seed")
 CERTIFICATE_SOURCES = ("bound", "padding", "clearance")
+
+
+@dataclass
+class FreeSide:
+    """What the free side of an edge check decided (:meth:`CachedChecker._free_side`).
+
+    Attributes:
+        free: (E,) edges not yet known to collide.
+        known_free: (m,) points certified free.
+        end_free: (m,) points certified by their edge's end certificates (or the index).
+        is_probe: (m,) points that got a clearance probe.
+        probe: (P,) the probes' point indices; ids: (P,) their certificates (-1: none).
+    """
+
+    free: np.ndarray
+    known_free: np.ndarray
+    end_free: np.ndarray
+    is_probe: np.ndarray
+    probe: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    ids: np.ndarray | None = None
 SOLVERS = ("numpy", "cvxpy")
 
 
@@ -487,6 +507,13 @@ class CachedChecker:
         advancement (clearance queries that become certificates, free-space mode) and
         then to the exact coarse-to-fine check; what it finds is learned.
         """
+        side = self._free_side(points, edge_index, times, num_edges, ends)
+        return self._finish_points(points, edge_index, times, num_edges, side.free,
+                                   side.known_free)
+
+    def _free_side(self, points, edge_index, times, num_edges, ends=None) -> FreeSide:
+        """The free side of :meth:`_check_points`: end certificates, the certificate
+        index, probes and the points between them (see there); no region or Drake step."""
         m = len(points)
         self._queries += m
         free = np.ones(num_edges, dtype=bool)
@@ -508,6 +535,7 @@ class CachedChecker:
         elif self.free_space and self.cache.num_certificates:
             known_free = self._track_certificates(points, edge_index, times)
         self._cache_time += time.perf_counter() - start
+        side = FreeSide(free, known_free, known_free.copy(), np.zeros(m, dtype=bool))
         undecided = free[edge_index] & ~known_free
         if self.free_space and self.learn and self.advance_stride > 0 and undecided.any():
             # probes: a certificate at every stride-th undecided point of each edge; the
@@ -534,6 +562,8 @@ class CachedChecker:
             else:
                 ids = self.certify(points[probe], times[probe])
             known_free[probe[ids >= 0]] = True
+            side.is_probe[probe] = True
+            side.probe, side.ids = probe, ids
             cert = np.full(len(idx), -1, dtype=np.int64)
             cert[is_probe] = ids
             pos = np.arange(len(idx))
@@ -551,7 +581,7 @@ class CachedChecker:
                                                          times[pts[todo]])
                 known_free[pts[ok]] = True
                 self._cache_time += time.perf_counter() - start
-        return self._finish_points(points, edge_index, times, num_edges, free, known_free)
+        return side
 
     def _finish_points(self, points, edge_index, times, num_edges, free, known_free
                        ) -> np.ndarray:

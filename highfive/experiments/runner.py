@@ -33,7 +33,6 @@ import numpy as np
 from highfive.constants import (
     GOALS_PER_MISSION,
     OMPL_GOAL_THRESHOLD,
-    STEERING_RANGE_FRACTION,
     VERIFY_EDGE_STEP,
 )
 from highfive.peers.ompl import ompl_available
@@ -243,6 +242,7 @@ def run_ompl_job(job: Job) -> list[dict]:
     from highfive.goals import NoGoalError
     from highfive.missions import mission_rng
     from highfive.peers.ompl import recheck_straight_path, run_ompl
+    from highfive.planning import default_steering_range
     from highfive.planning.path import path_cost, time_parametrize
     from highfive.robot.model import VELOCITY_LIMITS
     from highfive.util import atomic_write_json
@@ -250,7 +250,7 @@ def run_ompl_job(job: Job) -> list[dict]:
     problem = _problem(job, "classical")
     exact, space = problem.exact, problem.space
     audit = problem.exact_checker(VERIFY_EDGE_STEP)
-    range_ = STEERING_RANGE_FRACTION * space.extent  # OMPL RRTstar's default range
+    range_ = default_steering_range(space)
     q = np.asarray(problem.scenario.robot.start, dtype=float).copy()
     t = 0.0
     rows, missions, paths, times = [], [], [], []

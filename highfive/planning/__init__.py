@@ -21,6 +21,7 @@ from highfive.planning.rrt_star import (
     RRTStar,
     RRTStarOptions,
     SearchTree,
+    default_steering_range,
 )
 
 __all__ = [
@@ -30,6 +31,7 @@ __all__ = [
     "RRTStar",
     "RRTStarOptions",
     "SearchTree",
+    "default_steering_range",
     "path_cost",
     "resample",
     "segment_durations",

@@ -53,6 +53,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from highfive.constants import STEERING_RANGE_FRACTION
 from highfive.planning.path import EdgeChecker, segment_durations
 
 if TYPE_CHECKING:
@@ -65,6 +66,11 @@ _DUPLICATE = 1e-12  # C-space distance under which a new configuration duplicate
 _IMPROVEMENT = 1e-12  # smallest cost decrease that counts as an improvement
 _NO_INDEX = np.empty(0, dtype=np.intp)
 _SAMPLE_BLOCK = 128  # uniform samples (and goal-bias draws) drawn from the rng at once
+
+
+def default_steering_range(space: ConfigurationSpace) -> float:
+    """OMPL RRTstar's default steering range: a fixed fraction of the space's extent."""
+    return STEERING_RANGE_FRACTION * space.extent
 
 
 class PlannerStatus(Enum):
@@ -84,7 +90,7 @@ class RRTStarOptions:
         max_iterations: iteration budget (one sample per iteration).
         time_limit_s: wall-clock budget, seconds (checked once per iteration).
         range: steering distance, C-space metric units (mixed m / rad); None means
-            ``0.2 * space.extent`` as OMPL does.
+            :func:`default_steering_range` (0.2 of the space's extent, as OMPL does).
         goal_bias: probability (0..1) of sampling a not-yet-connected goal
             configuration instead of the sampler.
         rewire: ``"k_nearest"`` (k = ceil(k_rrt log n), k_rrt = rewire_factor * e *
@@ -473,7 +479,7 @@ class RRTStar:
                 or np.any(self.velocity_limits <= 0)):
             raise ValueError("velocity_limits must be 7 positive speeds")
         self.range = float(self.options.range if self.options.range is not None
-                           else 0.2 * space.extent)
+                           else default_steering_range(space))
         d = space.dimension
         self.k_rrt = self.options.rewire_factor * math.e * (1.0 + 1.0 / d)
         self.gamma_rrt = self.options.rewire_factor * (
