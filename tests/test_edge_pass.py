@@ -418,7 +418,9 @@ def test_edge_pass_rejects_bad_arguments(box_scenario):
                             scene.space_continuous, scene.step, ok, ok, *certs, scene.lever,
                             scene.pair_w, scene.continuous, scene.wp_t, scene.wp_x, scene.wp_n,
                             scene.l0, *scene.dh, scene.cap, *scene.static, *scene.moving,
-                            scene.pairs, scene.influence, 5, scene.margin, *out)
+                            scene.pairs, scene.influence, 5, scene.margin, *out,
+                            *ckernels._NO_REGIONS, 4, np.empty(2, np.int64),
+                            np.empty(2, np.int64))
 
 
 # --- timing ------------------------------------------------------------------------------------

@@ -504,6 +504,137 @@ static void hf_capsule_segments(Py_ssize_t n, const double *Q, double l0, const 
 }
 
 /* ------------------------------------------------------------------------------------ */
+/* The obstacle-region index, scanned point by point (the region stage of edge_pass)     */
+/* ------------------------------------------------------------------------------------ */
+/*
+ * The tables of CSpaceCache.region_tables(): G grids (the static one, then one per
+ * moving obstacle with regions, in the cache's order), each a _MultiGrid of L levels
+ * with its two sorted tables (main, pending) as CSR arrays. hf_region_hit returns the
+ * first region containing q in the order CSpaceCache.contains tests its candidates
+ * (grid by grid; main then pending; for each, the plain keys of levels 0..L-1, then the
+ * q3-binned keys), so that it finds the same region as contains(..., return_region=True).
+ */
+typedef struct {
+    Py_ssize_t G, L, rows;
+    const double *gf;      /* (G, 2 + L): the grid's lower corner (x, y), its cell sizes */
+    const int64_t *gi;     /* (G, 4 L + 1): nx, ny, base, plain per level, then nb */
+    const int64_t *gm;     /* (G,): the moving obstacle of the grid (-1: static) */
+    const int64_t *starts; /* the CSR start arrays, concatenated */
+    const int64_t *soff;   /* (2 G,): where grid g's main (2 g) and pending (2 g + 1) start */
+    const int64_t *ents;   /* the CSR entries (region ids), concatenated */
+    const int64_t *eoff;   /* (2 G,) */
+    /* the regions (as contains hands them to region_pairs) and their reference positions */
+    const double *S, *TAU, *A, *Bc, *C, *TLO, *THI, *REF;
+    const unsigned char *cont;
+} HfRegions;
+
+/* numpy's float64 -> int64 cast on x86-64 (cvttsd2si): NaN and out of range give
+ * INT64_MIN; then np.clip(., 0, hi) */
+static inline int64_t hf_cell(double v, int64_t hi)
+{
+    int64_t i = (v > -9.2e18 && v < 9.2e18) ? (int64_t)v : INT64_MIN;
+    return i < 0 ? 0 : (i > hi ? hi : i);
+}
+
+/* _MultiGrid.yaw_bin: floor(((q3 + pi) % 2 pi) / 2 pi * nb) as int64, Python's % nb */
+static inline int64_t hf_yaw_bin(double q3, int64_t nb)
+{
+    double v = floor(hf_pymod(q3 + HF_PI, HF_TWO_PI) / HF_TWO_PI * (double)nb);
+    int64_t i = (v > -9.2e18 && v < 9.2e18) ? (int64_t)v : INT64_MIN;
+    int64_t r = i % nb;
+    return r < 0 ? r + nb : r;
+}
+
+/* Is q in region r, the region's obstacle displaced by shift (3,)? (region_pairs) */
+static inline int hf_in_region(const HfRegions *R, const double *q, int64_t r,
+                               const double *shift)
+{
+    double dq[7];
+    if (fabs(shift[2]) >= 1e-9)
+        return 0;
+    for (int j = 0; j < 7; j++) {
+        double x = q[j] - R->S[r * 7 + j];
+        if (j < 2)
+            x -= shift[j];
+        if (R->cont[j])
+            x = hf_wrap(x);
+        if (fabs(x) > R->TAU[r * 7 + j])
+            return 0;
+        dq[j] = x;
+    }
+    const Py_ssize_t rows = R->rows;
+    double lo = R->TLO[r], hi = R->THI[r];
+    for (Py_ssize_t k = 0; k < rows; k++) {
+        double rhs = R->C[r * rows + k];
+        const double *Ark = R->A + (r * rows + k) * 7;
+        for (int j = 0; j < 7; j++)
+            rhs -= Ark[j] * dq[j];
+        double b = R->Bc[r * rows + k];
+        if (b > 1e-12) {
+            double v = rhs / b;
+            if (v < hi)
+                hi = v;
+        } else if (b < -1e-12) {
+            double v = rhs / b;
+            if (v > lo)
+                lo = v;
+        } else if (rhs < 0.0) {
+            return 0;
+        }
+        if (lo > hi)
+            return 0;
+    }
+    return lo <= hi;
+}
+
+/* The first region containing q (-1: none); pos (M, 3): the moving obstacles at q's
+ * time. */
+static int64_t hf_region_hit(const HfRegions *R, const double *q, const double *pos)
+{
+    const Py_ssize_t L = R->L;
+    double shift[3];
+    for (Py_ssize_t g = 0; g < R->G; g++) {
+        const double *f = R->gf + g * (2 + L);
+        const int64_t *gi = R->gi + g * (4 * L + 1);
+        const int64_t nb = gi[4 * L], m = R->gm[g];
+        double x = q[0], y = q[1];
+        if (m >= 0) {
+            /* the query relative to the obstacle (_region_candidates: rel = Q - pos) */
+            x = q[0] - pos[m * 3 + 0];
+            y = q[1] - pos[m * 3 + 1];
+        }
+        const int64_t bin = hf_yaw_bin(q[2], nb);
+        for (int c = 0; c < 2; c++) {
+            const int64_t *st = R->starts + R->soff[2 * g + c];
+            const int64_t *en = R->ents + R->eoff[2 * g + c];
+            for (int binned = 0; binned < 2; binned++) {
+                for (Py_ssize_t l = 0; l < L; l++) {
+                    const int64_t nx = gi[l], ny = gi[L + l], base = gi[2 * L + l];
+                    const int64_t plain = gi[3 * L + l];
+                    const double size = f[2 + l];
+                    const int64_t i = hf_cell(floor((x - f[0]) / size), nx - 1);
+                    const int64_t j = hf_cell(floor((y - f[1]) / size), ny - 1);
+                    const int64_t flat = i * ny + j;
+                    const int64_t key = binned ? base + plain + flat * nb + bin : base + flat;
+                    for (int64_t p = st[key]; p < st[key + 1]; p++) {
+                        const int64_t r = en[p];
+                        if (m >= 0) {
+                            for (int a = 0; a < 3; a++)
+                                shift[a] = pos[m * 3 + a] - R->REF[r * 3 + a];
+                        } else {
+                            shift[0] = shift[1] = shift[2] = 0.0;
+                        }
+                        if (hf_in_region(R, q, r, shift))
+                            return r;
+                    }
+                }
+            }
+        }
+    }
+    return -1;
+}
+
+/* ------------------------------------------------------------------------------------ */
 /* The first half of the cached-free edge check, fused (edge_pass)                       */
 /* ------------------------------------------------------------------------------------ */
 /*
@@ -624,13 +755,22 @@ typedef struct {
     const double *steps, *diffs;
     double *pos, *cD, *cDS, *cRXY, *cDM;
     int64_t *und;
+    /* the region stage (R NULL: none): every rstride-th undecided point of an edge and
+     * its last before the probes, the other undecided points after them; the first
+     * region found decides the edge: edge_hit (E,) its region (-1: none), hit_point (E,)
+     * the point */
+    const HfRegions *R;
+    int64_t rstride;
+    int64_t *edge_hit, *hit_point;
 } HfEdgePass;
+
+static Py_ssize_t hf_edge_probes(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes);
 
 /* The pass over every edge; returns the number of probes. */
 static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
 {
     const Py_ssize_t nb = X->nb, P = X->P, M = X->M, W = X->W;
-    double P0[18], P1[18], v;
+    double v;
     /* edge_samples: times = t_a exactly when t_a == t_b for ALL edges */
     int same_time = 1;
     for (Py_ssize_t e = 0; e < X->E; e++)
@@ -680,8 +820,54 @@ static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
                 X->und[nu++] = i;
         }
         base += n + 1;
-        if (X->stride <= 0 || nu == 0)
+        X->edge_hit[e] = -1;
+        X->hit_point[e] = -1;
+        if (nu == 0)
             continue;
+        const int64_t rstride = X->rstride;
+        if (X->R) {
+            /* the coarse region scan: one hit decides the edge, no probe is made */
+            for (Py_ssize_t u = 0; u < nu; u++) {
+                if (!(u % rstride == 0 || u == nu - 1))
+                    continue;
+                const Py_ssize_t i = X->und[u];
+                const int64_t r = hf_region_hit(X->R, X->points + i * 7, X->pos + i * M * 3);
+                if (r >= 0) {
+                    X->edge_hit[e] = r;
+                    X->hit_point[e] = i;
+                    break;
+                }
+            }
+            if (X->edge_hit[e] >= 0)
+                continue;
+        }
+        if (X->stride > 0)
+            nprobes = hf_edge_probes(X, nu, nprobes);
+        if (X->R) {
+            /* the fine region scan: the points still undecided */
+            for (Py_ssize_t u = 0; u < nu; u++) {
+                const Py_ssize_t i = X->und[u];
+                if (u % rstride == 0 || u == nu - 1 || X->known_free[i])
+                    continue;
+                const int64_t r = hf_region_hit(X->R, X->points + i * 7, X->pos + i * M * 3);
+                if (r >= 0) {
+                    X->edge_hit[e] = r;
+                    X->hit_point[e] = i;
+                    break;
+                }
+            }
+        }
+    }
+    return nprobes;
+}
+
+/* The probes of one edge (its nu undecided points X->und) and the points between them;
+ * returns the number of probes so far. */
+static Py_ssize_t hf_edge_probes(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes)
+{
+    const Py_ssize_t nb = X->nb, P = X->P, M = X->M;
+    double P0[18], P1[18], v;
+    {
         const int64_t stride = X->stride;
         /* probes: undecided-local index a multiple of the stride, or the last */
         for (Py_ssize_t u = 0; u < nu; u++) {
@@ -796,7 +982,7 @@ static int format_ok(const Py_buffer *v, char kind)
 }
 
 /* The buffers of one call, released together. */
-#define HF_MAXBUF 64
+#define HF_MAXBUF 96
 typedef struct {
     const char *fn;
     int n;
@@ -1322,6 +1508,11 @@ fail:
     return NULL;
 }
 
+/* The region tables of edge_pass (buffers EP_GF .. EP_RREF), checked: every CSR start
+ * array lies in starts, increases, and points into its own entries; every entry is a
+ * region row; every grid's moving obstacle is one of the M. Fills R (R->G = 0: none). */
+static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M);
+
 /* argument (and buffer) positions of edge_pass */
 enum {
     EP_A, EP_B, EP_TA, EP_TB, EP_W, EP_SCONT, EP_CA, EP_CB,
@@ -1332,14 +1523,96 @@ enum {
     EP_MKINDS, EP_MROT, EP_MSIZE, EP_MEXT, EP_PAIRS,
     EP_POINTS, EP_TIMES, EP_EDGE, EP_FREE, EP_ISPROBE, EP_PROVED, EP_PROBE,
     EP_ENV, EP_MOVING, EP_SELF,
+    EP_GF, EP_GI, EP_GM, EP_STARTS, EP_SOFF, EP_ENTS, EP_EOFF,
+    EP_RS, EP_RTAU, EP_RA, EP_RB, EP_RC, EP_RTLO, EP_RTHI, EP_RREF,
+    EP_EHIT, EP_HITPT,
     EP_NBUF
 };
+
+static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M)
+{
+    const Py_ssize_t G = dim(B, EP_GF, 0), nR = dim(B, EP_RS, 0);
+    const Py_ssize_t L = dim(B, EP_GF, 1) - 2, rows = dim(B, EP_RA, 1);
+    R->G = G;
+    if (G == 0)
+        return 0;
+    if (L < 1) {
+        PyErr_Format(PyExc_ValueError, "%s(): grid_f must have shape (G, 2 + L), L >= 1",
+                     B->fn);
+        return -1;
+    }
+    const Py_ssize_t ns = dim(B, EP_STARTS, 0), ne = dim(B, EP_ENTS, 0);
+    if (shape_is(B, EP_GI, "grid_i", "(G, 4 L + 1)", 2, (Py_ssize_t[]){G, 4 * L + 1})
+        || shape_is(B, EP_GM, "grid_moving", "(G,)", 1, (Py_ssize_t[]){G})
+        || shape_is(B, EP_SOFF, "start_offsets", "(2 G,)", 1, (Py_ssize_t[]){2 * G})
+        || shape_is(B, EP_EOFF, "entry_offsets", "(2 G,)", 1, (Py_ssize_t[]){2 * G})
+        || shape_is(B, EP_RS, "region_s", "(nR, 7)", 2, (Py_ssize_t[]){-1, 7})
+        || shape_is(B, EP_RTAU, "region_tau", "(nR, 7)", 2, (Py_ssize_t[]){nR, 7})
+        || shape_is(B, EP_RA, "region_A", "(nR, rows, 7)", 3, (Py_ssize_t[]){nR, -1, 7})
+        || shape_is(B, EP_RB, "region_b", "(nR, rows)", 2, (Py_ssize_t[]){nR, rows})
+        || shape_is(B, EP_RC, "region_c", "(nR, rows)", 2, (Py_ssize_t[]){nR, rows})
+        || shape_is(B, EP_RTLO, "region_t_lo", "(nR,)", 1, (Py_ssize_t[]){nR})
+        || shape_is(B, EP_RTHI, "region_t_hi", "(nR,)", 1, (Py_ssize_t[]){nR})
+        || shape_is(B, EP_RREF, "region_ref", "(nR, 3)", 2, (Py_ssize_t[]){nR, 3}))
+        return -1;
+    R->L = L, R->rows = rows;
+    R->gf = B->v[EP_GF].buf, R->gi = B->v[EP_GI].buf, R->gm = B->v[EP_GM].buf;
+    R->starts = B->v[EP_STARTS].buf, R->soff = B->v[EP_SOFF].buf;
+    R->ents = B->v[EP_ENTS].buf, R->eoff = B->v[EP_EOFF].buf;
+    R->S = B->v[EP_RS].buf, R->TAU = B->v[EP_RTAU].buf, R->A = B->v[EP_RA].buf;
+    R->Bc = B->v[EP_RB].buf, R->C = B->v[EP_RC].buf, R->TLO = B->v[EP_RTLO].buf;
+    R->THI = B->v[EP_RTHI].buf, R->REF = B->v[EP_RREF].buf;
+    if (indices_ok(B, R->gm, G, 1, -1, M, "grid_moving", "-1 or a moving obstacle")
+        || indices_ok(B, R->ents, ne, 1, 0, nR, "entries", "a region row"))
+        return -1;
+    for (Py_ssize_t g = 0; g < G; g++) {
+        const int64_t *gi = R->gi + g * (4 * L + 1);
+        const int64_t nb = gi[4 * L];
+        int64_t keys = 0;
+        for (Py_ssize_t l = 0; l < L; l++) {
+            /* level l: nx ny plain keys at base, then nx ny nb binned ones */
+            if (gi[l] < 1 || gi[L + l] < 1 || gi[3 * L + l] != gi[l] * gi[L + l]
+                || gi[2 * L + l] != keys || nb < 1 || !(R->gf[g * (2 + L) + 2 + l] > 0)) {
+                PyErr_Format(PyExc_ValueError, "%s(): grid %zd, level %zd: inconsistent "
+                             "grid_f / grid_i", B->fn, g, l);
+                return -1;
+            }
+            keys += gi[3 * L + l] * (1 + nb);
+        }
+        for (int c = 0; c < 2; c++) {
+            const int64_t so = R->soff[2 * g + c], eo = R->eoff[2 * g + c];
+            if (so < 0 || so + keys + 1 > ns || eo < 0 || eo > ne) {
+                PyErr_Format(PyExc_IndexError, "%s(): grid %zd table %d lies outside starts "
+                             "or entries", B->fn, g, c);
+                return -1;
+            }
+            const int64_t *st = R->starts + so;
+            if (st[0] < 0) {
+                PyErr_Format(PyExc_ValueError, "%s(): grid %zd table %d: negative start",
+                             B->fn, g, c);
+                return -1;
+            }
+            for (int64_t k = 0; k < keys; k++)
+                if (st[k + 1] < st[k]) {
+                    PyErr_Format(PyExc_ValueError, "%s(): grid %zd table %d: starts decrease "
+                                 "at key %lld", B->fn, g, c, (long long)k);
+                    return -1;
+                }
+            if (eo + st[keys] > ne) {
+                PyErr_Format(PyExc_IndexError, "%s(): grid %zd table %d: starts run past the "
+                             "entries", B->fn, g, c);
+                return -1;
+            }
+        }
+    }
+    return 0;
+}
 
 static PyObject *py_edge_pass(PyObject *self, PyObject *args)
 {
     PyObject *o[EP_NBUF];
     double step, l0, influence, margin;
-    long long stride;
+    long long stride, rstride;
     Bufs B;
     B.fn = "edge_pass";
     B.n = 0;
@@ -1349,7 +1622,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(
             args,
             "OOOOOOdOO" "OOOOOOOOO" "OOO" "dOOOOOO" "OOOOO" "OOOOO" "dLd" "OOOOOOOOOO"
-            ":edge_pass",
+            "OOOOOOO" "OOOOOOOO" "LOO" ":edge_pass",
             &o[EP_A], &o[EP_B], &o[EP_TA], &o[EP_TB], &o[EP_W], &o[EP_SCONT], &step, &o[EP_CA],
             &o[EP_CB], &o[EP_S], &o[EP_D], &o[EP_DS], &o[EP_RXY], &o[EP_DM], &o[EP_REF],
             &o[EP_LEVER], &o[EP_PAIRW], &o[EP_CONT], &o[EP_WPT], &o[EP_WPX], &o[EP_WPN], &l0,
@@ -1357,8 +1630,12 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             &o[EP_KINDS], &o[EP_CENTERS], &o[EP_ROT], &o[EP_SIZE], &o[EP_EXT], &o[EP_MKINDS],
             &o[EP_MROT], &o[EP_MSIZE], &o[EP_MEXT], &o[EP_PAIRS], &influence, &stride, &margin,
             &o[EP_POINTS], &o[EP_TIMES], &o[EP_EDGE], &o[EP_FREE], &o[EP_ISPROBE],
-            &o[EP_PROVED], &o[EP_PROBE], &o[EP_ENV], &o[EP_MOVING], &o[EP_SELF]))
+            &o[EP_PROVED], &o[EP_PROBE], &o[EP_ENV], &o[EP_MOVING], &o[EP_SELF],
+            &o[EP_GF], &o[EP_GI], &o[EP_GM], &o[EP_STARTS], &o[EP_SOFF], &o[EP_ENTS],
+            &o[EP_EOFF], &o[EP_RS], &o[EP_RTAU], &o[EP_RA], &o[EP_RB], &o[EP_RC], &o[EP_RTLO],
+            &o[EP_RTHI], &o[EP_RREF], &rstride, &o[EP_EHIT], &o[EP_HITPT]))
         return NULL;
+    HfRegions R;
     double *A, *Bq, *ta, *tb, *w, *S, *D, *DS, *RXY, *DM, *REF, *lever, *pair_w, *wp_t, *wp_x;
     double *dh_d, *dh_off, *dh_r, *dh_alpha, *cap, *centers, *rot, *size, *ext, *mrot, *msize;
     double *mext, *points, *times, *env, *moving, *self_;
@@ -1411,6 +1688,25 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     TAKE(env, o[EP_ENV], "env", 'd', 2, 1);
     TAKE(moving, o[EP_MOVING], "moving", 'd', 3, 1);
     TAKE(self_, o[EP_SELF], "self_", 'd', 2, 1);
+    double *gf, *RS, *RTAU, *RA, *RB, *RC, *RTLO, *RTHI, *RREF;
+    int64_t *gi, *gm, *starts, *soff, *ents, *eoff, *edge_hit, *hit_point;
+    TAKE(gf, o[EP_GF], "grid_f", 'd', 2, 0);
+    TAKE(gi, o[EP_GI], "grid_i", 'q', 2, 0);
+    TAKE(gm, o[EP_GM], "grid_moving", 'q', 1, 0);
+    TAKE(starts, o[EP_STARTS], "starts", 'q', 1, 0);
+    TAKE(soff, o[EP_SOFF], "start_offsets", 'q', 1, 0);
+    TAKE(ents, o[EP_ENTS], "entries", 'q', 1, 0);
+    TAKE(eoff, o[EP_EOFF], "entry_offsets", 'q', 1, 0);
+    TAKE(RS, o[EP_RS], "region_s", 'd', 2, 0);
+    TAKE(RTAU, o[EP_RTAU], "region_tau", 'd', 2, 0);
+    TAKE(RA, o[EP_RA], "region_A", 'd', 3, 0);
+    TAKE(RB, o[EP_RB], "region_b", 'd', 2, 0);
+    TAKE(RC, o[EP_RC], "region_c", 'd', 2, 0);
+    TAKE(RTLO, o[EP_RTLO], "region_t_lo", 'd', 1, 0);
+    TAKE(RTHI, o[EP_RTHI], "region_t_hi", 'd', 1, 0);
+    TAKE(RREF, o[EP_RREF], "region_ref", 'd', 2, 0);
+    TAKE(edge_hit, o[EP_EHIT], "edge_hit", 'q', 1, 1);
+    TAKE(hit_point, o[EP_HITPT], "hit_point", 'q', 1, 1);
     Py_ssize_t E = dim(&B, EP_A, 0), nC = dim(&B, EP_S, 0), P = dim(&B, EP_PAIRW, 1);
     Py_ssize_t M = dim(&B, EP_WPT, 0), W = dim(&B, EP_WPT, 1), K = dim(&B, EP_KINDS, 0);
     Py_ssize_t L = dim(&B, EP_POINTS, 0);
@@ -1443,8 +1739,17 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
         || SHAPE(EP_ISPROBE, "is_probe", "(L,)", L) || SHAPE(EP_PROVED, "proved", "(L,)", L)
         || SHAPE(EP_PROBE, "probe", "(L,)", L) || SHAPE(EP_ENV, "env", "(L, 6)", L, nb)
         || SHAPE(EP_MOVING, "moving", "(L, M, 6)", L, M, nb)
-        || SHAPE(EP_SELF, "self_", "(L, P)", L, P))
+        || SHAPE(EP_SELF, "self_", "(L, P)", L, P)
+        || SHAPE(EP_EHIT, "edge_hit", "(E,)", E) || SHAPE(EP_HITPT, "hit_point", "(E,)", E))
         goto fail;
+    if (region_tables(&B, &R, M) < 0)
+        goto fail;
+    R.cont = cont; /* CONTINUOUS, as contains hands it to region_pairs */
+    if (rstride < 1) {
+        PyErr_Format(PyExc_ValueError, "edge_pass(): region_stride must be >= 1, got %lld",
+                     rstride);
+        goto fail;
+    }
     if (indices_ok(&B, ca, E, 1, INT64_MIN, nC, "cert_a", "a certificate row or < 0")
         || indices_ok(&B, cb, E, 1, INT64_MIN, nC, "cert_b", "a certificate row or < 0")
         || indices_ok(&B, wp_n, M, 1, 1, W + 1, "wp_n", "1 .. W waypoints")
@@ -1508,6 +1813,9 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     X.cRXY = X.cDS + (size_t)m * P;
     X.cDM = X.cRXY + m;
     X.und = und;
+    X.R = R.G ? &R : NULL;
+    X.rstride = (int64_t)rstride;
+    X.edge_hit = edge_hit, X.hit_point = hit_point;
     Py_ssize_t nprobes = hf_edge_pass(&X);
     PyMem_Free(big);
     PyMem_Free(und);
@@ -1550,8 +1858,11 @@ static PyMethodDef methods[] = {
      "RXY, DM, REF, lever, pair_w, continuous, wp_t, wp_x, wp_n, l0, dh_d, dh_off, dh_r, "
      "dh_alpha, dh_joint, cap, kinds, centers, rot, size, ext, mkinds, mrot, msize, mext, "
      "pairs, influence, stride, margin, points, times, edge_index, known_free, is_probe, "
-     "proved, probe, env, moving, self_) -> (m, probes): the first half of the cached-free "
-     "edge check (see highfive/collision/ckernels.py)"},
+     "proved, probe, env, moving, self_, grid_f, grid_i, grid_moving, starts, "
+     "start_offsets, entries, entry_offsets, region_s, region_tau, region_A, region_b, "
+     "region_c, region_t_lo, region_t_hi, region_ref, region_stride, edge_hit, hit_point) "
+     "-> (m, probes): the cached-free edge check up to Drake's step (see "
+     "highfive/collision/ckernels.py)"},
     {NULL, NULL, 0, NULL},
 };
 

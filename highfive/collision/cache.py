@@ -45,6 +45,7 @@ import functools
 import hashlib
 import inspect
 import io
+import itertools
 import json
 import math
 import zipfile
@@ -155,6 +156,9 @@ class _CSR:
         return qi, self.entries[np.repeat(lo, counts) + offsets].astype(np.int64)
 
 
+_GRID_VERSIONS = itertools.count(1)
+
+
 class _MultiGrid:
     """Grids of cells 1, 2, 4, ... times ``cell`` over (q1, q2), each with and without
     q3 bins, flattened into one key space behind one sorted table.
@@ -164,6 +168,8 @@ class _MultiGrid:
     whole circle go to the level's plain (q1, q2) cells, the others to its q3-binned
     cells. A query looks up its own cell on every level with one table lookup.
     """
+
+    MERGE_KEYS = 2048  # pending keys beyond this are merged into the main table
 
     def __init__(self, lower, upper, cell: float, yaw_bins: int, levels: int = 6):
         self.cell = cell
@@ -179,9 +185,12 @@ class _MultiGrid:
         self.plain = cells  # keys [base, base + cells) are plain, the rest binned
         self.main = _CSR(int(per_level.sum()))
         self.pending = _CSR(int(per_level.sum()))
+        self.version = 0  # a new number (unique across grids) at every change of the entries
+        self._tables = None
         self.clear()
 
     def clear(self):
+        self.version = next(_GRID_VERSIONS)
         self._pend_keys: list[np.ndarray] = []
         self._pend_ents: list[np.ndarray] = []
         self._dirty = False
@@ -233,6 +242,7 @@ class _MultiGrid:
         self._pend_keys.append(keys.astype(np.int32))
         self._pend_ents.append(entries[owner].astype(np.int32))
         self._dirty = True
+        self.version = next(_GRID_VERSIONS)
 
     def insert(self, entry: int, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
         self.insert_many(np.array([entry]), np.atleast_2d(xy_lo), np.atleast_2d(xy_hi),
@@ -243,7 +253,7 @@ class _MultiGrid:
             return
         keys = np.concatenate(self._pend_keys)
         ents = np.concatenate(self._pend_ents)
-        if len(keys) > 2048:
+        if len(keys) > self.MERGE_KEYS:
             # the main table is sorted: a stable sort of main + sorted pending merges runs
             order = np.argsort(keys, kind="stable")
             self.main.build(np.concatenate([self.main.keys, keys[order]]),
@@ -254,6 +264,21 @@ class _MultiGrid:
             self._pend_keys, self._pend_ents = [keys], [ents]
             self.pending.build(keys, ents)
         self._dirty = False
+
+    def tables(self) -> tuple:
+        """The grid as flat arrays for the compiled scan (``hf_region_hit`` in
+        ``_ckernels.c``): (floats (2 + L,): lower corner and cell sizes; ints (4 L + 1,):
+        nx, ny, base, plain per level and the q3 bins; the main and pending tables' start
+        and entry arrays, int64). Made again only after a change."""
+        self._refresh()
+        if self._tables is None or self._tables[0] != self.version:
+            f = np.concatenate([self.lo, self.sizes]).astype(float)
+            i = np.concatenate([self.nx, self.ny, self.base, self.plain, [self.nb]]
+                               ).astype(np.int64)
+            csr = [(c.start.astype(np.int64), c.entries.astype(np.int64))
+                   for c in (self.main, self.pending)]
+            self._tables = (self.version, f, i, csr)
+        return self._tables[1:]
 
     def candidates(self, Q: np.ndarray):
         """Pairs (query index, entry id) of the entries registered in each query's cells."""
@@ -511,6 +536,43 @@ class CSpaceCache:
             qs.append(a)
             rs.append(b)
         return np.concatenate(qs), np.concatenate(rs)
+
+    def region_tables(self) -> tuple | None:
+        """The region index and the regions as the compiled region scan takes them
+        (the region arguments of :func:`highfive.collision.ckernels.edge_pass`), or None
+        without regions. The grids come in the order :meth:`contains` tests them (the
+        static one, then each moving obstacle's), so the scan finds the region contains
+        would (the first containing candidate). Views of the stores: valid until the
+        next change of the regions."""
+        R = self.regions
+        n = R.n
+        if n == 0:
+            return None
+        grids = [(-1, self._grid)] + [(self._moving_index[self.obstacles[oid]], grid)
+                                      for oid, grid in self._moving_grids.items()]
+        key = tuple((m, g.version) for m, g in grids)
+        packed = self.__dict__.get("_packed")
+        if packed is None or packed[0] != key:
+            parts = [(m, *g.tables()) for m, g in grids]
+            gf = np.stack([p[1] for p in parts])
+            gi = np.stack([p[2] for p in parts])
+            gm = np.array([p[0] for p in parts], dtype=np.int64)
+            starts, ents, soff, eoff = [], [], [], []
+            ns = ne = 0
+            for p in parts:
+                for st, en in p[3]:
+                    soff.append(ns)
+                    eoff.append(ne)
+                    starts.append(st)
+                    ents.append(en)
+                    ns += len(st)
+                    ne += len(en)
+            packed = (key, (gf, gi, gm, np.concatenate(starts), np.array(soff, np.int64),
+                            np.concatenate(ents), np.array(eoff, np.int64)))
+            self.__dict__["_packed"] = packed
+        c = R.cols
+        return packed[1] + (c["s"][:n], c["tau"][:n], c["A"][:n], c["b"][:n], c["c"][:n],
+                            c["t_lo"][:n], c["t_hi"][:n], c["ref"][:n])
 
     def candidates_per_query(self, Q, t=0.0) -> float:
         """Mean number of obstacle regions the index hands a query (static and moving)."""

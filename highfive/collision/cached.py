@@ -484,7 +484,15 @@ class CachedChecker:
                                                         CERT_MARGIN)
         # its time (probe bounds included) counts as cache time, not bound time
         r = ckernels.edge_pass(self._edge_scene, A, B, ta, tb, ends[:n], ends[n:],
-                               ckernels.cert_store(self.cache), self.advance_stride)
+                               ckernels.cert_store(self.cache), self.advance_stride,
+                               self.cache.region_tables(), self.REGION_STRIDE)
+        free = r.edge_hit < 0
+        if not free.all():
+            # one hit per edge decided by a region (the first found)
+            which = r.edge_hit[~free]
+            self._hits += len(which)
+            np.add.at(self.cache.regions.cols["hits"], which, 1)
+            np.add.at(self._hits_by_body, self.cache.regions["body"][which], 1)
         if len(r.probe):
             self._add_certificates(r.points[r.probe], r.proved[r.probe], r.env,
                                    r.times[r.probe], d_self=r.self_,
@@ -492,8 +500,7 @@ class CachedChecker:
             self._bound_queries += len(r.probe)
         self._cache_time += time.perf_counter() - start
         self._queries += len(r.points)
-        free = np.ones(n, dtype=bool)
-        return self._finish_points(r.points, r.edge_index, r.times, n, free, r.known_free)
+        return self._exact_step(r.points, r.edge_index, r.times, free, r.known_free)
 
     def _check_points(self, points, edge_index, times, num_edges, ends=None) -> np.ndarray:
         """Decide edges from their interpolated points: cache first, Drake for the rest.
@@ -597,6 +604,12 @@ class CachedChecker:
                 np.add.at(self._hits_by_body, self.cache.regions["body"][which[hit]], 1)
                 free[np.unique(edge_index[rest[hit]])] = False
         self._cache_time += time.perf_counter() - start
+        return self._exact_step(points, edge_index, times, free, known_free)
+
+    def _exact_step(self, points, edge_index, times, free, known_free) -> np.ndarray:
+        """Drake's coarse-to-fine check of the points of the undecided edges that are not
+        known free, and the learning of what it finds; the edges' verdicts."""
+        num_edges = len(free)
         self._free_hits += int((known_free & free[edge_index]).sum())
         skip = known_free | ~free[edge_index]
         if (~skip).any():
@@ -611,6 +624,9 @@ class CachedChecker:
         return free
 
     TRACK_STRIDE = 6
+    # the fused pass's coarse region scan: every REGION_STRIDE-th undecided point of an
+    # edge (and its last) before the probes
+    REGION_STRIDE = 4
     WITNESSES_PER_COLLISION = 1  # regions learned per colliding configuration
 
     def _track_certificates(self, points, edge_index, times) -> np.ndarray:

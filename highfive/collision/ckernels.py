@@ -199,10 +199,20 @@ class EdgePass(NamedTuple):
     env: np.ndarray  # (P, 6) the probes' bounds to the static obstacles
     moving: np.ndarray  # (P, M, 6) to each moving obstacle, at the probe's time
     self_: np.ndarray  # (P, npairs) per robot pair
+    edge_hit: np.ndarray  # (E,) int64 the region that decided the edge colliding (-1: none)
+    hit_point: np.ndarray  # (E,) int64 the point found in it (-1: none)
 
 
-def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, stride) -> EdgePass:
-    """The first half of the cached-free edge check of a batch of edges, in one call.
+# the region arguments of edge_pass without regions (G = 0 grids)
+_NO_REGIONS = (np.zeros((0, 3)), np.zeros((0, 5), np.int64), np.zeros(0, np.int64),
+               np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64),
+               np.zeros(0, np.int64), np.zeros((0, 7)), np.zeros((0, 7)), np.zeros((0, 1, 7)),
+               np.zeros((0, 1)), np.zeros((0, 1)), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
+
+
+def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, stride,
+              regions=None, region_stride: int = 4) -> EdgePass:
+    """The cached-free edge check of a batch of edges up to Drake's step, in one call.
 
     Exactly what ``CachedChecker.are_edges_free`` and ``_check_points`` compute before
     the region step (``free_space``, ``learn``, ``edge_certificates``, no
@@ -213,6 +223,17 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     of an edge and its last) with the bounds of ``ClearanceBound.compiled`` at their
     times, proved free when every bound exceeds ``scene.margin``; the undecided points
     between two probes tested against the certificates the proved probes become.
+
+    With ``regions`` (:meth:`highfive.collision.cache.CSpaceCache.region_tables`), the
+    obstacle regions take part, edge by edge: after the end certificates, every
+    ``region_stride``-th still-undecided point of the edge and its last one are looked
+    up in the region index (the coarse scan); the first one found in a region decides
+    the edge colliding (``edge_hit``: that region, ``hit_point``: the point) and the
+    edge gets no probes. Otherwise the probes run, then the points still undecided
+    are looked up (the fine scan), again up to the first hit. Each point finds the
+    region ``CSpaceCache.contains(..., return_region=True)`` would. Region hit counts
+    are the caller's (one per decided edge). Without ``regions``: no region stage,
+    ``edge_hit`` all -1.
 
     The caller appends those certificates, in probe order, as ``_add_certificates``
     does: ``Q = points[probe]``, proved rows ``proved[probe]``, bounds ``env``,
@@ -244,11 +265,14 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     env = _empty((m, 6))
     moving = _empty((m, M, 6))
     self_ = _empty((m, P))
+    edge_hit = _empty(E, _INT)
+    hit_point = _empty(E, _INT)
     _, k = _c.edge_pass(A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step,
                         cert_a, cert_b, *certs, scene.lever, scene.pair_w, scene.continuous,
                         scene.wp_t, scene.wp_x, scene.wp_n, scene.l0, *scene.dh, scene.cap,
                         *scene.static, *scene.moving, scene.pairs, scene.influence, int(stride),
                         scene.margin, points, times, edge_index, known_free, is_probe, proved,
-                        probe, env, moving, self_)
+                        probe, env, moving, self_, *(_NO_REGIONS if regions is None else regions),
+                        int(region_stride), edge_hit, hit_point)
     return EdgePass(points, times, edge_index, known_free, is_probe, proved, probe[:k],
-                    env[:k], moving[:k], self_[:k])
+                    env[:k], moving[:k], self_[:k], edge_hit, hit_point)

@@ -1,0 +1,263 @@
+"""The region stage of the fused edge pass (``ckernels.edge_pass(..., regions=...)``)
+against the numpy pieces it replaces.
+
+Per point: the compiled scan of the region index finds exactly the region
+``CSpaceCache.contains(..., return_region=True)`` finds (numpy candidate lookup, the
+region_pairs test), for static regions and for a moving obstacle's regions transported
+to the query's time, on points inside, outside, on wrapped angles and off the grid, with
+the index split between its main and pending tables.
+
+Per edge: after the end certificates, the coarse scan (every ``region_stride``-th
+undecided point and the last) decides an edge colliding at its first hit, and such an
+edge gets no probes; the other edges get exactly the probes, bounds and verdicts of the
+pass without regions, then the fine scan of their still undecided points finds the first
+hit in point order. The reference composes ``edge_pass`` without regions (per-edge
+independent) with ``contains``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import identical
+
+from highfive.collision import ckernels
+from highfive.collision.cache import CERT_MARGIN
+from highfive.collision.cached import CachedChecker
+
+TWO_PI = 2 * math.pi
+
+
+def learned(scenario, seed, n_regions):
+    """A certified free-space checker that has learned regions from random collisions."""
+    checker = CachedChecker(scenario, free_space=True)
+    rng = np.random.default_rng(seed)
+    space = checker.space
+    t_choices = [0.0, 5.0, 12.5, 20.0] if not checker.is_static else [0.0]
+    while checker.cache.num_regions < n_regions:
+        Q = space.sample(rng, 64)
+        t = float(rng.choice(t_choices))
+        bad = ~checker.exact.are_configs_free(Q, t)
+        if bad.any():
+            checker.learn_collisions(Q[bad][:8], t)
+    return checker
+
+
+def near_regions(checker, rng, n):
+    """Configurations near the regions' witnesses (inside, on the edge, outside), with
+    wrapped representatives of q3 and q7."""
+    R = checker.cache.regions
+    s = R["s"][rng.integers(0, R.n, n)].copy()
+    s += rng.normal(0, 1, s.shape) * rng.choice([0.0, 1e-3, 0.02, 0.1, 0.5], (n, 1))
+    s[::5, 2] += TWO_PI * rng.integers(-2, 3, len(s[::5]))
+    s[1::7, 6] -= TWO_PI
+    s[2::11, :2] += 40.0  # far off the grid: clipped cells
+    return s
+
+
+def contains_first(cache, Q, t):
+    """contains(..., return_region=True), leaving the region hit counts untouched."""
+    hits = cache.regions.cols["hits"].copy()
+    hit, which = cache.contains(Q, t, return_region=True)
+    cache.regions.cols["hits"][:] = hits
+    return hit, which
+
+
+def scan(checker, A, B, ta, tb, stride, region_stride, ends=None):
+    n = len(A)
+    if ends is None:
+        ends = (np.full(n, -1, np.int64), np.full(n, -1, np.int64))
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    return ckernels.edge_pass(scene, A, B, ta, tb, ends[0], ends[1],
+                              ckernels.cert_store(checker.cache), stride,
+                              checker.cache.region_tables(), region_stride)
+
+
+@pytest.mark.parametrize("name", ["rooms", "missions"])
+def test_point_scan_finds_the_region_contains_finds(request, name):
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = learned(scenario, 3, 60)
+    cache = checker.cache
+    rng = np.random.default_rng(11)
+    Q = np.concatenate([near_regions(checker, rng, 1500), checker.space.sample(rng, 300)])
+    moving = not checker.is_static
+    t = rng.choice([0.0, 5.0, 12.5, 20.0, 31.0], len(Q)) if moving else np.zeros(len(Q))
+    if moving:
+        assert cache._moving_grids, "the scenario's moving obstacle has regions"
+    # zero-length edges: both points are q, the coarse scan tests the first
+    got = scan(checker, Q, Q, t, t, 0, 1)
+    hit, which = contains_first(cache, Q, t)
+    identical(got.edge_hit, np.where(hit, which, -1), "edge_hit vs contains")
+    identical(got.hit_point, np.where(hit, 2 * np.arange(len(Q)), -1), "hit_point")
+    assert 100 < hit.sum() < len(Q) - 100, hit.sum()  # both verdicts, many times
+
+
+def test_point_scan_with_main_and_pending_tables(rooms_scenario):
+    checker = learned(rooms_scenario, 5, 30)
+    cache = checker.cache
+    grid = cache._grid
+    grid.MERGE_KEYS = 64  # merge early: both tables in use with few regions
+    rng = np.random.default_rng(2)
+    Q0 = near_regions(checker, rng, 800)
+    both = 0
+    for _ in range(60):  # pending grows past 2048 keys and is merged into main, then more
+        Q = checker.space.sample(rng, 64)
+        bad = ~checker.exact.are_configs_free(Q, 0.0)
+        checker.learn_collisions(Q[bad], 0.0)
+        grid._refresh()
+        got = scan(checker, Q0, Q0, np.zeros(len(Q0)), np.zeros(len(Q0)), 0, 1)
+        hit, which = contains_first(cache, Q0, 0.0)
+        identical(got.edge_hit, np.where(hit, which, -1), "edge_hit vs contains")
+        both += bool(len(grid.main.keys) and len(grid.pending.keys))
+        if both >= 2:
+            break
+    assert both >= 2, "the main and the pending tables in use"
+
+
+def reference(checker, A, B, ta, tb, ends, stride, region_stride):
+    """edge_pass without regions composed with contains (see the module docstring)."""
+    cache = checker.cache
+    scene = ckernels.edge_pass_scene(checker.space, cache, checker.bound, CERT_MARGIN)
+    certs = ckernels.cert_store(cache)
+    base = ckernels.edge_pass(scene, A, B, ta, tb, ends[0], ends[1], certs, 0)
+    full = ckernels.edge_pass(scene, A, B, ta, tb, ends[0], ends[1], certs, stride)
+    E = len(A)
+    edge_hit = np.full(E, -1, np.int64)
+    hit_point = np.full(E, -1, np.int64)
+    known_free = base.known_free.copy()
+    coarse_hit = np.zeros(E, bool)
+    for e in range(E):
+        pts = np.flatnonzero(base.edge_index == e)
+        und = pts[~base.known_free[pts]]
+        if len(und) == 0:
+            continue
+        u = np.arange(len(und))
+        coarse = (u % region_stride == 0) | (u == len(und) - 1)
+        hit, which = contains_first(cache, base.points[und], base.times[und])
+        first = np.flatnonzero(hit & coarse)
+        if len(first):
+            edge_hit[e], hit_point[e] = which[first[0]], und[first[0]]
+            coarse_hit[e] = True
+            continue
+        known_free[pts] = full.known_free[pts]
+        fine = np.flatnonzero(hit & ~coarse & ~full.known_free[und])
+        if len(fine):
+            edge_hit[e], hit_point[e] = which[fine[0]], und[fine[0]]
+    keep = ~coarse_hit[full.edge_index[full.probe]]
+    return base, full, edge_hit, hit_point, known_free, keep
+
+
+def edge_batches(checker, rng, count):
+    space = checker.space
+    R = checker.cache.regions
+    for b in range(count):
+        E = int(rng.integers(1, 16))
+        A = space.sample(rng, E)
+        if b % 3 == 0:  # towards a region's witness: many hits, some at the ends only
+            target = R["s"][rng.integers(0, R.n, E)]
+        else:
+            target = space.sample(rng, E)
+        d = space.difference(A, target)
+        B = A + d * rng.choice([0.3, 0.7, 1.0, 1.2], (E, 1))
+        if b % 3 == 1:  # through a witness, grazing its region: a few points inside
+            s = R["s"][rng.integers(0, R.n, E)]
+            w = rng.normal(size=(E, 7)) * rng.choice([0.05, 0.2, 0.6], (E, 1))
+            off = rng.normal(size=(E, 7)) * rng.choice([0.0, 0.01, 0.03], (E, 1))
+            A, B = s + off - w * rng.uniform(0.2, 0.8, (E, 1)), s + off + w
+        B[:, :2] = np.clip(B[:, :2], space.lower[:2], space.upper[:2])
+        if checker.is_static:
+            t_a = t_b = np.zeros(E)
+        else:
+            t_a = rng.choice([0.0, 10.0, rng.uniform(0, 20)], E)
+            t_b = t_a + rng.choice([0.0, rng.uniform(0, 5)], E)
+        yield A, B, t_a, t_b
+
+
+@pytest.mark.parametrize("name,region_stride", [("rooms", 4), ("missions", 4),
+                                                ("arch", 1), ("arch", 7)])
+def test_edge_region_stage_equals_its_reference(request, name, region_stride):
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = learned(scenario, 1, 40)
+    rng = np.random.default_rng(4)
+    # certificates for the ends and the probes' neighbours
+    for A, B, t_a, t_b in edge_batches(checker, rng, 4):
+        checker.are_edges_free(A, B, t_a, t_b)
+    counts = dict.fromkeys(["coarse", "fine", "free_edges", "probes"], 0)
+    stride = checker.advance_stride
+    for A, B, t_a, t_b in edge_batches(checker, rng, 30):
+        n = len(A)
+        ends = checker._end_certificates(np.concatenate([A, B]), np.concatenate([t_a, t_b]))
+        ends = (ends[:n], ends[n:])
+        got = scan(checker, A, B, t_a, t_b, stride, region_stride, ends)
+        base, full, edge_hit, hit_point, known_free, keep = reference(
+            checker, A, B, t_a, t_b, ends, stride, region_stride)
+        identical(got.points, base.points, "points")
+        identical(got.edge_hit, edge_hit, "edge_hit")
+        identical(got.hit_point, hit_point, "hit_point")
+        identical(got.known_free, known_free, "known_free")
+        identical(got.probe, full.probe[keep], "probes")
+        identical(got.proved[got.probe], full.proved[full.probe[keep]], "proved")
+        identical(got.env, full.env[keep], "env")
+        identical(got.moving, full.moving[keep], "moving")
+        identical(got.self_, full.self_[keep], "self")
+        counts["coarse"] += int(((edge_hit >= 0) & ~np.isin(np.arange(n),
+                                                           got.edge_index[got.probe])).sum())
+        counts["fine"] += int(((edge_hit >= 0) & np.isin(np.arange(n),
+                                                        got.edge_index[got.probe])).sum())
+        counts["free_edges"] += int((edge_hit < 0).sum())
+        counts["probes"] += len(got.probe)
+    # both scans decided edges (with stride 1 the coarse scan tests every point) and some
+    # edges stayed undecided by regions
+    assert counts["coarse"] > 0 and counts["free_edges"] > 0, counts
+    assert (counts["fine"] > 0) == (region_stride > 1), counts
+
+
+def test_checker_verdicts_unchanged_by_the_region_stage(rooms_scenario):
+    """The cached-free checker with the region stage says what the exact checker says."""
+    checker = learned(rooms_scenario, 9, 50)
+    rng = np.random.default_rng(8)
+    wrong = 0
+    total = 0
+    for A, B, t_a, t_b in edge_batches(checker, rng, 25):
+        got = checker.are_edges_free(A, B, t_a, t_b)
+        want = checker.exact.are_edges_free(A, B, t_a, t_b)
+        wrong += int((got != want).sum())
+        total += len(A)
+    assert wrong == 0 and total > 100
+
+
+def test_region_tables_are_refused_when_inconsistent(rooms_scenario):
+    checker = learned(rooms_scenario, 2, 10)
+    tables = checker.cache.region_tables()
+    A = checker.space.sample(np.random.default_rng(0), 3)
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    ok = np.full(3, -1, np.int64)
+    certs = ckernels.cert_store(checker.cache)
+
+    def run(t, region_stride=4):
+        return ckernels.edge_pass(scene, A, A, 0.0, 0.0, ok, ok, certs, 5, t, region_stride)
+
+    run(tables)
+    bad_entries = list(tables)
+    bad_entries[5] = tables[5].copy()
+    bad_entries[5][0] = checker.cache.num_regions  # a region row that does not exist
+    with pytest.raises(IndexError, match="entries"):
+        run(tuple(bad_entries))
+    bad_starts = list(tables)
+    bad_starts[3] = tables[3].copy()
+    bad_starts[3][5] = 10**9
+    with pytest.raises((ValueError, IndexError), match="starts"):
+        run(tuple(bad_starts))
+    bad_moving = list(tables)
+    bad_moving[2] = np.array([0], np.int64)  # rooms has no moving obstacle
+    with pytest.raises(IndexError, match="grid_moving"):
+        run(tuple(bad_moving))
+    bad_grid = list(tables)
+    bad_grid[1] = tables[1].copy()
+    bad_grid[1][0, 0] += 1  # nx of level 0 no longer matches its plain cells
+    with pytest.raises(ValueError, match="inconsistent"):
+        run(tuple(bad_grid))
+    with pytest.raises(ValueError, match="region_stride"):
+        run(tables, 0)
