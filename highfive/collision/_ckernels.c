@@ -589,10 +589,12 @@ static inline int hf_in_region(const HfRegions *R, const double *q, int64_t r,
 
 /* The first region containing q (-1: none); pos (M, 3): the moving obstacles at q's
  * time. */
+#define HF_MAX_LEVELS 32
 static int64_t hf_region_hit(const HfRegions *R, const double *q, const double *pos)
 {
     const Py_ssize_t L = R->L;
     double shift[3];
+    int64_t keys[2 * HF_MAX_LEVELS];
     for (Py_ssize_t g = 0; g < R->G; g++) {
         const double *f = R->gf + g * (2 + L);
         const int64_t *gi = R->gi + g * (4 * L + 1);
@@ -604,29 +606,30 @@ static int64_t hf_region_hit(const HfRegions *R, const double *q, const double *
             y = q[1] - pos[m * 3 + 1];
         }
         const int64_t bin = hf_yaw_bin(q[2], nb);
+        /* the query's keys: the plain cell of every level, then the q3-binned ones */
+        for (Py_ssize_t l = 0; l < L; l++) {
+            const int64_t nx = gi[l], ny = gi[L + l], base = gi[2 * L + l];
+            const int64_t plain = gi[3 * L + l];
+            const double size = f[2 + l];
+            const int64_t i = hf_cell(floor((x - f[0]) / size), nx - 1);
+            const int64_t j = hf_cell(floor((y - f[1]) / size), ny - 1);
+            const int64_t flat = i * ny + j;
+            keys[l] = base + flat;
+            keys[L + l] = base + plain + flat * nb + bin;
+        }
+        if (m < 0)
+            shift[0] = shift[1] = shift[2] = 0.0;
         for (int c = 0; c < 2; c++) {
             const int64_t *st = R->starts + R->soff[2 * g + c];
             const int64_t *en = R->ents + R->eoff[2 * g + c];
-            for (int binned = 0; binned < 2; binned++) {
-                for (Py_ssize_t l = 0; l < L; l++) {
-                    const int64_t nx = gi[l], ny = gi[L + l], base = gi[2 * L + l];
-                    const int64_t plain = gi[3 * L + l];
-                    const double size = f[2 + l];
-                    const int64_t i = hf_cell(floor((x - f[0]) / size), nx - 1);
-                    const int64_t j = hf_cell(floor((y - f[1]) / size), ny - 1);
-                    const int64_t flat = i * ny + j;
-                    const int64_t key = binned ? base + plain + flat * nb + bin : base + flat;
-                    for (int64_t p = st[key]; p < st[key + 1]; p++) {
-                        const int64_t r = en[p];
-                        if (m >= 0) {
-                            for (int a = 0; a < 3; a++)
-                                shift[a] = pos[m * 3 + a] - R->REF[r * 3 + a];
-                        } else {
-                            shift[0] = shift[1] = shift[2] = 0.0;
-                        }
-                        if (hf_in_region(R, q, r, shift))
-                            return r;
-                    }
+            for (Py_ssize_t k = 0; k < 2 * L; k++) {
+                for (int64_t p = st[keys[k]]; p < st[keys[k] + 1]; p++) {
+                    const int64_t r = en[p];
+                    if (m >= 0)
+                        for (int a = 0; a < 3; a++)
+                            shift[a] = pos[m * 3 + a] - R->REF[r * 3 + a];
+                    if (hf_in_region(R, q, r, shift))
+                        return r;
                 }
             }
         }
@@ -1536,9 +1539,9 @@ static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M)
     R->G = G;
     if (G == 0)
         return 0;
-    if (L < 1) {
-        PyErr_Format(PyExc_ValueError, "%s(): grid_f must have shape (G, 2 + L), L >= 1",
-                     B->fn);
+    if (L < 1 || L > HF_MAX_LEVELS) {
+        PyErr_Format(PyExc_ValueError, "%s(): grid_f must have shape (G, 2 + L), "
+                     "1 <= L <= %d", B->fn, HF_MAX_LEVELS);
         return -1;
     }
     const Py_ssize_t ns = dim(B, EP_STARTS, 0), ne = dim(B, EP_ENTS, 0);

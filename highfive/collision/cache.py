@@ -107,9 +107,9 @@ class _Store:
         self.n += 1
         return i
 
-    def extend(self, **values) -> np.ndarray:
-        """Append rows given as arrays with a leading axis of equal length; their ids."""
-        k = len(next(iter(values.values())))
+    def extend(self, k: int, **values) -> np.ndarray:
+        """Append k rows given as arrays with a leading axis of length k (or values
+        broadcast to every row); their ids."""
         while self.n + k > self.cap:
             self._alloc(self.cap * 2)
         for name, v in values.items():
@@ -143,7 +143,9 @@ class _CSR:
     def build(self, keys: np.ndarray, entries: np.ndarray):
         order = np.argsort(keys, kind="stable")
         self.keys, self.entries = keys[order], entries[order]
-        self.start = np.searchsorted(self.keys, np.arange(self.num_keys + 1)).astype(np.int64)
+        # start[k] = number of keys below k (what searchsorted(keys, arange) gives)
+        self.start = np.zeros(self.num_keys + 1, np.int64)
+        np.cumsum(np.bincount(self.keys, minlength=self.num_keys), out=self.start[1:])
 
     def pairs(self, qkeys: np.ndarray):
         lo, hi = self.start[qkeys], self.start[qkeys + 1]
@@ -275,8 +277,7 @@ class _MultiGrid:
             f = np.concatenate([self.lo, self.sizes]).astype(float)
             i = np.concatenate([self.nx, self.ny, self.base, self.plain, [self.nb]]
                                ).astype(np.int64)
-            csr = [(c.start.astype(np.int64), c.entries.astype(np.int64))
-                   for c in (self.main, self.pending)]
+            csr = [(c.start, c.entries.astype(np.int64)) for c in (self.main, self.pending)]
             self._tables = (self.version, f, i, csr)
         return self._tables[1:]
 
@@ -664,20 +665,27 @@ class CSpaceCache:
         M = max(1, len(self.moving))
         t0 = np.broadcast_to(np.asarray(t0, float), (n,))
         first = self.certs.n
-        P = max(1, len(self.robot_pairs))
-        ref = np.zeros((n, M, 3))
-        for name, m in self._moving_index.items():
-            ref[:, m] = np.atleast_2d(self.position(name, t0))
-        dm = (np.full((n, M, NB), np.inf) if d_moving is None
-              else np.asarray(d_moving, float) - CERT_MARGIN)
-        ds = np.full((n, P), np.inf) if d_self is None else np.asarray(d_self, float) - CERT_MARGIN
         # every body moves at least |dq1| + |dq2| with the base: the environment
         # clearances bound it (self distances do not change with the base)
-        r_xy = np.minimum(D.min(axis=1), dm.reshape(n, -1).min(axis=1))
-        born = self._clock + 1 + np.arange(n)
+        r_xy = D.min(axis=1)
+        if d_moving is None:
+            dm = np.inf  # the store's fill value
+        else:
+            dm = np.asarray(d_moving, float) - CERT_MARGIN
+            if dm.size:
+                np.minimum(r_xy, dm.reshape(n, -1).min(axis=1), out=r_xy)
+        ds = np.inf if d_self is None else np.asarray(d_self, float) - CERT_MARGIN
+        values = {"s": S, "d": D, "d_moving": dm, "d_self": ds, "t0": t0, "hits": 0,
+                  "born": np.arange(self._clock + 1, self._clock + 1 + n), "r_xy": r_xy}
         self._clock += n
-        ids = self.certs.extend(s=S, d=D, d_moving=dm, d_self=ds, ref=ref, t0=t0,
-                                hits=np.zeros(n, np.int64), born=born, r_xy=r_xy)
+        if self._moving_index:
+            ref = np.zeros((n, M, 3))
+            for name, m in self._moving_index.items():
+                ref[:, m] = np.atleast_2d(self.position(name, t0))
+            values["ref"] = ref
+        else:
+            values["ref"] = 0.0
+        ids = self.certs.extend(n, **values)
         assert ids[0] == first
         # indexed lazily, when certified_free needs the index (edges test known ids)
         return ids

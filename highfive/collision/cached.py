@@ -275,11 +275,14 @@ class CachedChecker:
 
     def _add_certificates(self, Q, proved, env, tt, **kwargs) -> np.ndarray:
         """Certificates at the proved-free rows of Q; ids per row (-1: none)."""
+        if proved.all():  # no selection to make (the common case of node ends)
+            return self.cache.add_certificates(Q, env, t0=tt, **kwargs)
         idx = np.flatnonzero(proved)
         ids = np.full(len(Q), -1, dtype=np.int64)
-        ids[idx] = self.cache.add_certificates(
-            Q[idx], env[idx], t0=tt[idx],
-            **{k: (None if v is None else v[idx]) for k, v in kwargs.items()})
+        if len(idx):
+            ids[idx] = self.cache.add_certificates(
+                Q[idx], env[idx], t0=tt[idx],
+                **{k: (None if v is None else v[idx]) for k, v in kwargs.items()})
         return ids
 
     @staticmethod
@@ -380,8 +383,15 @@ class CachedChecker:
             self._node_cert.clear()
             self._node_epoch = self.cache.cert_epoch
         tt = np.broadcast_to(np.asarray(t, dtype=float), (len(E),))
-        keys = [row.tobytes() + tt[i].tobytes() for i, row in enumerate(E)]
-        ids = np.array([self._node_cert.get(k, -2) for k in keys], dtype=np.int64)
+        # a key per end: its 7 coordinates and its time, as bytes (one conversion)
+        X = np.empty((len(E), 8))
+        X[:, :7] = E
+        X[:, 7] = tt
+        raw = X.tobytes()
+        keys = [raw[i:i + 64] for i in range(0, len(raw), 64)]
+        get = self._node_cert.get
+        if all(get(k) is not None for k in keys):
+            return np.array([get(k) for k in keys], dtype=np.int64)
         for _ in range(3):  # an eviction inside certify() invalidates the ids known so far
             missing = [i for i, k in enumerate(keys) if k not in self._node_cert]
             if not missing:
