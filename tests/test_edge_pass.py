@@ -419,7 +419,7 @@ def test_edge_pass_rejects_bad_arguments(box_scenario):
                             scene.pair_w, scene.continuous, scene.wp_t, scene.wp_x, scene.wp_n,
                             scene.l0, *scene.dh, scene.cap, *scene.static, *scene.moving,
                             scene.pairs, scene.influence, 5, scene.margin, *out,
-                            *ckernels._NO_REGIONS, 4, np.empty(2, np.int64),
+                            *ckernels._NO_REGIONS, 4, False, np.empty(2, np.int64),
                             np.empty(2, np.int64))
 
 

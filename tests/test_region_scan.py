@@ -261,3 +261,87 @@ def test_region_tables_are_refused_when_inconsistent(rooms_scenario):
         run(tuple(bad_grid))
     with pytest.raises(ValueError, match="region_stride"):
         run(tables, 0)
+
+
+def positions(cache, t):
+    """(1, M, 3) the moving obstacles at time t."""
+    M = len(cache.moving)
+    out = np.zeros((1, M, 3))
+    for m, name in enumerate(cache.moving):
+        out[0, m] = np.atleast_2d(cache.position(name, np.array([t])))[0]
+    return out
+
+
+def one_certificate(checker, q, t, env, moving, self_):
+    """The certificate store of one proved probe, as add_certificates makes it."""
+    cache = checker.cache
+    D = env[None] - CERT_MARGIN
+    DM = moving[None] - CERT_MARGIN
+    DS = self_[None] - CERT_MARGIN
+    RXY = np.array([min(D.min(), DM.min() if DM.size else np.inf)])
+    return (q[None].copy(), D, np.ascontiguousarray(DS), RXY, np.ascontiguousarray(DM),
+            positions(cache, t))
+
+
+@pytest.mark.parametrize("name", ["rooms", "missions"])
+def test_march_equals_its_reference(request, name):
+    """With ``march``, each edge's still-undecided points are marched over: inside the
+    last marched certificate, or a probe of their own; the rest is the same."""
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = learned(scenario, 6, 40)
+    rng = np.random.default_rng(12)
+    for A, B, t_a, t_b in edge_batches(checker, rng, 4):
+        checker.are_edges_free(A, B, t_a, t_b)
+    cache = checker.cache
+    scene = ckernels.edge_pass_scene(checker.space, cache, checker.bound, CERT_MARGIN)
+    stride = checker.advance_stride
+    from highfive.robot.model import CONTINUOUS
+    lever, pair_w = scene.lever, scene.pair_w
+    counts = dict.fromkeys(["marched_probes", "marched_proved", "marched_inside"], 0)
+    for A, B, t_a, t_b in edge_batches(checker, rng, 25):
+        n = len(A)
+        ends = checker._end_certificates(np.concatenate([A, B]), np.concatenate([t_a, t_b]))
+        certs = ckernels.cert_store(cache)
+        args = (scene, A, B, t_a, t_b, ends[:n], ends[n:], certs, stride,
+                cache.region_tables(), 4)
+        plain = ckernels.edge_pass(*args, march=False)
+        got = ckernels.edge_pass(*args, march=True)
+        identical(got.edge_hit, plain.edge_hit, "edge_hit")
+        identical(got.hit_point, plain.hit_point, "hit_point")
+        known = plain.known_free.copy()
+        probe_rows = {int(i): k for k, i in enumerate(got.probe)}
+        want_probes = []
+        for e in range(n):
+            pts = np.flatnonzero(plain.edge_index == e)
+            want_probes += [int(i) for i in plain.probe if plain.edge_index[i] == e]
+            if plain.edge_hit[e] >= 0:
+                continue
+            last = None
+            for i in pts:
+                if known[i] or plain.is_probe[i]:
+                    continue
+                q, t = got.points[i], float(got.times[i])
+                if last is not None:
+                    slack = ckernels.cert_slack(q[None].copy(), np.zeros(1, np.int64), *last,
+                                                positions(cache, t), lever, pair_w, CONTINUOUS)
+                    if slack[0] > 0:
+                        known[i] = True
+                        counts["marched_inside"] += 1
+                        continue
+                want_probes.append(int(i))
+                counts["marched_probes"] += 1
+                env, mov, d_self = checker.bound.compiled(q[None], np.array([t]))
+                k = probe_rows[int(i)]
+                identical(got.env[k], env[0], "marched env")
+                identical(got.self_[k], d_self[0], "marched self")
+                identical(got.moving[k], mov[0], "marched moving")
+                if np.all(env > CERT_MARGIN) and np.all(d_self > CERT_MARGIN) and \
+                        np.all(mov > CERT_MARGIN):
+                    known[i] = True
+                    counts["marched_proved"] += 1
+                    last = one_certificate(checker, q, t, env[0], mov[0], d_self[0])
+        identical(got.probe, np.array(want_probes, dtype=np.int64), "probes")
+        identical(got.known_free, known, "known_free")
+        identical(got.proved[got.probe], np.isin(got.probe, np.flatnonzero(
+            got.proved)), "proved")
+    assert all(v > 0 for v in counts.values()), counts

@@ -764,10 +764,14 @@ typedef struct {
      * the point */
     const HfRegions *R;
     int64_t rstride;
+    /* march (after the fine scan): every point still undecided, in order, is tested
+     * against the certificate of the last one proved by the march, else probed */
+    int march;
     int64_t *edge_hit, *hit_point;
 } HfEdgePass;
 
 static Py_ssize_t hf_edge_probes(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes);
+static Py_ssize_t hf_edge_march(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes);
 
 /* The pass over every edge; returns the number of probes. */
 static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
@@ -860,97 +864,118 @@ static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
                 }
             }
         }
+        if (X->march && X->edge_hit[e] < 0)
+            nprobes = hf_edge_march(X, nu, nprobes);
     }
     return nprobes;
 }
 
 /* The probes of one edge (its nu undecided points X->und) and the points between them;
  * returns the number of probes so far. */
-static Py_ssize_t hf_edge_probes(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes)
+/* One probe at point i, row k of the bound outputs: ClearanceBound.compiled on the row,
+ * proved free when every bound exceeds the margin; a proved probe's certificate (the
+ * values add_certificates appends: D = env - margin, d_moving = moving - margin,
+ * d_self = self - margin, r_xy = min(min D, min d_moving), s = the point, ref = the
+ * moving obstacles at its time (= pos of its row), t0 = its time) is kept in the
+ * per-point scratch cD, cDM, cDS, cRXY. Every value is > 0 there (Sterbenz), so the
+ * minimum is exact in any order, as numpy's. Returns whether it was proved. */
+static int hf_probe(const HfEdgePass *X, Py_ssize_t i, Py_ssize_t k)
 {
     const Py_ssize_t nb = X->nb, P = X->P, M = X->M;
-    double P0[18], P1[18], v;
-    {
-        const int64_t stride = X->stride;
-        /* probes: undecided-local index a multiple of the stride, or the last */
-        for (Py_ssize_t u = 0; u < nu; u++) {
-            if (!(u % stride == 0 || u == nu - 1))
-                continue;
-            const Py_ssize_t i = X->und[u];
-            X->is_probe[i] = 1;
-            X->probe[nprobes] = i;
-            /* ClearanceBound.compiled on this one row */
-            hf_capsule_segments(1, X->points + i * 7, X->l0, X->dh_d, X->dh_off, X->dh_r,
-                                X->dh_alpha, X->dh_joint, P0, P1);
-            double *env = X->env + nprobes * nb, *mov = X->moving + nprobes * M * nb,
-                   *sb = X->self_ + nprobes * P;
-            hf_env_bounds(1, nb, X->K, P0, P1, X->cap, X->kinds, X->centers, 0, X->rot, X->size,
-                          X->ext, X->influence, env);
-            for (Py_ssize_t m = 0; m < M; m++)
-                hf_env_bounds(1, nb, 1, P0, P1, X->cap, X->mkinds + m, X->pos + (i * M + m) * 3,
-                              0, X->mrot + m * 9, X->msize + m * 3, X->mext + m * 3,
-                              X->influence, mov + m * nb);
-            hf_self_bounds(1, nb, P, P0, P1, X->cap, X->pairs, X->influence, sb);
-            nprobes++;
-            /* _proved_free: every bound above the margin */
-            int ok = 1;
-            for (Py_ssize_t k = 0; k < nb; k++)
-                ok &= env[k] > X->margin;
-            for (Py_ssize_t k = 0; k < M * nb; k++)
-                ok &= mov[k] > X->margin;
-            for (Py_ssize_t k = 0; k < P; k++)
-                ok &= sb[k] > X->margin;
-            if (!ok)
-                continue;
-            X->proved[i] = 1;
+    double P0[18], P1[18];
+    X->is_probe[i] = 1;
+    X->probe[k] = i;
+    hf_capsule_segments(1, X->points + i * 7, X->l0, X->dh_d, X->dh_off, X->dh_r, X->dh_alpha,
+                        X->dh_joint, P0, P1);
+    double *env = X->env + k * nb, *mov = X->moving + k * M * nb, *sb = X->self_ + k * P;
+    hf_env_bounds(1, nb, X->K, P0, P1, X->cap, X->kinds, X->centers, 0, X->rot, X->size,
+                  X->ext, X->influence, env);
+    for (Py_ssize_t m = 0; m < M; m++)
+        hf_env_bounds(1, nb, 1, P0, P1, X->cap, X->mkinds + m, X->pos + (i * M + m) * 3, 0,
+                      X->mrot + m * 9, X->msize + m * 3, X->mext + m * 3, X->influence,
+                      mov + m * nb);
+    hf_self_bounds(1, nb, P, P0, P1, X->cap, X->pairs, X->influence, sb);
+    /* _proved_free: every bound above the margin */
+    int ok = 1;
+    for (Py_ssize_t j = 0; j < nb; j++)
+        ok &= env[j] > X->margin;
+    for (Py_ssize_t j = 0; j < M * nb; j++)
+        ok &= mov[j] > X->margin;
+    for (Py_ssize_t j = 0; j < P; j++)
+        ok &= sb[j] > X->margin;
+    if (!ok)
+        return 0;
+    X->proved[i] = 1;
+    X->known_free[i] = 1;
+    double r = INFINITY;
+    for (Py_ssize_t j = 0; j < nb; j++) {
+        X->cD[i * nb + j] = env[j] - X->margin;
+        r = hf_min(r, X->cD[i * nb + j]);
+    }
+    for (Py_ssize_t j = 0; j < M * nb; j++) {
+        X->cDM[i * M * nb + j] = mov[j] - X->margin;
+        r = hf_min(r, X->cDM[i * M * nb + j]);
+    }
+    for (Py_ssize_t j = 0; j < P; j++)
+        X->cDS[i * P + j] = sb[j] - X->margin;
+    X->cRXY[i] = r;
+    return 1;
+}
+
+/* Is point i inside the certificate the proved probe at point c became? */
+static inline int hf_in_probe_cert(const HfEdgePass *X, Py_ssize_t i, int64_t c)
+{
+    double v;
+    hf_cert_slack(1, X->nb, X->P, X->M, X->points + i * 7, &c, X->points, X->cD, X->cDS,
+                  X->cRXY, X->cDM, X->pos, X->pos + i * X->M * 3, X->lever, X->pair_w,
+                  X->cont, &v);
+    return v > 0;
+}
+
+static Py_ssize_t hf_edge_probes(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes)
+{
+    const int64_t stride = X->stride;
+    /* probes: undecided-local index a multiple of the stride, or the last */
+    for (Py_ssize_t u = 0; u < nu; u++)
+        if (u % stride == 0 || u == nu - 1)
+            hf_probe(X, X->und[u], nprobes++);
+    /* the points between two probes against the previous probe's certificate, then the
+     * next one's. Python appends the probes' certificates (add_certificates) before it
+     * tests these points against the appended ids; eviction runs before an append and
+     * never removes the certificates being appended, so those ids hold exactly these
+     * values and testing the values directly is the same test. The first and the last
+     * undecided point of an edge are probes, so both neighbours are of the same edge (as
+     * _check_points' accumulate over the flat list). */
+    for (Py_ssize_t u = 0; u < nu; u++) {
+        if (u % stride == 0 || u == nu - 1)
+            continue;
+        const Py_ssize_t i = X->und[u];
+        const Py_ssize_t up = (u / stride) * stride;
+        const Py_ssize_t un = up + stride < nu - 1 ? up + stride : nu - 1;
+        const int64_t before = X->und[up], after = X->und[un];
+        if ((X->proved[before] && hf_in_probe_cert(X, i, before))
+            || (X->proved[after] && hf_in_probe_cert(X, i, after)))
             X->known_free[i] = 1;
-            /* the certificate add_certificates appends for this probe: D = env - margin,
-             * d_moving = moving - margin, d_self = self - margin, r_xy = min(min D,
-             * min d_moving), s = the probe, ref = the moving obstacles at its time (= pos
-             * of the probe's row), t0 = its time. Every value is > 0 here (Sterbenz), so
-             * the minimum is exact in any order, as numpy's. */
-            double r = INFINITY;
-            for (Py_ssize_t k = 0; k < nb; k++) {
-                X->cD[i * nb + k] = env[k] - X->margin;
-                r = hf_min(r, X->cD[i * nb + k]);
-            }
-            for (Py_ssize_t k = 0; k < M * nb; k++) {
-                X->cDM[i * M * nb + k] = mov[k] - X->margin;
-                r = hf_min(r, X->cDM[i * M * nb + k]);
-            }
-            for (Py_ssize_t k = 0; k < P; k++)
-                X->cDS[i * P + k] = sb[k] - X->margin;
-            X->cRXY[i] = r;
+    }
+    return nprobes;
+}
+
+/* The march over the points of an edge still undecided after the probes and the fine
+ * region scan, in order: a point inside the certificate of the last point proved here
+ * is free; any other (that is not a probe already) becomes a probe. */
+static Py_ssize_t hf_edge_march(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes)
+{
+    int64_t last = -1;
+    for (Py_ssize_t u = 0; u < nu; u++) {
+        const Py_ssize_t i = X->und[u];
+        if (X->known_free[i] || X->is_probe[i])
+            continue;
+        if (last >= 0 && hf_in_probe_cert(X, i, last)) {
+            X->known_free[i] = 1;
+            continue;
         }
-        /* the points between two probes against the previous probe's certificate, then
-         * the next one's. Python appends the probes' certificates (add_certificates)
-         * before it tests these points against the appended ids; eviction runs before an
-         * append and never removes the certificates being appended, so those ids hold
-         * exactly these values and testing the values directly is the same test. The
-         * first and the last undecided point of an edge are probes, so both neighbours
-         * are of the same edge (as _check_points' accumulate over the flat list). */
-        for (Py_ssize_t u = 0; u < nu; u++) {
-            if (u % stride == 0 || u == nu - 1)
-                continue;
-            const Py_ssize_t i = X->und[u];
-            const Py_ssize_t up = (u / stride) * stride;
-            const Py_ssize_t un = up + stride < nu - 1 ? up + stride : nu - 1;
-            const int64_t before = X->und[up], after = X->und[un];
-            const double *q = X->points + i * 7, *pi = X->pos + i * M * 3;
-            int free_ = 0;
-            if (X->proved[before]) {
-                hf_cert_slack(1, nb, P, M, q, &before, X->points, X->cD, X->cDS, X->cRXY,
-                              X->cDM, X->pos, pi, X->lever, X->pair_w, X->cont, &v);
-                free_ = v > 0;
-            }
-            if (!free_ && X->proved[after]) {
-                hf_cert_slack(1, nb, P, M, q, &after, X->points, X->cD, X->cDS, X->cRXY,
-                              X->cDM, X->pos, pi, X->lever, X->pair_w, X->cont, &v);
-                free_ = v > 0;
-            }
-            if (free_)
-                X->known_free[i] = 1;
-        }
+        if (hf_probe(X, i, nprobes++))
+            last = i;
     }
     return nprobes;
 }
@@ -1616,6 +1641,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     PyObject *o[EP_NBUF];
     double step, l0, influence, margin;
     long long stride, rstride;
+    int march;
     Bufs B;
     B.fn = "edge_pass";
     B.n = 0;
@@ -1625,7 +1651,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(
             args,
             "OOOOOOdOO" "OOOOOOOOO" "OOO" "dOOOOOO" "OOOOO" "OOOOO" "dLd" "OOOOOOOOOO"
-            "OOOOOOO" "OOOOOOOO" "LOO" ":edge_pass",
+            "OOOOOOO" "OOOOOOOO" "LpOO" ":edge_pass",
             &o[EP_A], &o[EP_B], &o[EP_TA], &o[EP_TB], &o[EP_W], &o[EP_SCONT], &step, &o[EP_CA],
             &o[EP_CB], &o[EP_S], &o[EP_D], &o[EP_DS], &o[EP_RXY], &o[EP_DM], &o[EP_REF],
             &o[EP_LEVER], &o[EP_PAIRW], &o[EP_CONT], &o[EP_WPT], &o[EP_WPX], &o[EP_WPN], &l0,
@@ -1636,7 +1662,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             &o[EP_PROVED], &o[EP_PROBE], &o[EP_ENV], &o[EP_MOVING], &o[EP_SELF],
             &o[EP_GF], &o[EP_GI], &o[EP_GM], &o[EP_STARTS], &o[EP_SOFF], &o[EP_ENTS],
             &o[EP_EOFF], &o[EP_RS], &o[EP_RTAU], &o[EP_RA], &o[EP_RB], &o[EP_RC], &o[EP_RTLO],
-            &o[EP_RTHI], &o[EP_RREF], &rstride, &o[EP_EHIT], &o[EP_HITPT]))
+            &o[EP_RTHI], &o[EP_RREF], &rstride, &march, &o[EP_EHIT], &o[EP_HITPT]))
         return NULL;
     HfRegions R;
     double *A, *Bq, *ta, *tb, *w, *S, *D, *DS, *RXY, *DM, *REF, *lever, *pair_w, *wp_t, *wp_x;
@@ -1818,6 +1844,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     X.und = und;
     X.R = R.G ? &R : NULL;
     X.rstride = (int64_t)rstride;
+    X.march = march && stride > 0;
     X.edge_hit = edge_hit, X.hit_point = hit_point;
     Py_ssize_t nprobes = hf_edge_pass(&X);
     PyMem_Free(big);
@@ -1863,7 +1890,8 @@ static PyMethodDef methods[] = {
      "pairs, influence, stride, margin, points, times, edge_index, known_free, is_probe, "
      "proved, probe, env, moving, self_, grid_f, grid_i, grid_moving, starts, "
      "start_offsets, entries, entry_offsets, region_s, region_tau, region_A, region_b, "
-     "region_c, region_t_lo, region_t_hi, region_ref, region_stride, edge_hit, hit_point) "
+     "region_c, region_t_lo, region_t_hi, region_ref, region_stride, march, edge_hit, "
+     "hit_point) "
      "-> (m, probes): the cached-free edge check up to Drake's step (see "
      "highfive/collision/ckernels.py)"},
     {NULL, NULL, 0, NULL},

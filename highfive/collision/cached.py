@@ -495,7 +495,7 @@ class CachedChecker:
         # its time (probe bounds included) counts as cache time, not bound time
         r = ckernels.edge_pass(self._edge_scene, A, B, ta, tb, ends[:n], ends[n:],
                                ckernels.cert_store(self.cache), self.advance_stride,
-                               self.cache.region_tables(), self.REGION_STRIDE)
+                               self.cache.region_tables(), self.REGION_STRIDE, self.MARCH)
         free = r.edge_hit < 0
         if not free.all():
             # one hit per edge decided by a region (the first found)
@@ -637,6 +637,8 @@ class CachedChecker:
     # the fused pass's coarse region scan: every REGION_STRIDE-th undecided point of an
     # edge (and its last) before the probes
     REGION_STRIDE = 4
+    # and the march over the points still undecided after the probes (edge_pass)
+    MARCH = True
     WITNESSES_PER_COLLISION = 1  # regions learned per colliding configuration
 
     def _track_certificates(self, points, edge_index, times) -> np.ndarray:

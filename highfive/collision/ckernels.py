@@ -211,7 +211,7 @@ _NO_REGIONS = (np.zeros((0, 3)), np.zeros((0, 5), np.int64), np.zeros(0, np.int6
 
 
 def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, stride,
-              regions=None, region_stride: int = 4) -> EdgePass:
+              regions=None, region_stride: int = 4, march: bool = False) -> EdgePass:
     """The cached-free edge check of a batch of edges up to Drake's step, in one call.
 
     Exactly what ``CachedChecker.are_edges_free`` and ``_check_points`` compute before
@@ -234,6 +234,13 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     region ``CSpaceCache.contains(..., return_region=True)`` would. Region hit counts
     are the caller's (one per decided edge). Without ``regions``: no region stage,
     ``edge_hit`` all -1.
+
+    With ``march`` (and a stride > 0), the points of an edge not decided by a region
+    that are still undecided after the probes and the fine scan are marched over in
+    order: a point inside the certificate of the last point the march proved is free,
+    any other point (not already a probe) becomes a probe itself, appended to ``probe``
+    after the edge's stride probes. A bound costs a few microseconds, an exact check
+    about a hundred: most free points near obstacles are proved here instead of by Drake.
 
     The caller appends those certificates, in probe order, as ``_add_certificates``
     does: ``Q = points[probe]``, proved rows ``proved[probe]``, bounds ``env``,
@@ -273,6 +280,6 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
                         *scene.static, *scene.moving, scene.pairs, scene.influence, int(stride),
                         scene.margin, points, times, edge_index, known_free, is_probe, proved,
                         probe, env, moving, self_, *(_NO_REGIONS if regions is None else regions),
-                        int(region_stride), edge_hit, hit_point)
+                        int(region_stride), bool(march), edge_hit, hit_point)
     return EdgePass(points, times, edge_index, known_free, is_probe, proved, probe[:k],
                     env[:k], moving[:k], self_[:k], edge_hit, hit_point)
