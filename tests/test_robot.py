@@ -5,6 +5,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from highfive.robot import JOINT_NAMES, LINK_LENGTHS, URDF_PATH, dh_forward_kinematics
+from highfive.robot.model import dh_frames
 from highfive.robot.urdf import generate_urdf
 
 
@@ -64,3 +65,18 @@ def test_dh_batch_matches_single():
     batch = dh_forward_kinematics(Q)
     for q, X in zip(Q, batch, strict=True):
         assert np.allclose(dh_forward_kinematics(q), X)
+
+
+def test_dh_frames_of_one_configuration_equal_the_batched_ones():
+    """The single-configuration path of dh_frames (no broadcasting) gives the batched
+    path's transforms bit for bit, at the awkward angles too."""
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(-4.0, 4.0, (500, 7))
+    Q[::5, 2:] = np.pi
+    Q[1::5, 2:] = -np.pi / 2
+    Q[2::5, 2:] = -0.0
+    batched = dh_frames(Q)
+    for k, q in enumerate(Q):
+        for one, many in zip(dh_frames(q), batched, strict=True):
+            assert one.shape == (4, 4)
+            assert one.tobytes() == many[k].tobytes()

@@ -106,6 +106,19 @@ def base_transform(q) -> np.ndarray:
     return T
 
 
+_DH_ROWS: list[DHRow] = []  # dh_table() of the default lengths, made once
+
+
+def _dh_transform_one(d: float, theta, r: float, alpha: float) -> np.ndarray:
+    """:func:`dh_transform` of one angle: the same entries, the same operations."""
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    return np.array([[ct, -st * ca, st * sa, r * ct],
+                     [st, ct * ca, -ct * sa, r * st],
+                     [0.0, sa, ca, d],
+                     [0.0, 0.0, 0.0, 1.0]])
+
+
 def dh_frames(q) -> list[np.ndarray]:
     """World poses of DH frames 0 (base), 1, 2, 3, 4-I, 4-II and 5 (``ee``).
 
@@ -116,9 +129,17 @@ def dh_frames(q) -> list[np.ndarray]:
         Seven homogeneous transforms, each (4, 4) or (n, 4, 4).
     """
     q = np.asarray(q, dtype=float)
+    if not _DH_ROWS:
+        _DH_ROWS.extend(dh_table())
     T = base_transform(q)
     frames = [T]
-    for row in dh_table():
+    if q.ndim == 1:  # one configuration: no broadcasting, one array per transform
+        for row in _DH_ROWS:
+            theta = row.theta_offset + (q[row.joint] if row.joint is not None else 0.0)
+            T = T @ _dh_transform_one(row.d, np.float64(theta), row.r, row.alpha)
+            frames.append(T)
+        return frames
+    for row in _DH_ROWS:
         theta = row.theta_offset + (q[..., row.joint] if row.joint is not None else 0.0)
         theta = np.broadcast_to(theta, q.shape[:-1])
         T = T @ dh_transform(row.d, theta, row.r, row.alpha)
