@@ -74,6 +74,17 @@ FORMAT_VERSION = 1
 _WRAPPED = np.flatnonzero(CONTINUOUS)
 
 
+def per_row(t, n: int) -> np.ndarray:
+    """t (a scalar or (n,) values) as an (n,) float64 array: the values of
+    ``np.broadcast_to(np.asarray(t, dtype=float), (n,))`` (read-only when it is a view),
+    without its cost when t is a scalar or already such an array."""
+    if type(t) is np.ndarray and t.dtype == np.float64 and t.shape == (n,):
+        return t
+    if np.ndim(t) == 0:
+        return np.full(n, float(t))
+    return np.broadcast_to(np.asarray(t, dtype=float), (n,))
+
+
 def _wrap(d):
     """Wrap the continuous joints' columns of d (n, 7) to [-pi, pi), in place."""
     d[:, _WRAPPED] = (d[:, _WRAPPED] + math.pi) % TWO_PI - math.pi
@@ -504,7 +515,7 @@ class CSpaceCache:
         shift = np.zeros((len(qi), 3))
         moving = R["moving"][ri]
         if moving.any():
-            tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))[qi[moving]]
+            tt = per_row(t, n)[qi[moving]]
             mshift = np.zeros((int(moving.sum()), 3))
             obst = R["obstacle"][ri[moving]]
             for oid in np.unique(obst):
@@ -528,7 +539,7 @@ class CSpaceCache:
         qi, ri = self._grid.candidates(Q)
         if not self._moving_grids:
             return qi, ri
-        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+        tt = per_row(t, len(Q))
         qs, rs = [qi], [ri]
         for oid, grid in self._moving_grids.items():
             rel = Q.copy()
@@ -663,7 +674,7 @@ class CSpaceCache:
             # evict a tenth of the cap at once (and room for the newcomers)
             self._evict_certificates(max(0, int(0.9 * self.max_certificates) - n))
         M = max(1, len(self.moving))
-        t0 = np.broadcast_to(np.asarray(t0, float), (n,))
+        t0 = per_row(t0, n)
         first = self.certs.n
         # every body moves at least |dq1| + |dq2| with the base: the environment
         # clearances bound it (self distances do not change with the base)
@@ -730,7 +741,7 @@ class CSpaceCache:
         d = C["d"][ci]
         if self.moving:
             d = d.copy()
-            tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))[qi]
+            tt = per_row(t, len(Q))[qi]
             for name, m in self._moving_index.items():
                 delta = np.linalg.norm(np.atleast_2d(self.position(name, tt)) - C["ref"][ci, m],
                                        axis=1)
@@ -786,7 +797,7 @@ class CSpaceCache:
         M = len(self.moving)
         pos = np.zeros((len(Q), M, 3))
         if M:
-            tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+            tt = per_row(t, len(Q))
             for name, m in self._moving_index.items():
                 pos[:, m] = np.atleast_2d(self.position(name, tt))
         n = C.n

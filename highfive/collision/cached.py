@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from highfive.collision.bounds import ClearanceBound
-from highfive.collision.cache import CERT_MARGIN, CSpaceCache, cache_key
+from highfive.collision.cache import CERT_MARGIN, CSpaceCache, cache_key, per_row
 from highfive.collision.classical import ClassicalChecker, edge_samples
 from highfive.collision.protocol import CheckerStats
 from highfive.collision.regions import build_regions
@@ -246,7 +246,7 @@ class CachedChecker:
     def learn_collisions(self, Q, t=0.0) -> int:
         """Turn exact collisions at configurations Q into regions; returns regions added."""
         Q = np.atleast_2d(Q)
-        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+        tt = per_row(t, len(Q))
         start = time.perf_counter()
         new_regions, refs = [], []
         for q, ti in zip(Q, tt, strict=True):
@@ -312,7 +312,7 @@ class CachedChecker:
         exact check).
         """
         Q = np.atleast_2d(Q)
-        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+        tt = per_row(t, len(Q))
         env, self_, moving = self.exact.clearance(Q, tt, influence=self.influence,
                                                   per_moving=True)
         self._clearance_queries += len(Q)
@@ -330,7 +330,7 @@ class CachedChecker:
 
     def _certify_bound(self, Q, t) -> np.ndarray:
         Q = np.atleast_2d(Q)
-        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+        tt = per_row(t, len(Q))
         start = time.perf_counter()
         env, moving, d_self = self.bound.compiled(Q, tt)
         free = self._proved_free(env, d_self, moving)
@@ -342,7 +342,7 @@ class CachedChecker:
 
     def _certify_padding(self, Q, t) -> np.ndarray:
         Q = np.atleast_2d(Q)
-        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+        tt = per_row(t, len(Q))
         clear = self.exact.are_configs_clear(Q, tt, padding=self.padding)
         self._clearance_queries += len(Q)
         M = len(self.model.moving)
@@ -382,7 +382,7 @@ class CachedChecker:
         if self.cache.cert_epoch != self._node_epoch:
             self._node_cert.clear()
             self._node_epoch = self.cache.cert_epoch
-        tt = np.broadcast_to(np.asarray(t, dtype=float), (len(E),))
+        tt = per_row(t, len(E))
         # a key per end: its 7 coordinates and its time, as bytes (one conversion)
         X = np.empty((len(E), 8))
         X[:, :7] = E
@@ -422,7 +422,7 @@ class CachedChecker:
         free = np.zeros(len(Q), bool)
         if self.free_space and (~hit).any():
             rest = np.flatnonzero(~hit)
-            tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))[rest]
+            tt = per_row(t, len(Q))[rest]
             free[rest] = self.cache.certified_free(Q[rest], tt)
         self._cache_time += time.perf_counter() - start
         return hit, free
@@ -437,13 +437,13 @@ class CachedChecker:
         out = free.copy()
         rest = np.flatnonzero(~hit & ~free)
         if len(rest) and self.free_space and self.learn and self.certificate_source == "bound":
-            tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))[rest]
+            tt = per_row(t, n)[rest]
             proved = self.learn_bound(Q[rest], tt)
             out[rest[proved]] = True
             self._free_hits += int(proved.sum())
             rest = rest[~proved]
         if len(rest):
-            tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))[rest]
+            tt = per_row(t, n)[rest]
             ok = self.exact.are_configs_free(Q[rest], tt)
             out[rest] = ok
             if self.learn and (~ok).any():
@@ -463,8 +463,8 @@ class CachedChecker:
         ends = None
         if self.free_space and self.learn and self.edge_certificates:
             n = len(A)
-            ta = np.broadcast_to(np.asarray(t_a, dtype=float), (n,))
-            tb = ta if t_b is None else np.broadcast_to(np.asarray(t_b, dtype=float), (n,))
+            ta = per_row(t_a, n)
+            tb = ta if t_b is None else per_row(t_b, n)
             start = time.perf_counter()
             ends = self._end_certificates(np.concatenate([A, B]), np.concatenate([ta, tb]))
             self._cache_time += time.perf_counter() - start
@@ -485,8 +485,8 @@ class CachedChecker:
         from highfive.collision import ckernels
 
         n = len(A)
-        ta = np.broadcast_to(np.asarray(t_a, dtype=float), (n,))
-        tb = ta if t_b is None else np.broadcast_to(np.asarray(t_b, dtype=float), (n,))
+        ta = per_row(t_a, n)
+        tb = ta if t_b is None else per_row(t_b, n)
         start = time.perf_counter()
         ends = self._end_certificates(np.concatenate([A, B]), np.concatenate([ta, tb]))
         if self._edge_scene is None:
