@@ -231,37 +231,40 @@ def test_checker_verdicts_unchanged_by_the_region_stage(rooms_scenario):
 def test_region_tables_are_refused_when_inconsistent(rooms_scenario):
     checker = learned(rooms_scenario, 2, 10)
     tables = checker.cache.region_tables()
-    A = checker.space.sample(np.random.default_rng(0), 3)
+    # queries at the regions' witnesses: every lookup reaches entries
+    A = np.ascontiguousarray(checker.cache.regions["s"])
     scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
-    ok = np.full(3, -1, np.int64)
+    ok = np.full(len(A), -1, np.int64)
     certs = ckernels.cert_store(checker.cache)
 
     def run(t, region_stride=4):
         return ckernels.edge_pass(scene, A, A, 0.0, 0.0, ok, ok, certs, 5, t, region_stride)
 
-    run(tables)
-    bad_entries = list(tables)
-    bad_entries[5] = tables[5].copy()
-    bad_entries[5][0] = checker.cache.num_regions  # a region row that does not exist
-    with pytest.raises(IndexError, match="entries"):
-        run(tuple(bad_entries))
-    bad_starts = list(tables)
-    bad_starts[3] = tables[3].copy()
-    bad_starts[3][5] = 10**9
-    with pytest.raises((ValueError, IndexError), match="starts"):
-        run(tuple(bad_starts))
-    bad_moving = list(tables)
-    bad_moving[2] = np.array([0], np.int64)  # rooms has no moving obstacle
-    with pytest.raises(IndexError, match="grid_moving"):
-        run(tuple(bad_moving))
-    bad_grid = list(tables)
-    bad_grid[1] = tables[1].copy()
-    bad_grid[1][0, 0] += 1  # nx of level 0 no longer matches its plain cells
+    def changed(i, value):
+        out = list(tables)
+        out[i] = value
+        return tuple(out)
+
+    assert (run(tables).edge_hit >= 0).any()
+    # an entry that is not a region row; starts pointing past the entries or decreasing
     with pytest.raises(ValueError, match="inconsistent"):
-        run(tuple(bad_grid))
+        run(changed(5, np.full_like(tables[5], checker.cache.num_regions)))
+    with pytest.raises(ValueError, match="inconsistent"):
+        run(changed(5, np.full_like(tables[5], -1)))
+    with pytest.raises(ValueError, match="inconsistent"):
+        run(changed(3, np.full_like(tables[3], 10**9)))
+    with pytest.raises(ValueError, match="inconsistent"):
+        run(changed(3, -np.arange(len(tables[3]))))
+    with pytest.raises(IndexError, match="outside starts"):
+        run(changed(4, tables[4] + len(tables[3])))
+    with pytest.raises(IndexError, match="grid_moving"):
+        run(changed(2, np.array([0], np.int64)))  # rooms has no moving obstacle
+    bad_grid = tables[1].copy()
+    bad_grid[0, 0] += 1  # nx of level 0 no longer matches its plain cells
+    with pytest.raises(ValueError, match="inconsistent grid"):
+        run(changed(1, bad_grid))
     with pytest.raises(ValueError, match="region_stride"):
         run(tables, 0)
-
 
 def positions(cache, t):
     """(1, M, 3) the moving obstacles at time t."""

@@ -514,6 +514,7 @@ static void hf_capsule_segments(Py_ssize_t n, const double *Q, double l0, const 
  * (grid by grid; main then pending; for each, the plain keys of levels 0..L-1, then the
  * q3-binned keys), so that it finds the same region as contains(..., return_region=True).
  */
+#define HF_MAX_TABLES 64 /* 2 per grid: the static one and one per moving obstacle */
 typedef struct {
     Py_ssize_t G, L, rows;
     const double *gf;      /* (G, 2 + L): the grid's lower corner (x, y), its cell sizes */
@@ -526,6 +527,10 @@ typedef struct {
     /* the regions (as contains hands them to region_pairs) and their reference positions */
     const double *S, *TAU, *A, *Bc, *C, *TLO, *THI, *REF;
     const unsigned char *cont;
+    Py_ssize_t nR;        /* regions */
+    const int64_t *navail; /* (2 G,): entries available to each table (from its offset) */
+    int *bad;             /* set when a table points outside its entries or regions */
+    int64_t tables_avail[HF_MAX_TABLES];
 } HfRegions;
 
 /* numpy's float64 -> int64 cast on x86-64 (cvttsd2si): NaN and out of range give
@@ -622,9 +627,19 @@ static int64_t hf_region_hit(const HfRegions *R, const double *q, const double *
         for (int c = 0; c < 2; c++) {
             const int64_t *st = R->starts + R->soff[2 * g + c];
             const int64_t *en = R->ents + R->eoff[2 * g + c];
+            const int64_t avail = R->navail[2 * g + c];
             for (Py_ssize_t k = 0; k < 2 * L; k++) {
-                for (int64_t p = st[keys[k]]; p < st[keys[k] + 1]; p++) {
+                const int64_t lo = st[keys[k]], hi = st[keys[k] + 1];
+                if (lo < 0 || hi < lo || hi > avail) { /* checked here, not per call */
+                    *R->bad = 1;
+                    return -1;
+                }
+                for (int64_t p = lo; p < hi; p++) {
                     const int64_t r = en[p];
+                    if (r < 0 || r >= R->nR) {
+                        *R->bad = 1;
+                        return -1;
+                    }
                     if (m >= 0)
                         for (int a = 0; a < 3; a++)
                             shift[a] = pos[m * 3 + a] - R->REF[r * 3 + a];
@@ -1590,9 +1605,13 @@ static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M)
     R->S = B->v[EP_RS].buf, R->TAU = B->v[EP_RTAU].buf, R->A = B->v[EP_RA].buf;
     R->Bc = B->v[EP_RB].buf, R->C = B->v[EP_RC].buf, R->TLO = B->v[EP_RTLO].buf;
     R->THI = B->v[EP_RTHI].buf, R->REF = B->v[EP_RREF].buf;
-    if (indices_ok(B, R->gm, G, 1, -1, M, "grid_moving", "-1 or a moving obstacle")
-        || indices_ok(B, R->ents, ne, 1, 0, nR, "entries", "a region row"))
+    if (indices_ok(B, R->gm, G, 1, -1, M, "grid_moving", "-1 or a moving obstacle"))
         return -1;
+    R->nR = nR;
+    if (2 * G > HF_MAX_TABLES) {
+        PyErr_Format(PyExc_ValueError, "%s(): more than %d grids", B->fn, HF_MAX_TABLES / 2);
+        return -1;
+    }
     for (Py_ssize_t g = 0; g < G; g++) {
         const int64_t *gi = R->gi + g * (4 * L + 1);
         const int64_t nb = gi[4 * L];
@@ -1608,31 +1627,19 @@ static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M)
             keys += gi[3 * L + l] * (1 + nb);
         }
         for (int c = 0; c < 2; c++) {
+            /* the start array must lie in starts; its values (every lookup checks them
+             * against the entries available, and each entry against the regions) are
+             * not scanned here, so that a call costs nothing per key */
             const int64_t so = R->soff[2 * g + c], eo = R->eoff[2 * g + c];
             if (so < 0 || so + keys + 1 > ns || eo < 0 || eo > ne) {
                 PyErr_Format(PyExc_IndexError, "%s(): grid %zd table %d lies outside starts "
                              "or entries", B->fn, g, c);
                 return -1;
             }
-            const int64_t *st = R->starts + so;
-            if (st[0] < 0) {
-                PyErr_Format(PyExc_ValueError, "%s(): grid %zd table %d: negative start",
-                             B->fn, g, c);
-                return -1;
-            }
-            for (int64_t k = 0; k < keys; k++)
-                if (st[k + 1] < st[k]) {
-                    PyErr_Format(PyExc_ValueError, "%s(): grid %zd table %d: starts decrease "
-                                 "at key %lld", B->fn, g, c, (long long)k);
-                    return -1;
-                }
-            if (eo + st[keys] > ne) {
-                PyErr_Format(PyExc_IndexError, "%s(): grid %zd table %d: starts run past the "
-                             "entries", B->fn, g, c);
-                return -1;
-            }
+            R->tables_avail[2 * g + c] = ne - eo;
         }
     }
+    R->navail = R->tables_avail;
     return 0;
 }
 
@@ -1774,6 +1781,8 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     if (region_tables(&B, &R, M) < 0)
         goto fail;
     R.cont = cont; /* CONTINUOUS, as contains hands it to region_pairs */
+    int bad_table = 0;
+    R.bad = &bad_table;
     if (rstride < 1) {
         PyErr_Format(PyExc_ValueError, "edge_pass(): region_stride must be >= 1, got %lld",
                      rstride);
@@ -1851,6 +1860,12 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     PyMem_Free(und);
     PyMem_Free(scratch);
     bufs_release(&B);
+    if (bad_table) {
+        PyErr_SetString(PyExc_ValueError, "edge_pass(): the region tables are inconsistent: "
+                        "starts decrease or point past the entries, or an entry is not a "
+                        "region row (the outputs are not valid)");
+        return NULL;
+    }
     return Py_BuildValue("nn", m, nprobes);
 fail:
     PyMem_Free(und);
