@@ -348,3 +348,40 @@ def test_march_equals_its_reference(request, name):
         identical(got.proved[got.probe], np.isin(got.probe, np.flatnonzero(
             got.proved)), "proved")
     assert all(v > 0 for v in counts.values()), counts
+
+
+@pytest.mark.parametrize("name", ["rooms", "missions"])
+def test_obstacle_only_pass_decides_the_edges_contains_decides(request, name):
+    """The obstacle-only cache's pass (no certificates, no probes): an edge is decided
+    colliding iff one of its points lies in a region (contains over edge_samples), and
+    the checker's verdicts are the exact checker's."""
+    from highfive.collision.classical import edge_samples
+
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = CachedChecker(scenario, free_space=False)
+    rng = np.random.default_rng(21)
+    space = checker.space
+    t_choices = [0.0] if checker.is_static else [0.0, 5.0, 12.5, 20.0]
+    while checker.cache.num_regions < 40:
+        Q = space.sample(rng, 64)
+        t = float(rng.choice(t_choices))
+        bad = ~checker.exact.are_configs_free(Q, t)
+        checker.learn_collisions(Q[bad][:8], t)
+    scene = ckernels.edge_pass_scene(space, checker.cache, checker.bound, CERT_MARGIN)
+    decided = wrong = 0
+    for A, B, t_a, t_b in edge_batches(checker, rng, 20):
+        n = len(A)
+        none = np.full(n, -1, np.int64)
+        got = ckernels.edge_pass(scene, A, B, t_a, t_b, none, none,
+                                 ckernels.cert_store(checker.cache), 0,
+                                 checker.cache.region_tables(), checker.REGION_STRIDE)
+        points, edge_index, times = edge_samples(space, A, B, t_a, t_b)
+        hit, _ = contains_first(checker.cache, points, times)
+        want = np.zeros(n, bool)
+        want[edge_index[hit]] = True
+        identical(got.edge_hit >= 0, want, "edges decided by regions")
+        assert not got.known_free.any() and len(got.probe) == 0
+        decided += int(want.sum())
+        wrong += int((checker.are_edges_free(A, B, t_a, t_b)
+                      != checker.exact.are_edges_free(A, B, t_a, t_b)).sum())
+    assert decided > 10 and wrong == 0

@@ -459,6 +459,9 @@ class CachedChecker:
         if (self.free_space and self.learn and self.edge_certificates
                 and not self.track_index and self.certificate_source == "bound"):
             return self._edges_fused(A, B, t_a, t_b)
+        if not self.free_space and not self.track_index:
+            # the obstacle-only cache: the same pass without certificates or probes
+            return self._edges_fused(A, B, t_a, t_b, obstacles_only=True)
         points, edge_index, times = edge_samples(self.space, A, B, t_a, t_b)
         ends = None
         if self.free_space and self.learn and self.edge_certificates:
@@ -471,7 +474,7 @@ class CachedChecker:
             ends = (ends[:n], ends[n:])
         return self._check_points(points, edge_index, times, len(A), ends)
 
-    def _edges_fused(self, A, B, t_a, t_b) -> np.ndarray:
+    def _edges_fused(self, A, B, t_a, t_b, *, obstacles_only: bool = False) -> np.ndarray:
         """The free-space edge check with its first half in one compiled call.
 
         :func:`highfive.collision.ckernels.edge_pass` interpolates the edges, tests
@@ -481,6 +484,12 @@ class CachedChecker:
         (``tests/test_edge_pass.py`` checks them bit for bit); the proved probes are
         appended as certificates in one call, then the region step and Drake's check of
         the residue run as in :meth:`_check_points`.
+
+        ``obstacles_only`` (the obstacle-only cache): no end certificates, no probes, no
+        march; the pass interpolates the edges and scans every point in the region index
+        up to each edge's first hit (the verdicts of :meth:`_check_points` without
+        ``free_space``: an edge is decided colliding iff one of its points lies in a
+        region; the others go to Drake whole).
         """
         from highfive.collision import ckernels
 
@@ -488,14 +497,19 @@ class CachedChecker:
         ta = per_row(t_a, n)
         tb = ta if t_b is None else per_row(t_b, n)
         start = time.perf_counter()
-        ends = self._end_certificates(np.concatenate([A, B]), np.concatenate([ta, tb]))
+        if obstacles_only:
+            ends = np.full(2 * n, -1, dtype=np.int64)
+            stride, march = 0, False
+        else:
+            ends = self._end_certificates(np.concatenate([A, B]), np.concatenate([ta, tb]))
+            stride, march = self.advance_stride, self.MARCH
         if self._edge_scene is None:
             self._edge_scene = ckernels.edge_pass_scene(self.space, self.cache, self.bound,
                                                         CERT_MARGIN)
         # its time (probe bounds included) counts as cache time, not bound time
         r = ckernels.edge_pass(self._edge_scene, A, B, ta, tb, ends[:n], ends[n:],
-                               ckernels.cert_store(self.cache), self.advance_stride,
-                               self.cache.region_tables(), self.REGION_STRIDE, self.MARCH)
+                               ckernels.cert_store(self.cache), stride,
+                               self.cache.region_tables(), self.REGION_STRIDE, march)
         free = r.edge_hit < 0
         if not free.all():
             # one hit per edge decided by a region (the first found)
