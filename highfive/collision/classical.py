@@ -128,6 +128,7 @@ class ClassicalChecker:
         self._fallback_context = self.checker.MakeStandaloneModelContext()
         self._pairs = None
         self._body_row = {}
+        self._geometry_cache: dict = {}  # geometry id -> (body, robot?, name): _geometry_info
         for idx, name in self.model.robot_body_indices.items():
             self._body_row[int(idx)] = BODY_NAMES.index(name)
         plant = self.model.plant
@@ -318,27 +319,34 @@ class ClassicalChecker:
     def witnesses(self, q, t: float = 0.0) -> list[Witness]:
         """Every robot contact at q (robot-obstacle and self), deepest first."""
         query = self._set_query_positions(q, t)
-        inspector = query.inspector()
-        plant = self.model.plant
+        info = self._geometry_info
         out = []
         for pen in drake_query(query.ComputePointPairPenetration):
-            names = []
-            for gid in (pen.id_A, pen.id_B):
-                body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
-                names.append((body, self.model.geometry_names.get(gid, "?")))
-            robot_sides = [int(b.index()) in self._body_row for b, _ in names]
-            if not any(robot_sides):
+            a, b = info(query, pen.id_A), info(query, pen.id_B)
+            if not (a[1] or b[1]):
                 continue
             # p_WCa: point of A deepest in B; p_WCb: point of B deepest in A
-            i = 0 if robot_sides[0] else 1
-            body = names[i][0].name()
-            other_body, other_name = names[1 - i]
-            obstacle = f"self:{other_body.name()}" if robot_sides[1 - i] else other_name
-            p_robot = np.asarray(pen.p_WCa if i == 0 else pen.p_WCb)
-            p_obst = np.asarray(pen.p_WCb if i == 0 else pen.p_WCa)
-            out.append(Witness(body, obstacle, p_robot, p_obst, float(pen.depth)))
+            if a[1]:
+                (body, _, _), (other_body, other_robot, other_name) = a, b
+                p_robot, p_obst = pen.p_WCa, pen.p_WCb
+            else:
+                (body, _, _), (other_body, other_robot, other_name) = b, a
+                p_robot, p_obst = pen.p_WCb, pen.p_WCa
+            obstacle = f"self:{other_body}" if other_robot else other_name
+            out.append(Witness(body, obstacle, np.asarray(p_robot), np.asarray(p_obst),
+                               float(pen.depth)))
         out.sort(key=lambda w: -w.depth)
         return out
+
+    def _geometry_info(self, query, gid) -> tuple[str, bool, str]:
+        """(body name, part of the robot, geometry name) of a geometry id, looked up once."""
+        hit = self._geometry_cache.get(gid)
+        if hit is None:
+            body = self.model.plant.GetBodyFromFrameId(query.inspector().GetFrameId(gid))
+            hit = (body.name(), int(body.index()) in self._body_row,
+                   self.model.geometry_names.get(gid, "?"))
+            self._geometry_cache[gid] = hit
+        return hit
 
     def colliding_bodies(self, q, t: float = 0.0) -> np.ndarray:
         """(6,) bool: which robot bodies (BODY_NAMES order) collide at q."""
