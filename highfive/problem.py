@@ -11,6 +11,12 @@
   that every returned path passes;
 * the configuration space, and ``goals(mission)``: the mission's IK goal configurations.
 
+Every checker is built from ``Problem.knowledge``, the scenario as the planner knows it
+(:func:`highfive.scene.knowledge.planning_view`): obstacles with ``motion.announced:
+false`` appear there only as predicted from observations (by default: where they stand
+at t = 0), never with their true waypoints. ``Problem.scenario`` stays the true
+scenario (missions, start, exports, the simulator's motion).
+
 Command-line tools, the benchmarks, the comparison's workers, the Drake diagram and the
 viewers take a :class:`Problem` instead of rebuilding or reaching into checkers (after
 OMPL's ``SimpleSetup`` and Drake's ``CollisionCheckerParams``).
@@ -29,6 +35,7 @@ from highfive.goals import goal_configurations
 from highfive.planning import RRTStar, RRTStarOptions
 from highfive.robot.model import VELOCITY_LIMITS
 from highfive.scene import ScenarioError, get_scenario
+from highfive.scene.knowledge import Prediction, PredictionOptions, planning_view
 from highfive.scene.model import Scenario
 from highfive.space import ConfigurationSpace
 
@@ -104,6 +111,8 @@ class Problem:
         exact: the exact checker (the learned checkers' fallback, the IK's checker).
         checker: the planner's checker (``exact`` itself for ``classical``).
         space: the configuration space (metric, interpolation, edge step).
+        knowledge: the scenario every checker was built from: ``scenario`` with each
+            unannounced obstacle replaced by its prediction (None: ``scenario`` itself).
     """
 
     scenario: Scenario
@@ -112,7 +121,13 @@ class Problem:
     exact: ClassicalChecker
     checker: Checker
     space: ConfigurationSpace
+    knowledge: Scenario | None = None
     _verifier: ClassicalChecker | None = field(default=None, repr=False)
+
+    @property
+    def known_scenario(self) -> Scenario:
+        """The scenario as the planner knows it (what its checkers are built from)."""
+        return self.scenario if self.knowledge is None else self.knowledge
 
     @property
     def model(self):
@@ -130,25 +145,27 @@ class Problem:
         """A new exact checker on the problem's scene model (its own counters)."""
         step = self.config.edge_step if edge_step is None else edge_step
         space = self.space if step == self.space.edge_step else make_space(self.scenario, step)
-        return ClassicalChecker(self.scenario, scene_model=self.model, space=space,
+        return ClassicalChecker(self.known_scenario, scene_model=self.model, space=space,
                                 threads=self.config.drake_threads)
 
-    def new_checker(self, name: str | None = None, **cache_overrides) -> Checker:
+    def new_checker(self, name: str | None = None, *, exact: ClassicalChecker | None = None,
+                    **cache_overrides) -> Checker:
         """A fresh checker (own counters, empty cache) of the registry on this problem.
 
         Args:
             name: registry name (default: this problem's checker).
+            exact: the exact checker to build on (default: a new one on the scene model).
             cache_overrides: fields of :class:`~highfive.collision.CacheOptions` to change
                 (learned checkers only).
         """
         spec = _spec(self.checker_name if name is None else name)
-        exact = self.exact_checker()
+        exact = self.exact_checker() if exact is None else exact
         if spec.cache is None:
             if cache_overrides:
                 raise ValueError(f"checker {spec.name!r} takes no cache options")
             return exact
         options = _cache_options(spec, self.config, **cache_overrides)
-        return CachedChecker(self.scenario, options, exact=exact)
+        return CachedChecker(self.known_scenario, options, exact=exact)
 
     def goals(self, mission_index: int, rng: np.random.Generator, n: int = GOALS_PER_MISSION,
               *, t: float = 0.0) -> np.ndarray:
@@ -191,20 +208,32 @@ def _cache_options(spec: CheckerSpec, config: ProblemConfig, **overrides) -> Cac
 
 
 def make_problem(scenario: Scenario, checker: str = "cached-free",
-                 config: ProblemConfig | None = None) -> Problem:
+                 config: ProblemConfig | None = None, *,
+                 predictions: dict[str, Prediction] | None = None,
+                 prediction_options: PredictionOptions | None = None) -> Problem:
     """Build the problem of a scenario with the registry's checker called ``checker``.
+
+    Args:
+        scenario: the true scenario.
+        checker: registry name.
+        config: how the checkers are built.
+        predictions: the planner's predictions of the unannounced obstacles, by name
+            (missing ones: where they stand at t = 0).
+        prediction_options: margins and horizon bands of those predictions.
 
     Raises:
         ValueError: unknown checker name.
     """
     config = config or ProblemConfig()
     spec = _spec(checker)
-    exact = ClassicalChecker(scenario, edge_step=config.edge_step, threads=config.drake_threads)
+    known = planning_view(scenario, predictions, prediction_options)
+    exact = ClassicalChecker(known, edge_step=config.edge_step, threads=config.drake_threads)
     if spec.cache is None:
         chosen: Checker = exact
     else:
-        chosen = CachedChecker(scenario, _cache_options(spec, config), exact=exact)
-    return Problem(scenario, spec.name, config, exact, chosen, exact.space)
+        chosen = CachedChecker(known, _cache_options(spec, config), exact=exact)
+    return Problem(scenario, spec.name, config, exact, chosen, exact.space,
+                   None if known is scenario else known)
 
 
 def load_problem(scenario_name_or_file: str, seed: int | None, checker: str,

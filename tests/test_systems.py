@@ -239,3 +239,38 @@ def test_write_path_json(tmp_path, arch_problem):
     assert data["status"] == "solved" and data["seed"] == 0
     assert len(data["path"]) == len(data["times"]) == len(result.path)
     assert data["missions"][0]["end_index"] == len(result.path) - 1
+
+
+def test_closed_loop_diagram_feeds_the_planner_the_true_motion_and_drives_the_follower():
+    """The closed-loop diagram: the planner's ``obstacle_poses`` come from the TRUE motion
+    (announced or not), its trajectory drives the follower, and under a Simulator a plan
+    takes effect only after its latency."""
+    from pydrake.systems.analysis import Simulator
+
+    from highfive.scene import generate, resolve
+    from highfive.systems.closed_loop import (
+        ClosedLoopOptions,
+        ClosedLoopPlanner,
+        MakeClosedLoopDiagram,
+    )
+
+    scenario = generate("dynamic", 0)
+    logic = ClosedLoopPlanner(scenario, "cached-free", seed=0,
+                              options=ClosedLoopOptions(clock="model"))
+    built = MakeClosedLoopDiagram(logic)
+    assert built.planner.obstacle_poses_input.get_name() == "obstacle_poses"
+    simulator = Simulator(built.diagram)
+    simulator.AdvanceTo(2.0)
+    context = built.diagram.GetMutableSubsystemContext(built.planner,
+                                                       simulator.get_mutable_context())
+    moving = [p for p in resolve(scenario) if p.moving]
+    seen = built.planner.obstacle_poses_input.Eval(context)
+    assert np.allclose(seen, np.concatenate([p.position_at(2.0) for p in moving]))
+    assert logic.replans[0].t_start == 0.0
+    delivered = [r for r in logic.replans if r.t_delivered is not None]
+    assert delivered and all(r.t_delivered >= r.t_start + r.latency_s - 1e-9 for r in delivered)
+    assert any(r.outcome == "adopted" for r in delivered)
+    follower_context = built.diagram.GetMutableSubsystemContext(
+        built.follower, simulator.get_mutable_context())
+    q = built.follower.robot_configuration(follower_context)
+    assert np.allclose(q, logic.motion.path.at(2.0), atol=1e-9)

@@ -4,7 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from highfive.scene.generators import GENERATORS, SCENARIO_NAMES, generate
+from highfive.scene.generators import (
+    DYNAMIC_SCENARIO_NAMES,
+    GENERATORS,
+    SCENARIO_NAMES,
+    generate,
+)
 from highfive.scene.geometry import (
     HighFiveTarget,
     Primitive,
@@ -28,7 +33,8 @@ from highfive.scene.model import (
 )
 
 __all__ = [
-    "GENERATORS", "SCENARIO_NAMES", "HighFiveTarget", "Mission", "Motion", "Obstacle", "Opening",
+    "DYNAMIC_SCENARIO_NAMES", "GENERATORS", "SCENARIO_NAMES", "HighFiveTarget", "Mission",
+    "Motion", "Obstacle", "Opening",
     "Primitive", "RobotSetup", "Scenario", "ScenarioError", "Wall", "Workspace", "export",
     "generate", "load_scenario", "resolve", "save_scenario", "scenario_from_dict", "targets",
     "get_scenario",
@@ -36,7 +42,8 @@ __all__ = [
 
 
 def get_scenario(name_or_file: str, seed: int | None = None) -> Scenario:
-    """A generated scenario by name (``arch``, ``rooms``, ``missions``) or a scenario file.
+    """A generated scenario by name (``arch``, ``rooms``, ``missions``, ``dynamic``) or a
+    scenario file.
 
     Raises:
         ScenarioError: the file is bad, or the name is neither a scenario nor a file.
@@ -46,5 +53,5 @@ def get_scenario(name_or_file: str, seed: int | None = None) -> Scenario:
     path = Path(name_or_file)
     if not path.exists():
         raise ScenarioError(
-            f"{name_or_file}: no such scenario file (or name: {', '.join(SCENARIO_NAMES)})")
+            f"{name_or_file}: no such scenario file (or name: {', '.join(GENERATORS)})")
     return load_scenario(path)

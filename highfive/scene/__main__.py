@@ -2,7 +2,7 @@
 
     python -m highfive.scene validate FILE [FILE ...]
     python -m highfive.scene export FILE|NAME [--seed N] --out scene.json
-    python -m highfive.scene generate NAME [--seed N] --out FILE.yaml
+    python -m highfive.scene generate arch|rooms|missions|dynamic [--seed N] --out FILE.yaml
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the file and field).
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from highfive.scene import SCENARIO_NAMES, ScenarioError, export, generate, get_scenario
+from highfive.scene import GENERATORS, ScenarioError, export, generate, get_scenario
 from highfive.scene.model import load_scenario, save_scenario
 from highfive.util import atomic_write_json
 
@@ -24,11 +24,11 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("validate", help="check scenario files")
     p.add_argument("files", nargs="+")
     p = sub.add_parser("export", help="write the resolved primitives as JSON")
-    p.add_argument("scenario", help=f"a scenario file or one of {', '.join(SCENARIO_NAMES)}")
+    p.add_argument("scenario", help=f"a scenario file or one of {', '.join(GENERATORS)}")
     p.add_argument("--seed", type=int, default=None, help="generator seed (names only)")
     p.add_argument("--out", required=True)
     p = sub.add_parser("generate", help="write a generated scenario as YAML")
-    p.add_argument("name", choices=SCENARIO_NAMES)
+    p.add_argument("name", choices=tuple(GENERATORS))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True)
     args = parser.parse_args(argv)

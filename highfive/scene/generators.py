@@ -1,4 +1,5 @@
-"""Seeded generators for the seed's three scenarios: ``arch``, ``rooms``, ``missions``.
+"""Seeded generators: the seed's three scenarios ``arch``, ``rooms``, ``missions``, and
+``dynamic`` (obstacles the planner is not told about, for the closed loop).
 
 Every random choice comes from ``numpy.random.default_rng(seed)``; the same seed gives
 the same scenario. Files generated with seed 0 live in ``experiments/scenarios/``.
@@ -21,7 +22,8 @@ from highfive.scene.model import (
     Workspace,
 )
 
-SCENARIO_NAMES = ("arch", "rooms", "missions")
+SCENARIO_NAMES = ("arch", "rooms", "missions")  # the comparison's default scenarios
+DYNAMIC_SCENARIO_NAMES = ("dynamic",)  # scenarios for the closed loop (highfive.simulate)
 
 
 def _wall_through(point, angle, half_length, **kwargs) -> Wall:
@@ -115,7 +117,76 @@ def missions(seed: int = 0) -> Scenario:
                     obstacles=obstacles, missions=[Mission(human=h) for h in humans], seed=seed)
 
 
-GENERATORS = {"arch": arch, "rooms": rooms, "missions": missions}
+def _point(p) -> list[float]:
+    return [round(float(v), 3) for v in p]
+
+
+def dynamic(seed: int = 0) -> Scenario:
+    """The arch wall with two obstacles the planner is not told about, three missions.
+
+    * ``person`` (a cylinder) waits beyond the workspace's edge, then walks along the
+      wall's far side across the doorway region, at a seeded time and direction;
+    * ``cart`` (a box) drives from the side into the robot's straight way to the arch,
+      stops there for a few seconds (seeded) and leaves on the other side;
+    * missions: a human facing the wall beyond the arch, a human by the far side's
+      edge, and a human back on the start side.
+
+    Both motions are ``announced: false``: only the simulator knows them.
+    """
+    rng = np.random.default_rng(seed)
+    cx = float(rng.uniform(-0.3, 0.3))
+    angle = math.pi / 2 + float(rng.uniform(-0.2, 0.2))
+    half = 2.6 / abs(math.sin(angle))
+    offset = round(float(rng.uniform(-0.6, 0.6)), 3)
+    wall = _wall_through([cx, 0.0], angle, half, height=2.0, thickness=0.2,
+                         opening=Opening(kind="arch", offset=offset, width=0.9, height=1.5))
+    u = np.array([math.cos(angle), math.sin(angle)])  # along the wall
+    n = np.array([u[1], -u[0]])  # the wall's normal, towards +x
+    door = np.array([cx, 0.0]) + offset * u
+    side = 1.0 if rng.uniform() < 0.5 else -1.0  # which edge the start side's human uses
+    start = [-2.4, round(side * float(rng.uniform(0.6, 1.2)), 3), 0.0, 0.0, 0.0, 0.0, 0.0]
+    humans = [
+        [2.4, round(float(rng.uniform(-0.8, 0.8)), 3), math.pi],
+        [round(float(rng.uniform(1.7, 2.2)), 3), round(side * 1.75, 3), -side * math.pi / 2],
+        [-2.5, round(-side * float(rng.uniform(0.6, 1.2)), 3), 0.0],
+    ]
+    # the person: along the wall's far side, 0.75 m from its centre line
+    t_walk = float(rng.uniform(3.0, 9.0))
+    speed = float(rng.uniform(0.8, 1.2))
+    direction = 1.0 if rng.uniform() < 0.5 else -1.0
+    line = door + 0.75 * n
+    a, b = line - direction * 3.0 * u, line + direction * 3.0 * u
+    t_end = t_walk + 6.0 / speed
+    person = Obstacle(name="person", shape="cylinder", size=[0.22, 1.7],
+                      position=[*_point(a), 0.85],
+                      motion=Motion(waypoints=[[0.0, *_point(a), 0.85],
+                                               [round(t_walk, 3), *_point(a), 0.85],
+                                               [round(t_end, 3), *_point(b), 0.85]],
+                                    announced=False))
+    # the cart: from the side into the robot's straight way to the doorway
+    front = door - 0.4 * n
+    stop = np.array(start[:2]) + float(rng.uniform(0.65, 0.8)) * (front - np.array(start[:2]))
+    come = 1.0 if rng.uniform() < 0.5 else -1.0
+    entry, exit_ = np.array([stop[0], come * 2.8]), np.array([stop[0], -come * 2.8])
+    cart_speed = 1.0
+    t_in = float(rng.uniform(0.2, 1.0))
+    t_arrive = t_in + float(np.linalg.norm(stop - entry)) / cart_speed
+    t_leave = t_arrive + float(rng.uniform(3.0, 5.0))
+    t_out = t_leave + float(np.linalg.norm(exit_ - stop)) / cart_speed
+    cart = Obstacle(name="cart", shape="box", size=[0.6, 0.5, 0.6],
+                    position=[*_point(entry), 0.3],
+                    motion=Motion(waypoints=[[0.0, *_point(entry), 0.3],
+                                             [round(t_in, 3), *_point(entry), 0.3],
+                                             [round(t_arrive, 3), *_point(stop), 0.3],
+                                             [round(t_leave, 3), *_point(stop), 0.3],
+                                             [round(t_out, 3), *_point(exit_), 0.3]],
+                                  announced=False))
+    return Scenario(name="dynamic", workspace=Workspace(x=[-3.0, 3.0], y=[-2.0, 2.0]),
+                    robot=RobotSetup(start=start), walls=[wall], obstacles=[person, cart],
+                    missions=[Mission(human=h) for h in humans], seed=seed)
+
+
+GENERATORS = {"arch": arch, "rooms": rooms, "missions": missions, "dynamic": dynamic}
 
 
 def generate(name: str, seed: int = 0) -> Scenario:

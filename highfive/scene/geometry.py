@@ -44,6 +44,8 @@ class Primitive:
         position: centre in world at t = 0 (or the static position), metres.
         rpy: roll, pitch, yaw (radians), fixed.
         waypoints: for a moving obstacle, [[t, x, y, z], ...] (held at the ends).
+        announced: whether the planner is told ``waypoints`` (False: the true motion,
+            for the simulator and the audits only; see :mod:`highfive.scene.knowledge`).
     """
 
     name: str
@@ -52,6 +54,7 @@ class Primitive:
     position: list[float]
     rpy: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     waypoints: list[list[float]] | None = None
+    announced: bool = True
 
     @property
     def moving(self) -> bool:
@@ -63,8 +66,10 @@ class Primitive:
             base = np.asarray(self.position, dtype=float)
             return base if np.ndim(t) == 0 else np.tile(base, (len(np.atleast_1d(t)), 1))
         W = self.__dict__.get("_W")
-        if W is None or len(W) != len(self.waypoints):
+        if W is None or self.__dict__.get("_W_of") is not self.waypoints \
+                or len(W) != len(self.waypoints):
             W = self.__dict__["_W"] = np.asarray(self.waypoints, dtype=float)
+            self.__dict__["_W_of"] = self.waypoints
         t = np.asarray(t, dtype=float)
         if t.ndim == 0:
             return np.array([np.interp(t, W[:, 0], W[:, i]) for i in (1, 2, 3)])
@@ -75,6 +80,8 @@ class Primitive:
 
     def to_dict(self) -> dict:
         motion = {"waypoints": self.waypoints} if self.waypoints else None
+        if motion is not None and not self.announced:
+            motion["announced"] = False
         return {"name": self.name, "shape": self.shape, "size": list(self.size),
                 "position": list(self.position), "rpy": list(self.rpy), "motion": motion}
 
@@ -202,8 +209,10 @@ def obstacle_primitive(obstacle: Obstacle) -> Primitive:
     position = list(obstacle.position)
     if waypoints:
         position = list(waypoints[0][1:])
+    announced = obstacle.motion is None or obstacle.motion.announced
     return Primitive(obstacle.name, obstacle.shape, list(obstacle.size), position,
-                     list(obstacle.rpy), [list(w) for w in waypoints] if waypoints else None)
+                     list(obstacle.rpy), [list(w) for w in waypoints] if waypoints else None,
+                     announced)
 
 
 def resolve(scenario: Scenario) -> list[Primitive]:

@@ -77,9 +77,17 @@ class Wall:
 
 @dataclass
 class Motion:
-    """A known obstacle trajectory: waypoints [t, x, y, z], linear between, held at the ends."""
+    """An obstacle trajectory: waypoints [t, x, y, z], linear between, held at the ends.
+
+    Attributes:
+        waypoints: [[t, x, y, z], ...], times strictly increasing (s, m).
+        announced: True: the planner is told the trajectory. False: only the simulator
+            moves the obstacle along it; the planner knows the obstacle's shape and
+            what it observes of its position (:mod:`highfive.scene.knowledge`).
+    """
 
     waypoints: list[list[float]] = field(default_factory=list)
+    announced: bool = True
 
 
 @dataclass
@@ -135,6 +143,8 @@ def _to_plain(obj):
             value = getattr(obj, f.name)
             if value is None:
                 continue
+            if isinstance(obj, Motion) and f.name == "announced" and value:
+                continue  # the default: files written before the key existed stay equal
             out[f.name] = _to_plain(value)
         return out
     if isinstance(obj, list | tuple):
@@ -222,7 +232,10 @@ def _parse_wall(data, where, path) -> Wall:
 
 
 def _parse_motion(data, where, path) -> Motion:
-    data = _mapping(data, {"waypoints"}, where, path)
+    data = _mapping(data, {"waypoints", "announced"}, where, path)
+    announced = data.get("announced", True)
+    if not isinstance(announced, bool):
+        _fail(where, f"{path}.announced", f"expected true or false, got {announced!r}")
     raw = data.get("waypoints")
     if not isinstance(raw, list) or not raw:
         _fail(where, f"{path}.waypoints", "expected a non-empty list of [t, x, y, z]")
@@ -230,7 +243,7 @@ def _parse_motion(data, where, path) -> Motion:
     for i in range(1, len(waypoints)):
         if waypoints[i][0] <= waypoints[i - 1][0]:
             _fail(where, f"{path}.waypoints[{i}][0]", "times must increase strictly")
-    return Motion(waypoints=waypoints)
+    return Motion(waypoints=waypoints, announced=announced)
 
 
 def _parse_obstacle(data, where, path) -> Obstacle:

@@ -1,0 +1,249 @@
+"""Run the closed loop: ``python -m highfive.simulate --scenario NAME|FILE --checker NAME``.
+
+Simulates the Drake diagram of :mod:`highfive.systems.closed_loop` (the true obstacle
+motions, the planner seeing only observed poses, replans that take time), re-checks
+the executed motion with the exact checker at edge step 0.005 against the true
+motions, and writes atomically:
+
+* ``DIR/run.json``: the run's figures (missions met, replans and their latencies,
+  stops, minimum clearance, collisions, completion time); with ``--clock model`` it is
+  identical for the same seed on any machine load;
+* ``DIR/path.json``: the executed motion (``path``, ``times``, as ``python -m
+  highfive.plan`` writes them) with the run's metadata (seed, git commit, versions,
+  machine, wall times, every replan's work);
+* ``DIR/scene.json``: the scene with the true motions.
+
+Exit status: 0 when every mission is met without a robot-at-fault collision, 3
+otherwise, 2 for bad input (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from highfive.cli import EXIT_BAD_INPUT, EXIT_OK, EXIT_UNSOLVED, OneLineParser, fail
+
+CHUNK_S = 0.5  # scene seconds simulated between checks of the loop's end
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from highfive.problem import CHECKER_NAMES
+    from highfive.systems.closed_loop import CLOCKS
+
+    parser = OneLineParser(prog="python -m highfive.simulate",
+                           description=__doc__.split("\n")[0])
+    parser.add_argument("--scenario", required=True,
+                        help="scenario name (arch, rooms, missions, dynamic) or a YAML file")
+    parser.add_argument("--checker", default="cached-free",
+                        help=f"collision checker: {', '.join(CHECKER_NAMES)} "
+                             "(default cached-free)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the generated scenario and of the planner (default 0)")
+    parser.add_argument("--clock", default="measured", choices=CLOCKS,
+                        help="replan latency: measured wall time, or the deterministic cost "
+                             "model (default measured)")
+    parser.add_argument("--max-time", type=float, default=120.0,
+                        help="scene seconds after which the run stops (default 120)")
+    parser.add_argument("--html", default=None,
+                        help="also write a self-contained meshcat recording here")
+    parser.add_argument("--out", required=True, help="output directory")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:
+        return EXIT_BAD_INPUT if exit_.code else EXIT_OK
+    if not args.max_time > 0:
+        return fail("--max-time must be positive")
+    from highfive.util import quiet_drake_logging
+
+    quiet_drake_logging()
+    from highfive.problem import CHECKER_NAMES
+    from highfive.scene import ScenarioError, get_scenario
+
+    if args.checker not in CHECKER_NAMES:
+        return fail(f"unknown checker {args.checker!r} (known: {', '.join(CHECKER_NAMES)})")
+    try:
+        scenario = get_scenario(args.scenario, args.seed)
+    except (ScenarioError, OSError) as error:
+        return fail(str(error))
+    if not scenario.missions:
+        return fail(f"{args.scenario}: the scenario has no missions")
+
+    def progress(message: str) -> None:
+        if not args.quiet:
+            print(f"[simulate] {message}", file=sys.stderr, flush=True)
+
+    run, path_data = simulate(scenario, args.checker, seed=args.seed, clock=args.clock,
+                              max_time_s=args.max_time, html=args.html, progress=progress)
+    write_outputs(Path(args.out), scenario, run, path_data)
+    met = sum(m["met"] for m in run["missions"])
+    print(f"{scenario.name}: {met}/{len(run['missions'])} missions met, "
+          f"{len(run['replans'])} replans (latency p50 {_fmt(run['replan_latency_p50_s'])} s, "
+          f"p95 {_fmt(run['replan_latency_p95_s'])} s), {run['stops']} stops, "
+          f"min clearance {run['min_clearance_m']:.3f} m, collisions {run['collisions']}; "
+          f"wrote {Path(args.out) / 'run.json'}")
+    ok = met == len(run["missions"]) and run["collisions"]["robot_at_fault"] == 0
+    return EXIT_OK if ok else EXIT_UNSOLVED
+
+
+def _fmt(x) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
+def simulate(scenario, checker: str, *, seed: int, clock: str, max_time_s: float = 120.0,
+             html: str | None = None, progress=None) -> tuple[dict, dict]:
+    """Run the closed loop once; returns (run.json data, path.json data)."""
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+
+    from highfive.systems.closed_loop import (
+        RECHECK_INFLUENCE_M,
+        RECHECK_TIME_STEP_S,
+        ClosedLoopOptions,
+        ClosedLoopPlanner,
+        MakeClosedLoopDiagram,
+        mission_palm_errors,
+        recheck_executed,
+    )
+    from highfive.util import git_commit, machine, versions
+
+    wall0 = time.perf_counter()
+    options = ClosedLoopOptions(clock=clock, max_time_s=max_time_s)
+    logic = ClosedLoopPlanner(scenario, checker, seed=seed, options=options, progress=progress)
+    meshcat = None
+    if html:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+        meshcat.SetCameraPose(np.array([4.5, -5.0, 4.0]), np.array([0.0, 0.0, 0.7]))
+    built = MakeClosedLoopDiagram(logic, meshcat=meshcat)
+    simulator = Simulator(built.diagram)
+    simulator.set_target_realtime_rate(0.0)
+    simulator.Initialize()
+    if built.visualizer is not None:
+        built.visualizer.StartRecording()
+    t = 0.0
+    while not logic.done and t < max_time_s:
+        t = min(t + CHUNK_S, max_time_s)
+        simulator.AdvanceTo(t)
+    if built.visualizer is not None:
+        simulator.AdvanceTo(t + 0.5)
+        built.visualizer.StopRecording()
+        draw_replans(meshcat, built.visualizer.get_mutable_recording(), logic.adoptions)
+        built.visualizer.PublishRecording()
+    times, path = logic.finish(t)
+    if logic.done:
+        # the run ends when the last mission is met
+        end = max(logic.met.values())
+        keep = times <= end + 1e-9
+        times, path = times[keep], path[keep]
+    sim_wall = time.perf_counter() - wall0
+    if progress:
+        progress(f"simulated to t = {logic.time:.2f} s; re-checking the executed motion")
+    recheck = recheck_executed(scenario, times, path)
+    errors = mission_palm_errors(scenario, times, path, logic.met)
+    missions = []
+    for m in range(len(scenario.missions)):
+        met = m in logic.met and errors[m] <= scenario.missions[m].tolerance + 1e-6
+        missions.append({"index": m, "met": bool(met),
+                         "t_met": float(logic.met[m]) if met else None})
+    latencies = logic.latencies()
+    all_met = all(m["met"] for m in missions)
+    run = {
+        "scenario": scenario.name,
+        "checker": checker,
+        "seed": int(seed),
+        "clock": clock,
+        "missions": missions,
+        "replans": [r.to_json() for r in logic.replans],
+        "replan_latency_p50_s": float(np.percentile(latencies, 50)) if len(latencies) else None,
+        "replan_latency_p95_s": float(np.percentile(latencies, 95)) if len(latencies) else None,
+        "stops": int(logic.stops),
+        "min_clearance_m": float(recheck.min_clearance_m),
+        "collisions": {"robot_at_fault": int(recheck.robot_at_fault),
+                       "struck_while_stopped": int(recheck.struck_while_stopped)},
+        "completion_time_s": float(max(m["t_met"] for m in missions)) if all_met else None,
+        "path_file": "path.json",
+        "scene_file": "scene.json",
+    }
+    path_data = {
+        "path": path.tolist(),
+        "times": times.tolist(),
+        "status": "solved" if all_met else "unsolved",
+        "solved": all_met,
+        "seed": int(seed),
+        "scenario": scenario.name,
+        "checker": checker,
+        "clock": clock,
+        "num_missions": len(scenario.missions),
+        "replans": len(logic.replans),
+        "missions": [{**m, "palm_error_m": errors.get(m["index"])} for m in missions],
+        "replan_details": [{**r.to_json(), "mission": r.mission, "iterations": r.iterations,
+                            "exact_checks": r.exact_checks, "cache_queries": r.cache_queries,
+                            "wall_s": r.wall_s, "t_delivered": r.t_delivered}
+                           for r in logic.replans],
+        "recheck": {"edge_step": 0.005, "time_step_s": RECHECK_TIME_STEP_S,
+                    "points": recheck.points, "influence_m": RECHECK_INFLUENCE_M,
+                    "min_clearance_m": recheck.min_clearance_m,
+                    "min_clearance_moving_m": recheck.min_clearance_moving_m},
+        "options": {"tick_s": options.tick_s, "replan_period_s": options.replan_period_s,
+                    "commit_s": options.commit_s, "lookahead_s": options.lookahead_s,
+                    "planner_max_iterations": options.planner.max_iterations,
+                    "planner_time_limit_s": options.planner.time_limit_s},
+        "wall_time_s": time.perf_counter() - wall0,
+        "simulation_wall_time_s": sim_wall,
+        "git_commit": git_commit(),
+        "versions": versions(),
+        "machine": machine(),
+    }
+    if meshcat is not None:
+        from highfive.viz.meshcat_viz import write_static_html
+
+        write_static_html(meshcat, html)
+    return run, path_data
+
+
+REPLAN_COLORS = ((0.1, 0.45, 0.9), (0.95, 0.55, 0.1))
+
+
+def draw_replans(meshcat, recording, adoptions) -> int:
+    """Draw the hand path of every adopted trajectory, visible in the recording from the
+    time it was adopted until the next one was (colours alternate). Returns the count."""
+    import numpy as np
+    from pydrake.geometry import Rgba
+
+    from highfive.viz.meshcat_viz import draw_line, hand_positions
+
+    for k, (t, path) in enumerate(adoptions):
+        name = f"/highfive/replans/{k:03d}"
+        samples = np.linspace(t, max(path.end_time, t), 200)
+        r, g, b = REPLAN_COLORS[k % 2]
+        draw_line(meshcat, name, hand_positions(path.at(samples)), Rgba(r, g, b, 1.0), 3.0)
+        recording.SetProperty(recording.frame(0.0), name, "visible", False)
+        recording.SetProperty(recording.frame(t), name, "visible", True)
+        if k + 1 < len(adoptions):
+            recording.SetProperty(recording.frame(adoptions[k + 1][0]), name, "visible", False)
+    return len(adoptions)
+
+
+def write_outputs(out: Path, scenario, run: dict, path_data: dict) -> None:
+    """Write scene.json, path.json and run.json (each atomically; run.json last)."""
+    from highfive.scene import export
+    from highfive.util import atomic_write_json
+
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / "scene.json", export(scenario))
+    atomic_write_json(out / "path.json", path_data)
+    atomic_write_json(out / "run.json", run)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

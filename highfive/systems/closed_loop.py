@@ -1,0 +1,869 @@
+"""The closed loop: planning that costs time, obstacles known only through observations.
+
+:class:`ClosedLoopPlanner` is the loop's logic, testable without a Simulator; the
+Drake system :class:`ClosedLoopPlannerSystem` is a thin adapter over it, ticking it
+every ``tick_s`` with the observed ``obstacle_poses``, and :func:`MakeClosedLoopDiagram`
+wires it to the true obstacle motion, the trajectory follower and SceneGraph (the same
+parts as :func:`highfive.systems.diagram.MakeHighFiveDiagram`).
+
+At every tick t the planner:
+
+1. records the observed positions of the unannounced obstacles and predicts them
+   (:class:`highfive.scene.knowledge.ObstacleTrack`: constant velocity, margin growing
+   with the horizon); announced obstacles follow their known trajectories;
+2. marks a mission met when the trajectory it follows has reached the mission's goal;
+3. delivers the pending plan if its latency has elapsed: a plan started at t0 with
+   latency d is adopted at the first tick >= t0 + d, and only if it is still
+   consistent with what the robot did meanwhile and valid under the latest prediction;
+4. checks the trajectory it follows over the next ``lookahead_s`` against the latest
+   prediction (exact checker on the planning scenario): if it is no longer free, the
+   robot stops at once (it is kinematic) and a replan is requested;
+5. starts a plan when none is pending and a replan is due (every ``replan_period_s``,
+   on invalidation, or when the robot has nothing to do). The plan starts from where
+   the robot will be ``commit_s`` later on its current trajectory, for the mission it
+   will be working on then; it runs RRT* on a fresh planning problem built from the
+   latest predictions, with the learned cache of the previous replans carried over.
+
+The plan's latency d is the wall time of building the problem, the IK and RRT*
+(``clock="measured"``) or the :class:`CostModel` of the work done (``clock="model"``,
+deterministic: the same seed gives the same run on any machine load). Simulated time
+never stands still: the robot keeps following its current trajectory while a plan is
+computed, and nothing a plan decides takes effect before t0 + d.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from highfive.goals import NoGoalError
+from highfive.missions import mission_rng
+from highfive.planning import RRTStarOptions
+from highfive.problem import CHECKERS, ProblemConfig, make_problem
+from highfive.robot.model import CONTINUOUS, palm_pose
+from highfive.scene.geometry import resolve, targets
+from highfive.scene.knowledge import (
+    ObstacleTrack,
+    PredictionOptions,
+    band_trajectories,
+    observed_obstacles,
+    planning_view,
+)
+from highfive.scene.model import Scenario
+from highfive.space import wrap_angle
+from highfive.systems.planner_system import make_trajectory
+
+CLOCKS = ("measured", "model")
+RECHECK_EDGE_STEP = 0.005  # C-space metric units between re-checked configurations
+RECHECK_TIME_STEP_S = 0.01  # scene seconds between re-checked configurations
+RECHECK_INFLUENCE_M = 0.25  # clearances are computed up to this distance, metres
+_SAME = 1e-9  # seconds / radians under which two times or configurations are the same
+
+
+@dataclass(frozen=True)
+class CostModel:
+    """The ``model`` clock: a replan's latency from the work it did (deterministic).
+
+    The defaults were fitted (non-negative least squares) to the wall times of the
+    replans of ``python -m highfive.simulate --scenario dynamic --seed 0 --clock
+    measured`` with ``classical`` and ``cached-free`` on the project's machine on
+    2026-12-16 (median relative error 20 %; the goal IK from the first plans); what
+    matters is that they are fixed, so that a latency depends only on the work done.
+
+    Attributes:
+        fixed_s: building the planning problem (scene model, checkers), seconds.
+        per_goal_s: one IK goal configuration, seconds.
+        per_iteration_s: the planner's own work per RRT* iteration, seconds.
+        per_exact_check_s: one configuration decided by Drake, seconds.
+        per_cache_query_s: one configuration asked of the learned cache, seconds.
+    """
+
+    fixed_s: float = 0.055
+    per_goal_s: float = 0.03
+    per_iteration_s: float = 4.3e-3
+    per_exact_check_s: float = 4.3e-5
+    per_cache_query_s: float = 3e-6
+
+    def latency(self, *, goals: int, iterations: int, exact_checks: int,
+                cache_queries: int) -> float:
+        """Seconds a replan with this work takes on the model clock."""
+        return (self.fixed_s + self.per_goal_s * goals + self.per_iteration_s * iterations
+                + self.per_exact_check_s * exact_checks
+                + self.per_cache_query_s * cache_queries)
+
+
+def _default_planner() -> RRTStarOptions:
+    return RRTStarOptions(max_iterations=600, time_limit_s=0.5, anytime=False)
+
+
+@dataclass(frozen=True)
+class ClosedLoopOptions:
+    """Tunables of the closed loop (seconds are scene seconds).
+
+    Attributes:
+        clock: ``measured`` (latency = wall time) or ``model`` (:class:`CostModel`).
+        tick_s: period of observation, validity check and plan delivery.
+        replan_period_s: a periodic replan starts at most this long after the last one.
+        commit_s: a plan starts from the robot's state this far ahead of the time it
+            is started (the latency it may take without being late).
+        lookahead_s: horizon of the validity check.
+        check_step_s: seconds between the configurations of a validity check.
+        max_time_s: the run stops at this scene time if missions remain.
+        planner: RRT* tunables of one replan. With the ``model`` clock the wall-clock
+            ``time_limit_s`` is replaced by ``model_time_limit_s`` so that only the
+            iteration budget (or the first solution) stops the planner, and the
+            iteration budget is capped at ``time_limit_s / cost_model.per_iteration_s``
+            (the model's equivalent of the time limit).
+        max_budget_doublings: while the robot stands still without a plan, each failed
+            plan doubles the next one's budgets (time and iterations), at most this many
+            times; an adopted plan resets them.
+        path_reuse: probability that an RRT* sample is a knot of the current trajectory
+            still ahead for the mission being replanned (ERRT's waypoint cache); 0: off.
+        model_time_limit_s: the planner's wall-clock guard with the ``model`` clock.
+        n_goals: IK goal configurations per mission (computed once per mission).
+        prediction: margins and horizon bands of the predictions.
+        cost_model: the ``model`` clock.
+    """
+
+    clock: str = "model"
+    tick_s: float = 0.05
+    replan_period_s: float = 1.0
+    commit_s: float = 0.8
+    lookahead_s: float = 3.0
+    check_step_s: float = 0.05
+    max_time_s: float = 120.0
+    planner: RRTStarOptions = field(default_factory=_default_planner)
+    max_budget_doublings: int = 3
+    path_reuse: float = 0.3
+    model_time_limit_s: float = 120.0
+    n_goals: int = 6
+    prediction: PredictionOptions = field(default_factory=PredictionOptions)
+    cost_model: CostModel = field(default_factory=CostModel)
+
+    def __post_init__(self) -> None:
+        if self.clock not in CLOCKS:
+            raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
+        for name in ("tick_s", "replan_period_s", "commit_s", "lookahead_s", "check_step_s",
+                     "max_time_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ClosedLoopOptions.{name} must be positive")
+
+
+class TimedPath:
+    """A piecewise-linear motion q(t): knots (m, 7) at strictly increasing times, held
+    before the first and after the last; continuous joints unwrapped along it."""
+
+    def __init__(self, times, path) -> None:
+        self.times = np.asarray(times, dtype=float).reshape(-1)
+        self.path = np.atleast_2d(np.asarray(path, dtype=float))
+        if len(self.times) != len(self.path) or len(self.times) == 0:
+            raise ValueError("a timed path needs as many times as configurations (>= 1)")
+        if np.any(np.diff(self.times) <= 0):
+            raise ValueError("a timed path's times must increase strictly")
+
+    @classmethod
+    def hold(cls, q, t: float) -> TimedPath:
+        return cls([t], np.asarray(q, float)[None])
+
+    @property
+    def end_time(self) -> float:
+        return float(self.times[-1])
+
+    def at(self, t) -> np.ndarray:
+        """q at time(s) t: (7,) for a scalar, (n, 7) for an array."""
+        t = np.asarray(t, dtype=float)
+        out = np.stack([np.interp(t, self.times, self.path[:, j]) for j in range(7)], axis=-1)
+        return out
+
+    def knots_between(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
+        """The knots strictly inside (t0, t1)."""
+        inside = (self.times > t0 + _SAME) & (self.times < t1 - _SAME)
+        return self.times[inside], self.path[inside]
+
+    def moves_after(self, t: float) -> bool:
+        """Whether q changes after time t."""
+        later = self.path[self.times > t]
+        return bool(len(later)) and bool(np.any(np.abs(later - self.at(t)) > _SAME))
+
+    def trajectory(self):
+        """The Drake trajectory (first-order hold) of this motion."""
+        return make_trajectory(self.path, self.times)
+
+
+def _continue_from(q_prev, path) -> np.ndarray:
+    """``path`` with its continuous joints shifted by multiples of 2 pi and unwrapped, so
+    that it starts at ``q_prev`` (same physical configuration) and turns the short way."""
+    path = np.atleast_2d(np.asarray(path, float)).copy()
+    path[:, CONTINUOUS] = np.unwrap(path[:, CONTINUOUS], axis=0)
+    shift = np.round((np.asarray(q_prev, float)[CONTINUOUS] - path[0, CONTINUOUS])
+                     / (2 * math.pi)) * 2 * math.pi
+    path[:, CONTINUOUS] += shift
+    return path
+
+
+def wrapped(Q) -> np.ndarray:
+    """Configurations with the continuous joints wrapped to [-pi, pi)."""
+    Q = np.asarray(Q, dtype=float)
+    return np.where(CONTINUOUS, wrap_angle(Q), Q)
+
+
+@dataclass
+class Motion:
+    """The trajectory the robot follows and what it achieves.
+
+    Attributes:
+        path: the motion (from the time it was adopted on).
+        mission_ends: scene time at which the motion reaches each mission's goal.
+        adopted_at: scene time the robot started following it.
+    """
+
+    path: TimedPath
+    mission_ends: dict[int, float] = field(default_factory=dict)
+    adopted_at: float = 0.0
+
+
+@dataclass
+class ReplanRecord:
+    """One (re)plan: when it started, how long it took, why and what became of it.
+
+    ``outcome``: ``adopted``; ``kept`` (a periodic plan no faster than the current
+    trajectory); ``failed:<status>`` (no solution); ``stale`` (the robot stopped or
+    switched while it was computed); ``late`` (delivered after its start time while the
+    robot moved); ``invalid`` (no longer free under the prediction at delivery);
+    ``pending`` (the run ended first).
+    """
+
+    t_start: float
+    latency_s: float
+    reason: str
+    outcome: str = "pending"
+    mission: int = -1
+    iterations: int = 0
+    exact_checks: int = 0
+    cache_queries: int = 0
+    wall_s: float = 0.0
+    t_delivered: float | None = None
+
+    def to_json(self) -> dict:
+        return {"t_start": self.t_start, "latency_s": self.latency_s, "reason": self.reason,
+                "outcome": self.outcome}
+
+
+@dataclass
+class _Pending:
+    record: int
+    deliver_at: float
+    t_commit: float
+    base: Motion
+    mission: int
+    times: np.ndarray | None
+    path: np.ndarray | None
+
+
+class ClosedLoopPlanner:
+    """The closed loop's planner logic (no Simulator needed; see the module docstring).
+
+    Args:
+        scenario: the true scenario. The planner reads its workspace, start, walls,
+            missions and announced motions; of an unannounced obstacle only its name
+            and shape (the planning view replaces it by its prediction); its positions
+            come from :meth:`step`'s observations.
+        checker: the registry name of the planner's checker.
+        seed: mission m's goal IK uses ``mission_rng(seed, m)``; the k-th plan of mission
+            m uses ``default_rng([seed, m, k])``.
+        options: the loop's tunables.
+        config: how the checkers are built (default: the planner's verifier at the
+            re-check's edge step :data:`RECHECK_EDGE_STEP`, so that every plan the robot
+            executes was verified at the resolution it is audited at).
+        progress: optional callback for one-line progress messages.
+    """
+
+    def __init__(self, scenario: Scenario, checker: str, *, seed: int = 0,
+                 options: ClosedLoopOptions | None = None, config: ProblemConfig | None = None,
+                 progress=None) -> None:
+        self.scenario = scenario
+        self.checker_name = checker
+        self.seed = int(seed)
+        self.options = options or ClosedLoopOptions()
+        self.config = config or ProblemConfig(verify_edge_step=RECHECK_EDGE_STEP)
+        self.say = progress or (lambda _message: None)
+        self.num_missions = len(scenario.missions)
+        observed = observed_obstacles(scenario)  # never reads the true waypoints
+        self.moving_names = [name for name, _ in observed]
+        self.tracks = {name: ObstacleTrack(name, self.options.prediction)
+                       for name, announced in observed if not announced}
+        start = np.asarray(scenario.robot.start, dtype=float)
+        self.motion = Motion(TimedPath.hold(start, 0.0))
+        self.executed_times: list[float] = [0.0]
+        self.executed_path: list[np.ndarray] = [start.copy()]
+        self.replans: list[ReplanRecord] = []
+        self.adoptions: list[tuple[float, TimedPath]] = []  # (time, adopted trajectory)
+        self.met: dict[int, float] = {}
+        self.stops = 0
+        self.time = 0.0
+        self.goals: dict[int, np.ndarray] = {}
+        self.goal_errors: dict[int, str] = {}
+        self._plans_of_mission: dict[int, int] = {}
+        self._failures = 0  # failed plans in a row while the robot stood still
+        self._pending: _Pending | None = None
+        self._next_periodic = 0.0
+        self._replan_reason: str | None = "initial"
+        self._cache = None  # the learned cache, carried from replan to replan
+        self._problem = None  # the planning problem on one scene model (see _retarget)
+        self._predictions: dict = {}
+
+    # --- state ------------------------------------------------------------------------
+
+    @property
+    def done(self) -> bool:
+        return len(self.met) == self.num_missions
+
+    @property
+    def next_mission(self) -> int:
+        return next((m for m in range(self.num_missions) if m not in self.met),
+                    self.num_missions)
+
+    def predictions(self) -> dict:
+        """The latest prediction of every unannounced obstacle, by name."""
+        return dict(self._predictions)
+
+    # --- one tick -----------------------------------------------------------------------
+
+    def step(self, t: float, observed) -> None:
+        """Advance the loop to scene time t with the observed obstacle positions.
+
+        Args:
+            t: scene time, seconds (not before the previous step's).
+            observed: (3 k,) positions of the scenario's moving obstacles, in the order
+                of :func:`highfive.scene.resolve` (announced ones are ignored).
+        """
+        t = float(t)
+        if t < self.time - _SAME:
+            raise ValueError(f"step at {t} s is before the last step ({self.time} s)")
+        self.time = t
+        self._observe(t, observed)
+        self._mark_met(t)
+        if self._pending is not None and self._pending.deliver_at <= t + _SAME:
+            self._deliver(t)
+        if not self.done and not self._valid(self.motion.path, t):
+            if self.motion.path.moves_after(t):
+                self._switch(t, Motion(TimedPath.hold(self.motion.path.at(t), t),
+                                       adopted_at=t))
+                self.stops += 1
+                self.say(f"t = {t:.2f} s: stop (trajectory invalidated)")
+            if self._replan_reason is None:
+                self._replan_reason = "invalidated"
+        if self._pending is None and not self.done:
+            reason = self._replan_reason
+            if reason is None and t >= self._next_periodic - _SAME:
+                reason = "periodic"
+            if reason is not None:
+                self._start_plan(t, reason)
+
+    def _observe(self, t: float, observed) -> None:
+        if not self.tracks:
+            return
+        poses = np.asarray(observed, dtype=float).reshape(-1, 3)
+        for name, pose in zip(self.moving_names, poses, strict=True):
+            if name in self.tracks:
+                self.tracks[name].observe(t, pose)
+        self._predictions = {n: tr.prediction() for n, tr in self.tracks.items()}
+        self._retarget()
+
+    def _mark_met(self, t: float) -> None:
+        while not self.done:
+            m = self.next_mission
+            end = self.motion.mission_ends.get(m)
+            if end is None or end > t + _SAME:
+                return
+            self.met[m] = end
+            self.say(f"t = {end:.2f} s: mission {m + 1} met")
+
+    # --- validity -----------------------------------------------------------------------
+
+    def _base_problem(self):
+        """The loop's planning problem: one scene model of the planning scenario for the
+        whole run, whose band copies :meth:`_retarget` moves onto each new prediction."""
+        if self._problem is None:
+            self._problem = make_problem(self.scenario, self.checker_name, self.config,
+                                         predictions=self._predictions,
+                                         prediction_options=self.options.prediction)
+            self._problem.verifier  # noqa: B018 (built once, shared by every replan)
+            self._retarget()
+        return self._problem
+
+    def _retarget(self) -> None:
+        """Move the band copies of the loop's scene model onto the latest prediction.
+
+        The exact checkers of the problem (the validity check, the goal IK, the
+        verifier, a learned checker's fallback) share that scene model and read a moving
+        obstacle's trajectory from its primitives at every query, so replacing their
+        waypoints (a new list: the primitive's interpolation cache is keyed on it)
+        updates all their answers at once.
+        """
+        if self._problem is None or not self.tracks:
+            return
+        bands = band_trajectories(self.scenario, self._predictions, self.options.prediction)
+        for p in self._problem.model.moving:
+            if p.name in bands:
+                p.waypoints = bands[p.name]
+
+    def _planning_problem(self):
+        """The problem of one replan: the latest prediction, the carried learned cache.
+
+        A learned checker copies the obstacles' trajectories when it is built, so each
+        replan builds a new one (a few ms) on the shared exact checker and hands it the
+        cache of the previous replans: the layout (names and shapes of the band copies)
+        never changes, and the cache's moving-obstacle regions and certificates store
+        the obstacle's position where they were learned, not a time, so they stay sound
+        when the trajectory changes (docs/design.md, "The closed loop").
+        """
+        from dataclasses import replace
+
+        base = self._base_problem()
+        view = planning_view(self.scenario, self._predictions, self.options.prediction)
+        problem = replace(base, knowledge=None if view is self.scenario else view)
+        base.exact.reset_stats()
+        problem.verifier.reset_stats()
+        if CHECKERS[self.checker_name].cache is None:
+            return problem
+        checker = problem.new_checker(exact=base.exact)
+        if self._cache is not None:
+            checker.cache = self._cache
+            self._cache.position = checker._obstacle_position
+        self._cache = checker.cache
+        return replace(problem, checker=checker)
+
+    def _valid(self, path: TimedPath, t: float) -> bool:
+        """Whether ``path`` is free over [t, t + lookahead_s] under the latest prediction.
+
+        The configurations checked are at most ``check_step_s`` apart in time and the
+        planner's edge step apart in configuration space, knots included.
+        """
+        checker = self._base_problem().exact
+        horizon = t + self.options.lookahead_s
+        n = max(2, int(math.ceil(self.options.lookahead_s / self.options.check_step_s)) + 1)
+        knot_t, _ = path.knots_between(t, horizon)
+        times = np.union1d(np.linspace(t, horizon, n), knot_t)
+        Q = path.at(times)
+        step = checker.space.edge_step
+        extra = []
+        for i in range(len(times) - 1):
+            d = float(np.linalg.norm(Q[i + 1] - Q[i]))
+            if d > step:
+                k = int(math.ceil(d / step))
+                extra.append(times[i] + (times[i + 1] - times[i]) * np.arange(1, k) / k)
+        if extra:
+            times = np.union1d(times, np.concatenate(extra))
+            Q = path.at(times)
+        return bool(np.all(checker.are_configs_free(wrapped(Q), times)))
+
+    # --- switching ----------------------------------------------------------------------
+
+    def _switch(self, t: float, motion: Motion) -> None:
+        """Follow ``motion`` from time t on (the executed record gets the old one up to t)."""
+        old = self.motion.path
+        knot_t, knot_q = old.knots_between(self.executed_times[-1], t)
+        for s, q in zip(knot_t, knot_q, strict=True):
+            self._record(float(s), q)
+        self._record(t, old.at(t))
+        self.motion = motion
+
+    def _record(self, t: float, q) -> None:
+        q = np.asarray(q, dtype=float)
+        if t <= self.executed_times[-1] + _SAME:
+            if np.allclose(q, self.executed_path[-1], atol=1e-12):
+                return
+            raise AssertionError(f"executed motion jumps at t = {t} s")
+        self.executed_times.append(float(t))
+        self.executed_path.append(q.copy())
+
+    def finish(self, t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The executed motion up to time t (default: the last step), (times, path)."""
+        t = self.time if t is None else float(t)
+        knot_t, knot_q = self.motion.path.knots_between(self.executed_times[-1], t)
+        times, path = list(self.executed_times), list(self.executed_path)
+        for s, q in zip(knot_t, knot_q, strict=True):
+            times.append(float(s))
+            path.append(q)
+        if t > times[-1] + _SAME:
+            times.append(t)
+            path.append(self.motion.path.at(t))
+        return np.asarray(times), np.asarray(path)
+
+    # --- planning -----------------------------------------------------------------------
+
+    def _mission_at(self, motion: Motion, t: float) -> int:
+        """The mission the robot works on at time t on ``motion``."""
+        for m in range(self.num_missions):
+            if m in self.met:
+                continue
+            end = motion.mission_ends.get(m)
+            if end is None or end > t + _SAME:
+                return m
+        return self.num_missions
+
+    def _start_plan(self, t: float, reason: str) -> None:
+        options = self.options
+        t_commit = t + options.commit_s
+        base = self.motion
+        mission = self._mission_at(base, t_commit)
+        self._replan_reason = None
+        self._next_periodic = t + options.replan_period_s
+        if mission >= self.num_missions:
+            return  # the current trajectory completes every mission
+        if mission in self.goal_errors:
+            return
+        q_commit = wrapped(base.path.at(t_commit))
+        self._base_problem()  # built once, outside the replans' latency
+        wall0 = time.perf_counter()
+        problem = self._planning_problem()
+        checker = problem.checker
+        new_goals = 0
+        if mission not in self.goals:
+            try:
+                self.goals[mission] = problem.goals(mission, mission_rng(self.seed, mission),
+                                                    options.n_goals, t=t_commit)
+                new_goals = len(self.goals[mission])
+            except NoGoalError as error:
+                self.goal_errors[mission] = str(error)
+                self.say(f"mission {mission + 1}: {error}")
+                return
+        from dataclasses import replace
+
+        # a robot without a plan waits anyway: after each failed plan the budget doubles
+        growth = 2.0 ** min(self._failures, options.max_budget_doublings)
+        planner_options = replace(options.planner,
+                                  time_limit_s=options.planner.time_limit_s * growth,
+                                  max_iterations=int(options.planner.max_iterations * growth))
+        if options.clock == "model":
+            budget = int(planner_options.time_limit_s / options.cost_model.per_iteration_s)
+            planner_options = replace(planner_options, time_limit_s=options.model_time_limit_s,
+                                      max_iterations=min(planner_options.max_iterations,
+                                                         budget))
+        k = self._plans_of_mission.get(mission, 0)
+        self._plans_of_mission[mission] = k + 1
+        rng = np.random.default_rng([self.seed, mission, k])
+        sampler = self._reuse_sampler(problem.space, base, mission, t_commit)
+        result = problem.planner(planner_options, sampler=sampler).plan(
+            q_commit, self.goals[mission], rng, seed=self.seed, t_start=t_commit)
+        wall = time.perf_counter() - wall0
+        stats = dict(checker.stats)
+        exact_checks = int(stats.get("classical_checks", 0)) + int(
+            problem.verifier.stats.get("classical_checks", 0))
+        queries = int(stats.get("queries", 0))
+        if options.clock == "model":
+            latency = options.cost_model.latency(goals=new_goals, iterations=result.iterations,
+                                                 exact_checks=exact_checks,
+                                                 cache_queries=queries)
+        else:
+            latency = wall
+        record = ReplanRecord(t, float(latency), reason, mission=mission,
+                              iterations=int(result.iterations), exact_checks=exact_checks,
+                              cache_queries=queries, wall_s=wall)
+        self.replans.append(record)
+        self.say(f"t = {t:.2f} s: plan for mission {mission + 1} ({reason}): "
+                 f"{result.status.value}, {result.iterations} iterations, "
+                 f"latency {latency:.3f} s")
+        if result.solved:
+            times, path = np.asarray(result.times, float), np.asarray(result.path, float)
+        else:
+            record.outcome = f"failed:{result.status.value}"
+            times = path = None
+            if not base.path.moves_after(t):
+                self._failures += 1
+        self._pending = _Pending(len(self.replans) - 1, t + latency, t_commit, base, mission,
+                                 times, path)
+
+    def _reuse_sampler(self, space, base: Motion, mission: int, t_commit: float):
+        """ERRT's waypoint cache (Bruce & Veloso 2002): with probability ``path_reuse`` a
+        sample is a knot of the current trajectory still ahead for the same mission,
+        else uniform. None when there is nothing to reuse (or ``path_reuse`` is 0)."""
+        p = self.options.path_reuse
+        if p <= 0 or mission not in base.mission_ends:
+            return None
+        ahead = (base.path.times > t_commit + _SAME) & (
+            base.path.times <= base.mission_ends[mission] + _SAME)
+        waypoints = wrapped(base.path.path[ahead])
+        if not len(waypoints):
+            return None
+
+        def sampler(rng, n):
+            out = space.sample(rng, n)
+            reuse = rng.random(n) < p
+            picks = rng.integers(len(waypoints), size=n)
+            out[reuse] = waypoints[picks[reuse]]
+            return out
+
+        return sampler
+
+    def _deliver(self, t: float) -> None:
+        pending, self._pending = self._pending, None
+        record = self.replans[pending.record]
+        record.t_delivered = t
+        if pending.path is None:
+            if self.motion.path.moves_after(t) is False and not self.done:
+                self._replan_reason = self._replan_reason or "idle"
+            return
+        current = self.motion
+        new_times, new_path = pending.times, pending.path
+        if current is pending.base and t <= pending.t_commit + _SAME:
+            # the robot followed the base as the plan assumed: splice at the commit time
+            start_t = pending.t_commit
+            prefix_t, prefix_q = current.path.knots_between(t, start_t)
+            q_start = current.path.at(start_t)
+        elif not current.path.moves_after(t - _SAME) and np.allclose(
+                wrapped(current.path.at(t)), wrapped(new_path[0]), atol=1e-9):
+            # the robot holds the plan's start: run the plan from now (time-shifted if late;
+            # the validity check below decides whether the shifted plan is still free)
+            start_t = max(t, pending.t_commit)
+            new_times = new_times + (start_t - pending.t_commit)
+            prefix_t, prefix_q = np.zeros(0), np.zeros((0, 7))
+            q_start = current.path.at(t)
+        else:
+            record.outcome = "late" if current is pending.base else "stale"
+            self._replan_reason = self._replan_reason or record.outcome
+            return
+        tail = _continue_from(q_start, new_path)
+        times = [t, *prefix_t.tolist()]
+        rows = [current.path.at(t), *prefix_q]
+        if start_t > t + _SAME:
+            times.append(start_t)
+            rows.append(q_start)
+        times += (new_times[1:]).tolist()
+        rows += list(tail[1:])
+        # a knot at (numerically) the same time as the previous one is dropped
+        keep_t, keep_q = [times[0]], [rows[0]]
+        for s, q in zip(times[1:], rows[1:], strict=True):
+            if s > keep_t[-1] + _SAME:
+                keep_t.append(s)
+                keep_q.append(q)
+        candidate = TimedPath(keep_t, keep_q)
+        ends = {m: e for m, e in current.mission_ends.items() if e <= start_t + _SAME}
+        ends[pending.mission] = candidate.end_time
+        old_end = current.mission_ends.get(pending.mission, math.inf)
+        if (record.reason == "periodic" and current.path.moves_after(t)
+                and old_end <= ends[pending.mission] + _SAME):
+            record.outcome = "kept"
+            return
+        if not self._valid(candidate, t):
+            record.outcome = "invalid"
+            self._replan_reason = self._replan_reason or "invalid on delivery"
+            return
+        self._switch(t, Motion(candidate, ends, adopted_at=t))
+        self._failures = 0
+        self.adoptions.append((t, candidate))
+        record.outcome = "adopted"
+
+    # --- results ------------------------------------------------------------------------
+
+    def latencies(self) -> np.ndarray:
+        return np.array([r.latency_s for r in self.replans], dtype=float)
+
+
+class ClosedLoopPlannerSystem(LeafSystem):
+    """The closed loop's planner as a Drake LeafSystem (a thin adapter).
+
+    A periodic unrestricted update every ``tick_s`` calls
+    :meth:`ClosedLoopPlanner.step` with the observed poses and puts the trajectory the
+    robot follows into the abstract state, from which the ``trajectory`` output port
+    is computed. The planner's memory (observations, learned cache, pending plan)
+    lives in the :class:`ClosedLoopPlanner` the system holds, not in the Context: a
+    Context of this system cannot be cloned and rewound.
+
+    Input port ``obstacle_poses`` (abstract numpy (3 k,), the scenario's moving
+    obstacles in :func:`highfive.scene.resolve` order). Output port ``trajectory``
+    (abstract PiecewisePolynomial of q over scene time).
+    """
+
+    def __init__(self, logic: ClosedLoopPlanner) -> None:
+        LeafSystem.__init__(self)
+        self.set_name("closed_loop_planner")
+        self.logic = logic
+        k = len(logic.moving_names)
+        initial = logic.motion.path.trajectory()
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(initial))
+        self.obstacle_poses_input = self.DeclareAbstractInputPort(
+            "obstacle_poses", AbstractValue.Make(np.zeros(3 * k)))
+        self.trajectory_output = self.DeclareAbstractOutputPort(
+            "trajectory", lambda: AbstractValue.Make(initial), self.CalcTrajectory,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)})
+        self.DeclarePeriodicUnrestrictedUpdateEvent(logic.options.tick_s, 0.0, self.Tick)
+
+    def CalcTrajectory(self, context, output) -> None:
+        output.set_value(context.get_abstract_state(self._state_index).get_value())
+
+    def Tick(self, context, state) -> None:
+        port = self.obstacle_poses_input
+        observed = (np.asarray(port.Eval(context), float) if port.HasValue(context)
+                    else np.zeros(3 * len(self.logic.moving_names)))
+        before = self.logic.motion
+        self.logic.step(context.get_time(), observed)
+        if self.logic.motion is not before:
+            state.get_mutable_abstract_state(self._state_index).set_value(
+                self.logic.motion.path.trajectory())
+
+
+@dataclass
+class ClosedLoopDiagram:
+    """The built closed-loop diagram and handles to its parts."""
+
+    diagram: object
+    plant: object
+    scene_graph: object
+    planner: ClosedLoopPlannerSystem
+    follower: object
+    obstacle_motion: object
+    visualizer: object | None = None
+
+
+def MakeClosedLoopDiagram(logic: ClosedLoopPlanner, *, meshcat=None,
+                          visualizer_params=None) -> ClosedLoopDiagram:
+    """The closed loop as a Drake diagram.
+
+    obstacle_motion (the TRUE motions, announced or not) -> obstacle_poses -> planner and
+    trajectory_follower; planner -> trajectory -> trajectory_follower -> plant positions
+    -> MultibodyPositionToGeometryPose -> SceneGraph (-> MeshcatVisualizer).
+    """
+    from pydrake.geometry import SceneGraph
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+    from highfive.collision.model import add_scene_to_plant
+    from highfive.systems.planner_system import ObstacleMotionSource, TrajectoryFollower
+
+    scenario = logic.scenario
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    scene_graph.set_name("scene_graph")
+    plant = MultibodyPlant(time_step=0.0)
+    plant.set_name("plant")
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    geometry = add_scene_to_plant(plant, resolve(scenario))
+    planner = builder.AddSystem(ClosedLoopPlannerSystem(logic))
+    obstacles = builder.AddSystem(ObstacleMotionSource(scenario))
+    follower = builder.AddSystem(TrajectoryFollower(
+        plant.num_positions(), geometry.robot_position_indices,
+        geometry.moving_position_indices, scenario.robot.start))
+    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+    to_pose.set_name("position_to_geometry_pose")
+    builder.Connect(planner.trajectory_output, follower.trajectory_input)
+    if obstacles.num_obstacles:
+        builder.Connect(obstacles.obstacle_poses_output, planner.obstacle_poses_input)
+        builder.Connect(obstacles.obstacle_poses_output, follower.obstacle_poses_input)
+    builder.Connect(follower.plant_positions_output, to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(),
+                    scene_graph.get_source_pose_port(plant.get_source_id()))
+    visualizer = None
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+
+        params = visualizer_params or MeshcatVisualizerParams()
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+    diagram = builder.Build()
+    diagram.set_name("highfive_closed_loop")
+    return ClosedLoopDiagram(diagram, plant, scene_graph, planner, follower, obstacles,
+                             visualizer)
+
+
+@dataclass
+class Recheck:
+    """The exact re-check of an executed motion against the true obstacle motion.
+
+    Attributes:
+        points: configurations checked.
+        min_clearance_m: smallest robot-obstacle distance over them (negative: contact;
+            distances above :data:`RECHECK_INFLUENCE_M` are reported as that).
+        min_clearance_moving_m: the same, to the moving obstacles only.
+        robot_at_fault: collision episodes while the robot moved.
+        struck_while_stopped: collision episodes while it stood still.
+        clearance_times: (n,) scene times of the checked configurations.
+        clearances: (n,) their robot-obstacle clearance, metres.
+    """
+
+    points: int
+    min_clearance_m: float
+    min_clearance_moving_m: float
+    robot_at_fault: int
+    struck_while_stopped: int
+    clearance_times: np.ndarray
+    clearances: np.ndarray
+
+
+
+
+def recheck_executed(scenario: Scenario, times, path, *, edge_step: float = RECHECK_EDGE_STEP,
+                     time_step_s: float = RECHECK_TIME_STEP_S, threads: int | None = None
+                     ) -> Recheck:
+    """Re-check an executed motion with the exact checker on the TRUE scenario.
+
+    Each segment is sampled at C-space steps of at most ``edge_step`` and, since
+    obstacles move while the robot waits, at most ``time_step_s`` apart in time.
+    """
+    from highfive.collision import ClassicalChecker
+
+    times = np.asarray(times, dtype=float)
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    exact = ClassicalChecker(scenario, edge_step=edge_step, threads=threads)
+    pts, stamps, moving = [path[:1]], [times[:1]], [np.array([False])]
+    for i in range(len(times) - 1):
+        a, b = path[i], path[i + 1]
+        d = float(np.linalg.norm(b - a))  # unwrapped: the motion itself, never shorter
+        n = max(1, int(math.ceil(d / edge_step)),
+                int(math.ceil((times[i + 1] - times[i]) / time_step_s)))
+        s = np.arange(1, n + 1) / n
+        pts.append(a + s[:, None] * (b - a))
+        stamps.append(times[i] + s * (times[i + 1] - times[i]))
+        moving.append(np.full(n, d > 1e-12))
+    Q = wrapped(np.vstack(pts))
+    T = np.concatenate(stamps)
+    robot_moving = np.concatenate(moving)
+    free = exact.are_configs_free(Q, T)
+    env, _, per_moving = exact.clearance(Q, T, influence=RECHECK_INFLUENCE_M, per_moving=True)
+    clearance = env.min(axis=1)
+    moving_clearance = (per_moving.min(axis=(1, 2)) if per_moving is not None
+                        else np.full(len(Q), RECHECK_INFLUENCE_M))
+    clearance = np.minimum(clearance, moving_clearance)
+    at_fault = stopped = 0
+    colliding = ~free
+    for i in np.flatnonzero(colliding):
+        if i > 0 and colliding[i - 1]:
+            continue  # the same episode
+        j = i
+        while j < len(colliding) and colliding[j]:
+            j += 1
+        if robot_moving[i:j].any():
+            at_fault += 1
+        else:
+            stopped += 1
+    min_clearance = float(clearance.min())
+    min_moving = float(moving_clearance.min())
+    if colliding.any():  # a contact is a clearance of at most 0, whatever the distance says
+        min_clearance = min(min_clearance, 0.0)
+    return Recheck(len(Q), min_clearance, min_moving, at_fault, stopped, T, clearance)
+
+
+def mission_palm_errors(scenario: Scenario, times, path, met: dict[int, float]) -> dict:
+    """Palm-to-target distance (m) of the executed motion at each met mission's time."""
+    times = np.asarray(times, float)
+    path = np.asarray(path, float)
+    goals = targets(scenario)
+    out = {}
+    for m, t in met.items():
+        q = np.array([np.interp(t, times, path[:, j]) for j in range(7)])
+        p, _ = palm_pose(q)
+        out[m] = float(np.linalg.norm(p - goals[m].position))
+    return out
+
+
+__all__ = [
+    "CLOCKS", "ClosedLoopDiagram", "ClosedLoopOptions", "ClosedLoopPlanner",
+    "ClosedLoopPlannerSystem", "CostModel", "MakeClosedLoopDiagram", "Recheck",
+    "ReplanRecord", "TimedPath", "mission_palm_errors", "recheck_executed",
+]
