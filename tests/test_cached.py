@@ -724,3 +724,46 @@ def test_regions_built_with_either_solver_agree():
     (b,) = build_regions(3, "forearm", prim, q, solver="cvxpy")
     np.testing.assert_allclose(a.tau, b.tau, atol=1e-6)
     np.testing.assert_allclose(a.c, b.c, atol=1e-6)
+
+
+def test_adopted_cache_answers_exactly_under_a_new_trajectory(missions_scenario):
+    """A cache learned under one trajectory of the moving obstacle, adopted by a checker
+    built for another (the obstacle shifted and slowed), still answers exactly; a cache
+    of another layout is refused."""
+    from dataclasses import replace
+
+    first = CachedChecker(missions_scenario, free_space=True)
+    rng = np.random.default_rng(5)
+    space = first.space
+    for _ in range(6):
+        A = space.sample(rng, 16)
+        B = A + rng.normal(0, 0.3, A.shape)
+        first.are_edges_free(A, B, 10.0, 12.0)
+    assert first.cache.num_regions and first.cache.num_certificates
+    moved = []
+    for ob in missions_scenario.obstacles:
+        if ob.motion is not None and len(ob.motion.waypoints) > 1:
+            w = [[2.0 * t, x + 0.3, y - 0.2, z] for t, x, y, z in ob.motion.waypoints]
+            ob = replace(ob, motion=replace(ob.motion, waypoints=w))
+        moved.append(ob)
+    other = replace(missions_scenario, obstacles=moved)
+    second = CachedChecker(other, free_space=True)
+    second.adopt_cache(first.cache)
+    assert second.cache is first.cache
+    wrong = total = 0
+    for _ in range(10):
+        A = space.sample(rng, 16)
+        B = A + rng.normal(0, 0.3, A.shape)
+        t = float(rng.uniform(0, 20))
+        got = second.are_edges_free(A, B, t, t + 1.0)
+        want = second.exact.are_edges_free(A, B, t, t + 1.0)
+        wrong += int((got != want).sum())
+        total += len(A)
+        Q = space.sample(rng, 32)
+        wrong += int((second.are_configs_free(Q, t) != second.exact.are_configs_free(Q, t)).sum())
+        total += len(Q)
+    assert wrong == 0 and total > 400
+    assert second.stats["cache_hits"] > 0
+    static = CachedChecker(generate("rooms", 0), free_space=True)
+    with pytest.raises(ValueError, match="adopt_cache: the cache has"):
+        static.adopt_cache(first.cache)

@@ -180,6 +180,30 @@ class CachedChecker:
         """Learn from exact answers (True) or keep the cache frozen (False)."""
         self.learn = bool(enabled)
 
+    def adopt_cache(self, cache: CSpaceCache) -> None:
+        """Continue with another checker's learned cache, under this checker's obstacle
+        trajectories (a replan under a newer prediction of the same scene layout).
+
+        Sound because nothing in the cache depends on a trajectory: a moving obstacle's
+        regions and certificates keep the obstacle's position where they were learned
+        (regions are transported to it, certificates lose the distance it has moved), so
+        they hold for any trajectory of the same obstacle with the same shape. Refused
+        (ValueError, one line) when the cache was made for other moving obstacles, robot
+        pairs or bounds of the space.
+        """
+        mine = self.cache
+        for what, a, b in (("moving obstacles", list(cache.moving), list(mine.moving)),
+                           ("robot pairs", cache.robot_pairs, mine.robot_pairs),
+                           ("space bounds", cache.lower.tolist() + cache.upper.tolist(),
+                            mine.lower.tolist() + mine.upper.tolist())):
+            if a != b:
+                raise ValueError(f"adopt_cache: the cache has {what} {a}, this checker {b}")
+        cache.position = self._obstacle_position
+        self.cache = cache
+        self._node_cert.clear()
+        self._node_epoch = cache.cert_epoch
+        self._edge_scene = None
+
     def region_bodies(self, region_ids) -> np.ndarray:
         """BODY_NAMES index of the colliding body of each region id (-1 for ids < 0)."""
         ids = np.asarray(region_ids, dtype=np.int64)

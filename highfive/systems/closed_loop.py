@@ -434,8 +434,7 @@ class ClosedLoopPlanner:
             return problem
         checker = problem.new_checker(exact=base.exact)
         if self._cache is not None:
-            checker.cache = self._cache
-            self._cache.position = checker._obstacle_position
+            checker.adopt_cache(self._cache)
         self._cache = checker.cache
         return replace(problem, checker=checker)
 
