@@ -1,4 +1,4 @@
-"""Build of the C kernels (highfive.collision._ckernels); the metadata is in pyproject.toml."""
+"""Build of the C extensions (highfive.collision._ckernels, highfive.planning._cnear); the metadata is in pyproject.toml."""
 
 import hashlib
 from pathlib import Path
@@ -8,10 +8,18 @@ from setuptools import Extension, setup
 SOURCE = "highfive/collision/_ckernels.c"
 # compiled in, so that a stale build (source edited, extension not rebuilt) is detectable
 SHA = hashlib.sha256((Path(__file__).parent / SOURCE).read_bytes()).hexdigest()
+# the planner's inner loops (highfive.planning._cnear), built the same way
+NEAR_SOURCE = "highfive/planning/_cnear.c"
+NEAR_SHA = hashlib.sha256((Path(__file__).parent / NEAR_SOURCE).read_bytes()).hexdigest()
 
 setup(ext_modules=[Extension(
     "highfive.collision._ckernels", sources=[SOURCE],
     define_macros=[("HF_SOURCE_SHA256", f'"{SHA}"')],
     # no -ffast-math: it breaks the soundness arguments (see the source's header)
+    extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno"],
+), Extension(
+    "highfive.planning._cnear", sources=[NEAR_SOURCE],
+    define_macros=[("HF_SOURCE_SHA256", f'"{NEAR_SHA}"')],
+    # no -ffast-math: the planner's distances must keep numpy's bits (see the source)
     extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno"],
 )])

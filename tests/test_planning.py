@@ -393,6 +393,22 @@ def test_section_timer_charges_the_innermost_section():
     assert timer.totals == {"outer": 9.0, "inner": 6.0}
 
 
+def test_section_timer_switch_and_close():
+    """switch() runs sections one after the other; a nested with-section still pauses them."""
+    now = [0.0]
+    timer = _SectionTimer(("a", "b", "inner"), clock=lambda: now[0])
+    timer.switch("a")
+    now[0] += 1.0
+    timer.switch("b")
+    now[0] += 2.0
+    with timer("inner"):
+        now[0] += 4.0
+    now[0] += 8.0
+    timer.close()
+    now[0] += 16.0  # outside every section
+    assert timer.totals == {"a": 1.0, "b": 10.0, "inner": 4.0}
+
+
 def test_same_seed_same_result():
     _, a = plan(seed=5, max_iterations=600)
     _, b = plan(seed=5, max_iterations=600)

@@ -8,7 +8,10 @@ goal in a far corner (the tree keeps growing), run once to the largest ``--nodes
 (once per iteration but for the goal-biased ones), so the cost of one iteration with
 about N nodes is the median interval between stamps while the tree grows from N to
 N + window nodes (a median: robust to the machine's noise); the checker's own time is
-nil. The run's time split (sampling, nearest, rewire, other) is reported as shares.
+nil. The sampler draws its uniform samples in blocks of ``SAMPLE_BLOCK`` as the
+planner's default sampler does (one ``rng.uniform`` call per sample would add its own
+~20 us to every interval, a cost of this harness, not of the planner). The run's time
+split (sampling, nearest, rewire, other) is reported as shares.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from highfive.planning import RRTStar, RRTStarOptions
 
 FLOOR_NODES = (1000, 5000, 20000)
 FLOOR_WINDOW = 200
+SAMPLE_BLOCK = 128  # as the planner's default sampler (rrt_star._SAMPLE_BLOCK)
 SPLIT_KEYS = ("sampling", "nearest", "rewire", "other")
 
 
@@ -79,11 +83,16 @@ def run_floor(args, problem, progress) -> dict[str, Any]:
         seed = args.seed + rep
         stamps: list[tuple[float, int]] = []
         holder: list[RRTStar] = []
+        block = {"samples": np.empty((0, space.dimension)), "next": 0}
 
-        def sampler(rng, n, stamps=stamps, holder=holder):
+        def sampler(rng, n, stamps=stamps, holder=holder, block=block):
             tree = holder[0].last_tree
             stamps.append((time.perf_counter(), 0 if tree is None else tree.size))
-            return space.sample(rng, n)
+            k = block["next"]
+            if k + n > len(block["samples"]):
+                block["samples"], k = space.sample(rng, max(n, SAMPLE_BLOCK)), 0
+            block["next"] = k + n
+            return block["samples"][k:k + n]
 
         planner = RRTStar(space, FreeChecker(space), sampler=sampler, options=RRTStarOptions(
             max_iterations=nodes[-1] + args.window, time_limit_s=3600.0, anytime=True))
@@ -108,7 +117,8 @@ def run_floor(args, problem, progress) -> dict[str, Any]:
     out["time_split_share"] = {k: statistics.median(s[k] for s in shares) for k in SPLIT_KEYS}
     out["notes"] = [
         "checker: every edge free at no cost; goal: a far corner of the space; one run to "
-        "max(nodes) + window iterations per rep",
+        "max(nodes) + window iterations per rep; samples drawn in blocks of "
+        f"{SAMPLE_BLOCK} as by the planner's default sampler",
         "own_us_per_iteration at N: median interval between the sampler's calls while the "
         "tree grows from N to N + window nodes (median over reps)",
     ]

@@ -54,6 +54,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from highfive.constants import STEERING_RANGE_FRACTION
+from highfive.planning import cnear
 from highfive.planning.path import EdgeChecker, segment_durations
 
 if TYPE_CHECKING:
@@ -314,19 +315,14 @@ class SearchTree:
         self.children[old].remove(i)
         self.children[new_parent].append(i)
         self._parent[i] = new_parent
-        idx = self.subtree(i)
-        delta_cost = new_cost - self._cost[i]
-        delta_time = new_time - self._time[i]
-        if len(idx) == 1:
-            self._cost[i] = new_cost
-            self._time[i] = new_time
-        else:
-            idx = np.asarray(idx)
-            self._cost[idx] += delta_cost
-            self._time[idx] += delta_time
-            self._cost[i] = new_cost
-            self._time[i] = new_time
-        return len(idx)
+        delta_cost = float(new_cost - self._cost[i])
+        delta_time = float(new_time - self._time[i])
+        # cost[j] += delta_cost, time[j] += delta_time below i, compiled (no Python per node)
+        size = cnear.shift_subtree(self.children, i, self._cost, self._time, delta_cost,
+                                   delta_time)
+        self._cost[i] = new_cost
+        self._time[i] = new_time
+        return size
 
     def path_indices(self, i: int) -> np.ndarray:
         """Indices from the root to node i."""
@@ -364,15 +360,15 @@ class SearchTree:
 
 
 class _TreeMetric:
-    """``space.distance`` from every tree node to one configuration, fast.
+    """``space.distance`` from every tree node to one configuration: the numpy reference.
 
     Same metric as the space (weighted Euclidean norm of the wrapped difference; a
     test asserts agreement to 1e-12), specialised for the tree's column-major
     storage: only the continuous columns are wrapped (with ``rint``, which gives
     the same magnitude as the space's wrap), in place, and the weighted sum of
-    squares is one matrix-vector product. Over 5000 nodes ``space.distance`` takes
-    ~175 us here and ``squared`` ~40 us, the largest share of the per-iteration
-    overhead.
+    squares is one matrix-vector product. The planner uses
+    :class:`~highfive.planning.cnear.CompiledMetric`, the same values bit for bit
+    (``tests/test_near.py``) at a fraction of the cost; this class defines them.
     """
 
     def __init__(self, space: ConfigurationSpace) -> None:
@@ -484,7 +480,7 @@ class RRTStar:
         self.k_rrt = self.options.rewire_factor * math.e * (1.0 + 1.0 / d)
         self.gamma_rrt = self.options.rewire_factor * (
             2.0 * (1.0 + 1.0 / d) * _space_volume(space) / _unit_ball_volume(d)) ** (1.0 / d)
-        self._metric = _TreeMetric(space)
+        self._metric = cnear.CompiledMetric(space)
         self.last_tree: SearchTree | None = None
 
     # -- helpers ---------------------------------------------------------------
@@ -500,7 +496,7 @@ class RRTStar:
             k = min(n, int(math.ceil(self.k_rrt * math.log(n + 1))))
             if k >= n:
                 return np.arange(n)
-            return np.argpartition(sq_new, k - 1)[:k]
+            return sq_new.argpartition(k - 1)[:k]  # np.argpartition's, without its wrapper
         d = self.space.dimension
         r = min(self.gamma_rrt * (math.log(n + 1) / (n + 1)) ** (1.0 / d), self.range)
         return np.flatnonzero(sq_new <= r * r)
@@ -614,6 +610,26 @@ class _SectionTimer:
         """The context manager of section ``name``."""
         return self._sections[name]
 
+    def switch(self, name: str) -> None:
+        """Close the innermost open section (if any) and open ``name`` at the same instant.
+
+        For a sequence of top-level sections without ``with`` blocks (the planner's
+        iteration): one clock reading per boundary; close the last one with :meth:`close`.
+        """
+        now = self._clock()
+        if self._open:
+            self.totals[self._open[-1]] += now - self._since
+            self._open[-1] = name
+        else:
+            self._open.append(name)
+        self._since = now
+
+    def close(self) -> None:
+        """Close the innermost open section (as leaving its ``with`` block)."""
+        now = self._clock()
+        self.totals[self._open.pop()] += now - self._since
+        self._since = now
+
 
 class _Section:
     """One named section of a :class:`_SectionTimer` (reusable, re-entrant)."""
@@ -701,6 +717,8 @@ class _Step:
         cost_near: the near nodes' costs.
         cost_via: cost of ``x_new`` through each near node.
         order: delayed checking: near-set positions by increasing ``cost_via``.
+        ask: near-set positions of the first checker call (see
+            :meth:`_PlanRun.candidate_edges`).
         verdict: per near node, set by ``validate``: delayed checking: -1 not
             checked, 0 in collision, 1 free; otherwise (every near edge checked)
             True = free.
@@ -711,8 +729,8 @@ class _Step:
     """
 
     __slots__ = ("x_new", "sq_new", "i_nearest", "steered", "new_goal", "d_goals", "targets",
-                 "near", "d_near", "cost_near", "cost_via", "order", "verdict", "free_goal",
-                 "j", "new", "new_cost", "new_time")
+                 "near", "d_near", "cost_near", "cost_via", "order", "ask", "verdict",
+                 "free_goal", "j", "new", "new_cost", "new_time")
 
     def __init__(self, x_new: np.ndarray, sq_new: np.ndarray, i_nearest: int, steered: bool,
                  new_goal: int, d_goals: np.ndarray | None, targets: np.ndarray) -> None:
@@ -724,7 +742,7 @@ class _Step:
         self.d_goals = d_goals
         self.targets = targets
         self.near = self.d_near = self.cost_near = self.cost_via = _NO_INDEX
-        self.order = self.verdict = self.free_goal = _NO_INDEX
+        self.order = self.ask = self.verdict = self.free_goal = _NO_INDEX
         self.j = -1
         self.new = -1
         self.new_cost = math.inf
@@ -779,6 +797,23 @@ class _PlanRun:
         self.has_connected = False
         self._block_next = _SAMPLE_BLOCK  # position in the current block of pre-drawn samples
         self._biased = self._samples = np.empty(0)
+        # steering (cnear.steer) and the near set's arrays (cnear.near_prepare): reused
+        # from iteration to iteration, grown on demand
+        self._continuous = np.flatnonzero(self.space.continuous).astype(np.int64)
+        self._lower = np.ascontiguousarray(self.space.lower, dtype=float)
+        self._upper = np.ascontiguousarray(self.space.upper, dtype=float)
+        self._near_buffers(64)
+
+    def _near_buffers(self, capacity: int) -> None:
+        self._near_cap = capacity
+        self._b_near = np.empty(capacity, dtype=np.int64)
+        self._b_order = np.empty(capacity, dtype=np.int64)
+        self._b_ask = np.empty(capacity, dtype=np.int64)
+        self._b_improving = np.empty(capacity, dtype=np.int64)
+        self._b_verdict = np.empty(capacity, dtype=np.int8)
+        self._b_d = np.empty(capacity)
+        self._b_cost = np.empty(capacity)
+        self._b_via = np.empty(capacity)
 
     # -- setup and loop ----------------------------------------------------------
 
@@ -826,16 +861,17 @@ class _PlanRun:
     def iterate(self, iteration: int) -> None:
         """One RRT* iteration: the steps in order, each in its timer section."""
         timer = self.timer
-        with timer("sampling"):
+        timer.switch("sampling")  # sections one after the other (switch), closed below
+        try:
             x_rand = self.sample()
-        with timer("nearest"):
+            timer.switch("nearest")
             step = self.steer(x_rand)
             if step is None:
                 return
             self.near_set(step)
-        with timer("collision"):
+            timer.switch("collision")
             self.validate(step, self.candidate_edges(step))
-        with timer("rewire"):
+            timer.switch("rewire")
             if not self.choose_parent(step):
                 self.state.rejected += 1
                 return
@@ -843,6 +879,8 @@ class _PlanRun:
             changed = step.new_goal >= 0
             changed |= self.rewire(step)
             changed |= self.connect_goals(step)
+        finally:
+            timer.close()
         if changed:
             self.update_best(iteration)
             self.has_connected = bool(np.any(self.goal_node >= 0))  # verification may remove
@@ -860,13 +898,14 @@ class _PlanRun:
             self._block_next = 0
         k = self._block_next
         self._block_next += 1
-        unconnected = self.goal_node < 0
-        if self._biased[k] and unconnected.any():
-            candidates = np.flatnonzero(unconnected)
-            return self.goals[candidates[rng.integers(len(candidates))]]
+        if self._biased[k]:
+            unconnected = self.goal_node < 0
+            if unconnected.any():
+                candidates = np.flatnonzero(unconnected)
+                return self.goals[candidates[rng.integers(len(candidates))]]
         if sampler is None:
             return self._samples[k]
-        return np.asarray(sampler(rng, 1), dtype=float).reshape(-1)
+        return np.ascontiguousarray(np.asarray(sampler(rng, 1), dtype=float).reshape(-1))
 
     def steer(self, x_rand: np.ndarray) -> _Step | None:
         """Steer from the nearest node towards ``x_rand``; snap onto a goal within tolerance.
@@ -875,29 +914,32 @@ class _PlanRun:
             The iteration's :class:`_Step` (new configuration, distances, goals in
             range), or None when the new configuration duplicates a node.
         """
-        space, metric, tree = self.space, self.metric, self.tree
+        metric, tree = self.metric, self.tree
         num_goals = len(self.goals)
         rows = tree.rows_with_fixed()  # the goals, then the nodes
-        sq_all = metric.squared(rows, x_rand)
+        # squared distances to the sample; the nearest node (np.argmin's first minimum)
+        sq_all, i_nearest, sq_nearest, sq_goal = metric.squared_argmin(rows, x_rand,
+                                                                       num_goals)
         sq_new = sq_all[num_goals:]
-        i_nearest = int(np.argmin(sq_new))
-        d_nearest = math.sqrt(sq_new[i_nearest])
+        d_nearest = math.sqrt(sq_nearest)
         if d_nearest <= _DUPLICATE:
             return None
         steered = d_nearest > self.range
         duplicate = False
         if steered:
-            x_new = space.clip(space.interpolate(tree._nodes[i_nearest], x_rand,
-                                                 self.range / d_nearest))
-            sq_all = metric.squared(rows, x_new)
+            # space.clip(space.interpolate(nearest, x_rand, range / d)), compiled
+            x_new = np.empty(self.dim)
+            cnear.steer(tree._nodes[i_nearest], x_rand, self.range / d_nearest, self._lower,
+                        self._upper, self._continuous, x_new)
+            sq_all, _, sq_min, sq_goal = metric.squared_argmin(rows, x_new, num_goals)
             sq_new = sq_all[num_goals:]
-            duplicate = float(sq_new.min()) <= _DUPLICATE**2
+            duplicate = sq_min <= _DUPLICATE**2
         else:
             x_new = x_rand
         new_goal = -1
         d_goals = None
         targets = _NO_INDEX
-        if float(sq_all[:num_goals].min()) <= self.range_squared:
+        if sq_goal <= self.range_squared:
             d_goals = np.sqrt(sq_all[:num_goals])
             unconnected = self.goal_node < 0
             snap = np.flatnonzero(unconnected & (d_goals <= self.tol))
@@ -918,25 +960,37 @@ class _PlanRun:
                      new_goal=new_goal, d_goals=d_goals, targets=targets)
 
     def near_set(self, step: _Step) -> None:
-        """The near set (with the nearest node and close connected goals), its costs."""
+        """The near set (with the nearest node and close connected goals), its costs.
+
+        Delayed checking also orders it (``step.order``, stable by ``cost_via``) and
+        picks the near-set positions of the first checker call (``step.ask``, see
+        :meth:`candidate_edges`). The arrays are views of buffers reused by the next
+        iteration.
+        """
         goal_node = self.goal_node
         near = self.planner._near(step.sq_new, self.tree.size)
         # Unsteered, the nearest node is the nearest to x_new, in any k-nearest set.
         check_nearest = step.steered or not self.k_nearest_mode or len(near) == 1
-        extra = ([step.i_nearest] if check_nearest and not np.any(near == step.i_nearest)
-                 else [])
+        extra = _NO_INDEX
         if self.static and self.has_connected and step.d_goals is not None:
             # Connected goals within range are rewiring candidates too.
-            connected_close = goal_node[(goal_node >= 0) & (step.d_goals <= self.range)]
-            extra.extend(int(i) for i in connected_close if not np.any(near == i))
-        if extra:
-            near = np.concatenate([near, np.asarray(extra, dtype=np.intp)])
-        step.near = near
-        step.d_near = np.sqrt(step.sq_new[near])
-        step.cost_near = self.tree._cost[near]
-        step.cost_via = step.cost_near + step.d_near
+            extra = goal_node[(goal_node >= 0) & (step.d_goals <= self.range)]
+        need = len(near) + 1 + len(extra)
+        if need > self._near_cap:
+            self._near_buffers(max(need, 2 * self._near_cap))
+        # near, then the nearest node and the extra goal nodes not in near; their
+        # distances, costs and costs through them; delayed: the order and the first ask
+        m, a = cnear.near_prepare(step.sq_new, near, step.i_nearest if check_nearest else -1,
+                                  extra, self.tree._cost, self.delayed, self.parent_batch,
+                                  self._b_near, self._b_d, self._b_cost, self._b_via,
+                                  self._b_order, self._b_ask)
+        step.near = self._b_near[:m]
+        step.d_near = self._b_d[:m]
+        step.cost_near = self._b_cost[:m]
+        step.cost_via = self._b_via[:m]
+        step.ask = self._b_ask[:a]
         if self.delayed:
-            step.order = np.argsort(step.cost_via, kind="stable")
+            step.order = self._b_order[:m]
 
     def candidate_edges(self, step: _Step) -> _EdgeBatch:
         """The edges of the iteration's first checker call.
@@ -957,21 +1011,14 @@ class _PlanRun:
             B = np.empty_like(A)
             B[:] = x_new
             return _EdgeBatch(A, B, t_a, t_b, near=np.arange(len(near)))
-        if self.delayed:
-            lowest = step.cost_via[step.order[0]]
-            ask = np.union1d(step.order[:self.parent_batch],
-                             np.flatnonzero(lowest + step.d_near < step.cost_near - _IMPROVEMENT))
-        else:
-            ask = np.arange(len(near))
-        a = len(ask)
+        # delayed: the sorted union of the parent_batch cheapest candidates and the
+        # neighbours the new node improves even at its lowest possible cost (lowest +
+        # d_near < cost_near - _IMPROVEMENT); otherwise the whole near set (near_set)
+        ask = step.ask
         targets = step.targets
-        A = np.empty((a + len(targets), self.dim))
-        A[:a] = nodes[near[ask]]
-        A[a:] = x_new
+        A = np.empty((len(ask) + len(targets), self.dim))
         B = np.empty_like(A)
-        B[:a] = x_new
-        if len(targets):
-            B[a:] = self.goals[targets]
+        cnear.gather_edges(nodes, near, ask, x_new, self.goals, targets, A, B)
         return _EdgeBatch(A, B, self.t_start, self.t_start, near=ask, goals=targets)
 
     def validate(self, step: _Step, edges: _EdgeBatch) -> None:
@@ -979,7 +1026,8 @@ class _PlanRun:
         free = self.check(edges)
         a = len(edges.near)
         if self.delayed:
-            step.verdict = np.full(len(step.near), -1, dtype=np.int8)
+            step.verdict = self._b_verdict[:len(step.near)]  # reused, as the near arrays
+            step.verdict.fill(-1)
             step.verdict[edges.near] = free[:a]
         else:  # the whole near set, in order
             step.verdict = free[:a]
@@ -997,6 +1045,9 @@ class _PlanRun:
         verdict = step.verdict
         if self.delayed:
             order = step.order
+            if verdict[order[0]] == 1:  # the cheapest candidate is free (always checked)
+                step.j = int(order[0])
+                return True
             pos = 0
             while True:
                 undecided = np.flatnonzero(verdict[order[pos:]] != 0)
@@ -1035,21 +1086,23 @@ class _PlanRun:
         if not self.static:
             return False
         tree = self.tree
-        candidates = step.new_cost + step.d_near < step.cost_near - _IMPROVEMENT
-        candidates[step.j] = False
-        if not candidates.any():
+        # the positions p != j with new_cost + d_near[p] < cost_near[p] - _IMPROVEMENT
+        count = cnear.improving(step.new_cost, step.d_near, step.cost_near, step.j,
+                                self._b_improving)
+        if not count:
             return False
+        candidates = self._b_improving[:count]
         verdict = step.verdict
         if self.delayed:
             # Normally all known: the first call held a superset of these.
-            unknown = np.flatnonzero(candidates & (verdict < 0))
+            unknown = candidates[verdict[candidates] < 0]
             if len(unknown):
                 verdict[unknown] = self._check_near(step, unknown)
-            candidates &= verdict == 1
+            candidates = candidates[verdict[candidates] == 1]
         else:
-            candidates &= verdict
+            candidates = candidates[verdict[candidates]]
         changed = False
-        for k in np.flatnonzero(candidates).tolist():
+        for k in candidates.tolist():
             i = int(step.near[k])
             c = step.new_cost + float(step.d_near[k])
             if c < tree._cost[i] - _IMPROVEMENT:  # re-check: costs may have moved
