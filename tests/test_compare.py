@@ -393,3 +393,133 @@ def test_resume_config_difference(scenario_file):
     scenario_file.write_text(scenario_file.read_text() + "# changed\n")
     assert compare.config_difference(base, config("--quick", "--checkers", "classical,cached")) \
         == "--scenario-file extra.yaml (its contents changed)"
+
+
+# --- the closed loop (--scenario dynamic) ----------------------------------------------
+
+RUN_JSON_KEYS = {"scenario", "checker", "seed", "clock", "missions", "replans",
+                 "replan_latency_p50_s", "replan_latency_p95_s", "stops", "min_clearance_m",
+                 "collisions", "completion_time_s", "path_file", "scene_file"}
+DYNAMIC_ARGV = ["--scenario", "dynamic", "--quick", "--clock", "model", "--checkers",
+                "classical,cached-free", "--workers", "2"]
+
+
+@pytest.fixture(scope="module")
+def dynamic_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compare-dynamic")
+    assert compare.main([*DYNAMIC_ARGV, "--out", str(out), "--quiet"]) == 0
+    return out, json.loads((out / "results.json").read_text())
+
+
+def test_dynamic_is_not_a_default_scenario_and_runs_closed_loop():
+    jobs, _ = compare.build_jobs(compare.parse_args([]))
+    assert "dynamic" not in {job.scenario for job in jobs}
+    assert all(job.clock is None for job in jobs)
+    assert "clock" not in compare.run_config(jobs)  # older runs' configurations still match
+    jobs, _ = compare.build_jobs(compare.parse_args(["--scenario", "dynamic", "--scenario",
+                                                     "arch", "--trials", "2"]))
+    assert {job.clock for job in jobs if job.scenario == "dynamic"} == {"measured"}  # default
+    assert {job.clock for job in jobs if job.scenario == "arch"} == {None}
+    assert compare.run_config(jobs)["clock"] == "measured"
+    assert len([job for job in jobs if job.scenario == "dynamic"]) == 2 * 4  # trials x checkers
+    with pytest.raises(compare.UsageError):
+        compare.parse_args(["--scenario", "dynamic", "--clock", "wall"])
+
+
+def test_dynamic_rows_have_the_runs_figures(dynamic_run):
+    from highfive.experiments.runner import CLOSED_LOOP_ROW_KEYS
+
+    out, data = dynamic_run
+    rows = data["trials"]
+    assert sorted(r["checker"] for r in rows) == ["cached-free", "classical"]
+    assert data["meta"]["config"]["clock"] == "model"
+    for row in rows:
+        assert set(CLOSED_LOOP_ROW_KEYS) <= set(row)
+        assert (row["kind"], row["clock"], row["mission"], row["scenario"]) == (
+            "closed_loop", "model", 0, "dynamic")
+        run = json.loads((out / row["run_file"]).read_text())
+        assert set(run) == RUN_JSON_KEYS
+        assert (run["checker"], run["seed"], run["clock"]) == (row["checker"], 0, "model")
+        assert row["missions"] == len(run["missions"]) == 3
+        assert row["missions_met"] == sum(m["met"] for m in run["missions"])
+        assert row["replans"] == len(run["replans"]) >= 1
+        for key in ("completion_time_s", "replan_latency_p50_s", "replan_latency_p95_s",
+                    "stops", "min_clearance_m"):
+            assert row[key] == run[key], key
+        assert row["robot_at_fault"] == run["collisions"]["robot_at_fault"]
+        assert row["struck_while_stopped"] == run["collisions"]["struck_while_stopped"]
+        assert row["audited_collision"] == (row["robot_at_fault"] > 0)
+        assert row["solved"] == (row["missions_met"] == 3 and row["robot_at_fault"] == 0)
+        assert 0 < row["replan_latency_p50_s"] <= row["replan_latency_p95_s"] \
+            <= row["replan_latency_max_s"]
+        assert row["min_clearance_m"] <= 0.25 and row["peak_rss_mb"] > 0
+        latencies = sorted(r["latency_s"] for r in run["replans"])
+        assert row["replan_latency_max_s"] == latencies[-1]
+        assert row["replan_latency_p50_s"] == pytest.approx(float(np.median(latencies)))
+        path = json.loads((out / row["path_file"]).read_text())
+        assert len(path["path"]) == len(path["times"]) > 1
+        assert np.all(np.diff(path["times"]) >= 0)
+        series = path["clearance_over_time"]
+        assert len(series["times"]) == len(series["min_clearance_m"]) > 10
+        assert min(series["min_clearance_m"]) == pytest.approx(row["min_clearance_m"])
+        assert (out / row["scene_file"]).is_file()
+    with open(out / "results-closed-loop.csv") as f:
+        assert [r["checker"] for r in csv.DictReader(f)] == [r["checker"] for r in rows]
+    with open(out / "results.csv") as f:
+        assert list(csv.DictReader(f)) == []  # planning rows only
+    assert not list(out.rglob("*.tmp*"))
+
+
+def test_dynamic_summary_has_paired_ratios_and_figures(dynamic_run):
+    out, data = dynamic_run
+    rows = data["trials"]
+    text = (out / "summary.md").read_text()
+    assert "## dynamic (closed loop, 1 trials, model clock)" in text
+    table = text[text.index("Paired ratio checker/classical of the run figures"):]
+    line = next(x for x in table.splitlines() if x.startswith("| cached-free |"))
+    cells = [c.strip() for c in line.strip("|").split("|")][1:]
+    assert len(cells) == 6
+    by_checker = {r["checker"]: r for r in rows}
+    for metric, cell in zip(("completion_time_s", "replan_latency_p50_s",
+                             "replan_latency_p95_s", "replans"), cells, strict=False):
+        a, b = by_checker["cached-free"][metric], by_checker["classical"][metric]
+        got = paired_ratio(rows, "dynamic", "cached-free", metric)
+        if a is None or b is None:
+            assert cell == "n/a" and got["ratio"] is None
+            continue
+        assert got["ratio"] == pytest.approx(a / b) and got["trials"] == 1
+        assert cell == f"{a / b:.3f} [{a / b:.3f}, {a / b:.3f}] (n=1)"
+    for checker in ("classical", "cached-free"):
+        assert f"| {checker} | " in text
+        figure = out / "figures" / f"closed_loop_dynamic_{checker}.png"
+        assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and figure.stat().st_size > 20_000
+
+
+def test_dynamic_resume_skips_done_runs_and_refuses_another_clock(dynamic_run, capsys):
+    out, data = dynamic_run
+    argv = [*DYNAMIC_ARGV, "--out", str(out), "--quiet"]
+    assert compare.main([*argv, "--resume"]) == 0  # every run is there: nothing runs
+    again = json.loads((out / "results.json").read_text())
+    assert again["trials"] == data["trials"]
+    assert again["meta"]["resumed"][-1]["jobs_skipped"] == 2
+    measured = [a if a != "model" else "measured" for a in argv]
+    assert compare.main([*measured, "--resume"]) == 2
+    assert "--clock (model there, measured here)" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_dynamic_run_is_the_simulate_clis_run(dynamic_run):
+    """The comparison's closed-loop run equals ``python -m highfive.simulate``'s run.json
+    (model clock: deterministic), but for where its path and scene files are."""
+    from highfive.scene import generate
+    from highfive.simulate import simulate
+
+    out, data = dynamic_run
+    row = next(r for r in data["trials"] if r["checker"] == "cached-free")
+    ours = json.loads((out / row["run_file"]).read_text())
+    cli, path_data = simulate(generate("dynamic", 0), "cached-free", seed=0, clock="model")
+    assert {k: v for k, v in ours.items() if k not in ("path_file", "scene_file")} == \
+        {k: v for k, v in json.loads(json.dumps(cli)).items()
+         if k not in ("path_file", "scene_file")}
+    ours_path = json.loads((out / row["path_file"]).read_text())
+    assert ours_path["path"] == path_data["path"] and ours_path["times"] == path_data["times"]

@@ -9,10 +9,19 @@ iterations a time-limited planner manages, of course vary from run to run).
 Scenarios: the built-in ones (or those named with ``--scenario``) plus every
 ``--scenario-file``; ``--scenario none --scenario-file F`` runs F alone.
 
+A scenario with obstacles the planner is not told about (``motion.announced: false``;
+the built-in one is ``dynamic``, never run by default) runs closed-loop instead: each
+(trial, checker) is one run of the closed loop of ``python -m highfive.simulate`` with
+replans that take time on the ``--clock`` (default ``measured``: the replans' wall
+time), one row per run (missions met, completion time, replans, latency p50/p95, stops,
+minimum clearance, collisions), paired ratios in summary.md, and per checker a figure of
+the replan latencies and the clearance over time. Its run.json data goes to runs/.
+
 Outputs in ``--out`` (default ``experiments/results/latest``), each written atomically
 and rewritten after every job: results.json, results.csv, paths/, scenes/,
 summary.md, figures/, and results.log (OMPL's benchmark log format; also one
-results-SCENARIO.log per scenario). ``--with-ompl`` adds the reference peer
+results-SCENARIO.log per scenario; planning rows only); with a closed-loop scenario
+also runs/ and results-closed-loop.csv. ``--with-ompl`` adds the reference peer
 ``ompl-rrtstar``: OMPL's RRTstar with our exact checker (not seedable from Python).
 
 SIGINT (Ctrl-C), SIGTERM and SIGHUP stop the workers, keep the completed jobs' rows in
@@ -46,6 +55,8 @@ import numpy as np
 
 from highfive.experiments.report import write_benchmark_logs, write_figures, write_summary
 from highfive.experiments.runner import (
+    CLOSED_LOOP,
+    CLOSED_LOOP_ROW_KEYS,
     OMPL_CHECKER,
     ROW_KEYS,
     Job,
@@ -68,6 +79,9 @@ DEFAULT_TIME_LIMIT_S = 20.0
 QUICK_TRIALS = 1
 QUICK_TIME_LIMIT_S = 8.0
 DEFAULT_OUT = "experiments/results/latest"
+# The closed loop's replan latency clocks (highfive.systems.closed_loop.CLOCKS).
+CLOCKS = ("measured", "model")
+DEFAULT_CLOCK = "measured"
 # --scenario value that selects no built-in scenario (only the --scenario-file files).
 NO_SCENARIO = "none"
 # The signals that stop a run like Ctrl-C does (exit 128 + signal number).
@@ -79,7 +93,7 @@ BROKEN_POOL_SIGNAL_WAIT_S = 1.0
 # The run configuration's entries (meta ``config``) and the options that set them.
 CONFIG_OPTIONS = {"scenarios": "--scenario/--scenario-file", "trials": "--trials",
                   "seed": "--seed", "checkers": "--checkers", "time_limit_s": "--time-limit",
-                  "improve_s": "--improve"}
+                  "improve_s": "--improve", "clock": "--clock"}
 
 
 class UsageError(Exception):
@@ -98,7 +112,8 @@ def parse_args(argv):
                    help=f"{QUICK_TRIALS} trial, {QUICK_TIME_LIMIT_S:g} s per mission")
     p.add_argument("--trials", type=int, help=f"trials per scenario (default {DEFAULT_TRIALS})")
     p.add_argument("--scenario", action="append", default=None,
-                   help="arch, rooms or missions (repeatable; default: all three), or "
+                   help="arch, rooms or missions (repeatable; default: all three), "
+                        "dynamic (closed loop; never by default), or "
                         f"{NO_SCENARIO}: none of them, only the --scenario-file files")
     p.add_argument("--scenario-file", action="append", default=[],
                    help="a scenario file, run besides the --scenario ones (default: "
@@ -112,6 +127,10 @@ def parse_args(argv):
                    help="seconds of anytime improvement after each first solution "
                         "(default 0: stop at the first solution)")
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    p.add_argument("--clock", default=DEFAULT_CLOCK, choices=CLOCKS,
+                   help="closed-loop scenarios (dynamic): replan latency = the replan's "
+                        "wall time (measured) or the deterministic cost model (model); "
+                        f"default {DEFAULT_CLOCK}")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a Dask scheduler")
@@ -131,7 +150,13 @@ def parse_args(argv):
 
 def build_jobs(args) -> tuple[list[Job], dict]:
     """The jobs, and the scenes to export: {scene_file: (source, seed)}."""
-    from highfive.scene import SCENARIO_NAMES, ScenarioError, get_scenario
+    from highfive.scene import (
+        DYNAMIC_SCENARIO_NAMES,
+        SCENARIO_NAMES,
+        ScenarioError,
+        get_scenario,
+    )
+    from highfive.scene.knowledge import unannounced
 
     trials = args.trials if args.trials is not None else (
         QUICK_TRIALS if args.quick else DEFAULT_TRIALS)
@@ -160,11 +185,15 @@ def build_jobs(args) -> tuple[list[Job], dict]:
             raise UsageError(f"--scenario {NO_SCENARIO} needs at least one --scenario-file")
         names = []
     sources = []
+    closed_loop = set()  # labels of the scenarios that run closed-loop
+    known = (*SCENARIO_NAMES, *DYNAMIC_SCENARIO_NAMES)
     for name in names:
-        if name not in SCENARIO_NAMES:
-            raise UsageError(f"unknown scenario {name!r} (known: {', '.join(SCENARIO_NAMES)}, "
+        if name not in known:
+            raise UsageError(f"unknown scenario {name!r} (known: {', '.join(known)}, "
                              f"or {NO_SCENARIO})")
         sources.append((name, name))
+        if name in DYNAMIC_SCENARIO_NAMES:
+            closed_loop.add(name)
     for file in args.scenario_file:
         try:
             scenario = get_scenario(file)
@@ -182,6 +211,8 @@ def build_jobs(args) -> tuple[list[Job], dict]:
             count += 1
             label = f"{suffix}-{count}"
         sources.append((label, str(Path(file).resolve())))
+        if unannounced(scenario):
+            closed_loop.add(label)
     if args.with_ompl:
         checkers.append(OMPL_CHECKER)
     out = str(Path(args.out).resolve())
@@ -192,8 +223,11 @@ def build_jobs(args) -> tuple[list[Job], dict]:
             scene_file = f"scenes/{label}-t{trial}.json"
             scenes[scene_file] = (source, seed)
             for checker in checkers:
+                if label in closed_loop and checker == OMPL_CHECKER:
+                    continue  # the peer plans open-loop only
                 jobs.append(Job(label, source, trial, seed, checker, float(time_limit), out,
-                                scene_file, float(args.improve)))
+                                scene_file, float(args.improve),
+                                clock=args.clock if label in closed_loop else None))
     return jobs, scenes
 
 
@@ -202,24 +236,28 @@ def run_config(jobs: list[Job]) -> dict:
 
     Everything but where, how fast and how verbosely the jobs run: the scenarios
     (a file by its name and the SHA-256 of its contents), trials, base seed, checkers,
-    time limit and improvement time. ``--resume`` refuses a run whose configuration
-    differs from the one in ``--out``.
+    time limit and improvement time, and with a closed-loop scenario the clock.
+    ``--resume`` refuses a run whose configuration differs from the one in ``--out``.
     """
     scenarios: dict[str, dict] = {}
     for job in jobs:
         if job.scenario not in scenarios:
             scenarios[job.scenario] = _source_id(job.source)
     first = jobs[0]
-    return {"scenarios": scenarios, "trials": len({job.trial for job in jobs}),
-            "seed": first.seed - first.trial,
-            "checkers": list(dict.fromkeys(job.checker for job in jobs)),
-            "time_limit_s": first.time_limit_s, "improve_s": first.improve_s}
+    config = {"scenarios": scenarios, "trials": len({job.trial for job in jobs}),
+              "seed": first.seed - first.trial,
+              "checkers": list(dict.fromkeys(job.checker for job in jobs)),
+              "time_limit_s": first.time_limit_s, "improve_s": first.improve_s}
+    clocks = {job.clock for job in jobs if job.closed_loop}
+    if clocks:  # only then: runs without a closed-loop scenario keep their configuration
+        config["clock"] = clocks.pop()
+    return config
 
 
 def _source_id(source: str) -> dict:
-    from highfive.scene import SCENARIO_NAMES
+    from highfive.scene import DYNAMIC_SCENARIO_NAMES, SCENARIO_NAMES
 
-    if source in SCENARIO_NAMES:
+    if source in SCENARIO_NAMES or source in DYNAMIC_SCENARIO_NAMES:
         return {"name": source}
     return {"file": Path(source).name,
             "sha256": hashlib.sha256(Path(source).read_bytes()).hexdigest()}
@@ -253,7 +291,8 @@ def load_resume(out: Path, jobs: list[Job], config: dict) -> tuple[dict, list[di
     """For ``--resume``: the previous run's meta and the rows of its completed jobs.
 
     A job counts as completed when results.json holds its rows for missions 0..n-1 and
-    its path file exists; its rows are kept as they are. Rows of other jobs are dropped.
+    its path file (and a closed-loop run's run file) exists; its rows are kept as they
+    are. Rows of other jobs are dropped.
 
     Returns:
         ``(meta, rows)``, or None when ``out`` holds no results.json (a fresh run).
@@ -285,7 +324,9 @@ def load_resume(out: Path, jobs: list[Job], config: dict) -> tuple[dict, list[di
     kept = []
     for job_rows in by_job.values():
         missions = sorted(r.get("mission") for r in job_rows)
-        if missions == list(range(len(job_rows))) and (out / job_rows[0]["path_file"]).is_file():
+        run_file = job_rows[0].get("run_file")
+        if (missions == list(range(len(job_rows))) and (out / job_rows[0]["path_file"]).is_file()
+                and (run_file is None or (out / run_file).is_file())):
             kept.extend(job_rows)
     return meta, kept
 
@@ -371,13 +412,21 @@ def write_results(out: Path, meta: dict, rows: list[dict]) -> None:
     rows = sorted(rows, key=_sort_key)
     meta = dict(meta, peak_rss_mb_max=max((r["peak_rss_mb"] for r in rows), default=0.0))
     atomic_write_json(out / "results.json", {"meta": meta, "trials": rows})
+    planning = [r for r in rows if r.get("kind") != CLOSED_LOOP]
+    closed = [r for r in rows if r.get("kind") == CLOSED_LOOP]
+    atomic_write_text(out / "results.csv", _csv_text(planning, ROW_KEYS))
+    if closed:
+        atomic_write_text(out / "results-closed-loop.csv", _csv_text(closed, CLOSED_LOOP_ROW_KEYS))
+    write_benchmark_logs(out, planning, meta)  # OMPL's format: planning runs only
+
+
+def _csv_text(rows: list[dict], keys) -> str:
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(ROW_KEYS), extrasaction="ignore")
+    writer = csv.DictWriter(buf, fieldnames=list(keys), extrasaction="ignore")
     writer.writeheader()
     for row in rows:
-        writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in ROW_KEYS})
-    atomic_write_text(out / "results.csv", buf.getvalue())
-    write_benchmark_logs(out, rows, meta)
+        writer.writerow({k: ("" if row.get(k) is None else row[k]) for k in keys})
+    return buf.getvalue()
 
 
 class Progress:

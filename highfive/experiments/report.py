@@ -1,7 +1,9 @@
 """The comparison's report: paired ratios with bootstrap intervals, summary.md, figures.
 
 Everything here is computed from the result rows (one per scenario, trial, checker
-and mission), so anyone can recompute it from ``results.json``.
+and mission; for a closed-loop scenario one per scenario, trial and checker, ``kind``
+``closed_loop``), so anyone can recompute it from ``results.json`` (the closed-loop
+figures also read the path and run files).
 """
 
 from __future__ import annotations
@@ -26,6 +28,22 @@ DERIVED = {"planning_s": lambda r: (None if r.get("wall_time_s") is None
                                     else r["wall_time_s"] - r["verification_s"])}
 BASELINE = "classical"
 BOOTSTRAP_RESAMPLES = 2000
+CLOSED_LOOP = "closed_loop"  # a closed-loop row's ``kind`` (highfive.experiments.runner)
+# A closed-loop run's figures in summary.md: (row key, column title).
+CLOSED_LOOP_COLUMNS = (("completion_time_s", "completion time s"),
+                       ("replans", "replans"),
+                       ("replans_failed", "failed replans"),
+                       ("replan_latency_p50_s", "latency p50 s"),
+                       ("replan_latency_p95_s", "latency p95 s"),
+                       ("stops", "stops"))
+# Paired ratios checker/classical of the closed loop's run figures.
+CLOSED_LOOP_RATIO_METRICS = ("completion_time_s", "replan_latency_p50_s",
+                             "replan_latency_p95_s", "replans", "stops", "min_clearance_m")
+
+
+def is_closed_loop(row: dict) -> bool:
+    """Whether a row is a closed-loop run's (one row per run) rather than a mission's."""
+    return row.get("kind") == CLOSED_LOOP
 
 
 def _value(row: dict, metric: str) -> float | None:
@@ -120,15 +138,18 @@ OMPL_ROW = "ompl-rrtstar"
 
 def summary_markdown(rows: list[dict], meta: dict) -> str:
     """summary.md: per scenario and checker, success, medians [IQR], paired ratios."""
+    planning = [r for r in rows if not is_closed_loop(r)]
     lines = ["# Checker comparison", ""]
     lines += [f"- command: `{meta.get('command', '')}`",
               f"- started: {meta.get('started', '')}, git {meta.get('git_commit', '')}",
               f"- host: {meta.get('host', '')}, CPU: {meta.get('cpu', '')}",
               f"- seed: {meta.get('seed', '')}, peak RSS per worker: "
-              f"{meta.get('peak_rss_mb_max', 0):.0f} MiB",
-              f"- audited collisions (exact re-check at fine resolution): "
-              f"{sum(1 for r in rows if r['audited_collision'])} of "
-              f"{sum(1 for r in rows if r['solved'])} solved missions", "",
+              f"{meta.get('peak_rss_mb_max', 0):.0f} MiB"]
+    if planning or not rows:
+        lines += [f"- audited collisions (exact re-check at fine resolution): "
+                  f"{sum(1 for r in planning if r['audited_collision'])} of "
+                  f"{sum(1 for r in planning if r['solved'])} solved missions"]
+    lines += ["",
               "Medians with interquartile range over trials and missions; ratios are the "
               "median of paired ratios checker/classical (same scene, start, goals, planner "
               "seed) with a 95 % bootstrap interval over trials "
@@ -151,6 +172,9 @@ def summary_markdown(rows: list[dict], meta: dict) -> str:
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     for scenario in scenarios:
         srows = [r for r in rows if r["scenario"] == scenario]
+        if any(is_closed_loop(r) for r in srows):
+            lines += closed_loop_markdown(srows, scenario)
+            continue
         checkers = _ordered((r["checker"] for r in srows), CHECKER_ORDER)
         trials = len({r["trial"] for r in srows})
         lines += [f"## {scenario} ({trials} trials)", "",
@@ -177,12 +201,52 @@ def summary_markdown(rows: list[dict], meta: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _ratio_table(rows, scenario, checkers, min_mission, title) -> list[str]:
-    lines = [f"{title}:", "", "| checker | " + " | ".join(RATIO_METRICS) + " |",
-             "|---|" + "---|" * len(RATIO_METRICS)]
+def closed_loop_markdown(rows: list[dict], scenario: str) -> list[str]:
+    """summary.md's section of a closed-loop scenario: the runs' figures, paired ratios."""
+    checkers = _ordered((r["checker"] for r in rows), CHECKER_ORDER)
+    trials = len({r["trial"] for r in rows})
+    clocks = ", ".join(sorted({str(r.get("clock")) for r in rows}))
+    lines = [f"## {scenario} (closed loop, {trials} trials, {clocks} clock)", "",
+             "One closed-loop run per trial and checker (`python -m highfive.simulate`: "
+             "replans take their latency in scene time, the executed motion re-checked "
+             "exactly against the true obstacle motion). Medians [IQR] over trials; "
+             "missions met and collisions summed; min clearance: the smallest of the "
+             "trials (reported up to 0.25 m). Runs ok: every mission met without a "
+             "robot-at-fault collision.", "",
+             "| checker | runs ok | missions met | "
+             + " | ".join(title for _, title in CLOSED_LOOP_COLUMNS)
+             + " | min clearance m | robot at fault / struck while stopped |",
+             "|---|---|---|" + "---|" * len(CLOSED_LOOP_COLUMNS) + "---|---|"]
+    for c in checkers:
+        crows = [r for r in rows if r["checker"] == c]
+        ok = sum(1 for r in crows if r["solved"])
+        met = sum(int(r.get("missions_met") or 0) for r in crows)
+        total = sum(int(r.get("missions") or 0) for r in crows)
+        cols = [_median_iqr([_value(r, key) for r in crows]) for key, _ in CLOSED_LOOP_COLUMNS]
+        clearances = [v for r in crows if (v := _value(r, "min_clearance_m")) is not None]
+        clearance = f"{min(clearances):.4f}" if clearances else "n/a"
+        fault = sum(int(r.get("robot_at_fault") or 0) for r in crows)
+        struck = sum(int(r.get("struck_while_stopped") or 0) for r in crows)
+        lines.append(f"| {c} | {ok}/{len(crows)} | {met}/{total} | " + " | ".join(cols)
+                     + f" | {clearance} | {fault} / {struck} |")
+    lines.append("")
+    others = [c for c in checkers if c != BASELINE]
+    if BASELINE in checkers and others:
+        lines += _ratio_table(rows, scenario, others, 0,
+                              "Paired ratio checker/classical of the run figures (95 % CI; "
+                              "a pair needs both values, and a positive classical one: a run "
+                              "that misses a mission has no completion time)",
+                              metrics=CLOSED_LOOP_RATIO_METRICS)
+    return lines
+
+
+def _ratio_table(rows, scenario, checkers, min_mission, title,
+                 metrics=RATIO_METRICS) -> list[str]:
+    lines = [f"{title}:", "", "| checker | " + " | ".join(metrics) + " |",
+             "|---|" + "---|" * len(metrics)]
     for c in checkers:
         cells = []
-        for m in RATIO_METRICS:
+        for m in metrics:
             r = paired_ratio(rows, scenario, c, m, min_mission=min_mission)
             cells.append("n/a" if r["ratio"] is None else
                          f"{r['ratio']:.3f} [{r['lo']:.3f}, {r['hi']:.3f}] (n={r['pairs']})")
@@ -316,6 +380,12 @@ def write_figures(out_dir: str | Path, rows: list[dict]) -> list[Path]:
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
         srows = [r for r in rows if r["scenario"] == scenario]
         checkers = _ordered((r["checker"] for r in srows), CHECKER_ORDER)
+        if any(is_closed_loop(r) for r in srows):
+            for c in checkers:
+                fig = _closed_loop_figure(Path(out_dir), [r for r in srows if r["checker"] == c],
+                                          scenario, c, plt)
+                save(fig, f"closed_loop_{scenario}_{c}.png")
+            continue
         fig, axes = plt.subplots(1, len(METRICS), figsize=(4 * len(METRICS), 3.6))
         for ax, metric in zip(axes, METRICS, strict=True):
             data = [[v for r in srows if r["checker"] == c and (v := _value(r, metric)) is not None]
@@ -346,6 +416,53 @@ def write_figures(out_dir: str | Path, rows: list[dict]) -> list[Path]:
         if path is not None:
             save(path, f"best_cost_{scenario}.png")
     return written
+
+
+def _closed_loop_figure(out_dir: Path, rows, scenario, checker, plt):
+    """One checker's closed-loop runs: replan latencies over time, clearance over time.
+
+    Left: every replan at its start time with its latency (filled: adopted; open: any
+    other outcome), one colour per trial. Right: the exact re-check's clearance of the
+    executed motion over time (minimum per bin, from the path file), one line per trial,
+    with each mission's time met marked.
+    """
+    fig, (ax_lat, ax_clr) = plt.subplots(1, 2, figsize=(11, 3.8))
+    for k, row in enumerate(sorted(rows, key=lambda r: r["trial"])):
+        colour = f"C{k % 10}"
+        label = f"trial {row['trial']}"
+        try:
+            run = json.loads((out_dir / row["run_file"]).read_text())
+            path = json.loads((out_dir / row["path_file"]).read_text())
+        except (OSError, ValueError, KeyError):
+            continue
+        replans = run.get("replans", [])
+        adopted = [(r["t_start"], r["latency_s"]) for r in replans if r["outcome"] == "adopted"]
+        other = [(r["t_start"], r["latency_s"]) for r in replans if r["outcome"] != "adopted"]
+        if adopted:
+            ax_lat.scatter(*zip(*adopted, strict=True), s=16, color=colour, label=label)
+        if other:
+            ax_lat.scatter(*zip(*other, strict=True), s=16, facecolors="none",
+                           edgecolors=colour, label=None if adopted else label)
+        series = path.get("clearance_over_time") or {}
+        times, clearance = series.get("times", []), series.get("min_clearance_m", [])
+        if times:
+            ax_clr.step(times, clearance, where="post", color=colour, lw=0.9, label=label)
+        for m in run.get("missions", []):
+            if m.get("met"):
+                ax_clr.axvline(m["t_met"], color=colour, ls=":", lw=0.8)
+    ax_lat.set_xlabel("replan start, scene time s")
+    ax_lat.set_ylabel("latency s")
+    ax_lat.set_title("replan latency (filled: adopted)")
+    ax_clr.axhline(0.0, color="k", lw=0.6)
+    ax_clr.set_xlabel("scene time s")
+    ax_clr.set_ylabel("clearance m")
+    ax_clr.set_title("clearance of the executed motion (dotted: mission met)")
+    for ax in (ax_lat, ax_clr):
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    clocks = ", ".join(sorted({str(r.get("clock")) for r in rows}))
+    fig.suptitle(f"{scenario}, {checker}: closed loop ({clocks} clock)")
+    return fig
 
 
 def _best_cost_figure(out_dir: Path, rows, checkers, scenario, plt):

@@ -7,7 +7,15 @@ file, audits every mission's path with an independent exact checker at a fine ed
 step, and returns one row per mission. The reference peer's jobs (:data:`OMPL_CHECKER`)
 plan with OMPL's RRTstar (:mod:`highfive.peers.ompl`). Jobs are independent and
 deterministic in their seeds, so they run in any order on any number of processes
-(:func:`run_jobs`: a local process pool, or a Dask cluster). Local workers leave the
+(:func:`run_jobs`: a local process pool, or a Dask cluster).
+
+A closed-loop job (a scenario with unannounced motion, such as ``dynamic``: its
+``clock`` is set) runs the closed loop once instead
+(:func:`highfive.experiments.closed_loop_run.run_closed_loop`, the run of ``python -m
+highfive.simulate``) and returns one row for the whole run (``mission`` 0, ``kind``
+``closed_loop``, keys :data:`CLOSED_LOOP_ROW_KEYS`); it writes the executed motion and
+its clearance over time to the path file and the run's ``run.json`` data to the run
+file. Local workers leave the
 hangup and interrupt signals to the parent, which stops them, and die with the parent
 even when it is killed outright.
 """
@@ -48,6 +56,16 @@ ROW_KEYS = (
     "hand_path_length_m", "path_file", "scene_file", "audited_collision", "peak_rss_mb",
     "verification_s",
 )
+# A closed-loop run's row (one per run; mission 0 stands for the whole run).
+CLOSED_LOOP_ROW_KEYS = (
+    "scenario", "trial", "seed", "checker", "mission", "kind", "clock", "status", "solved",
+    "missions", "missions_met", "completion_time_s", "replans", "replans_adopted",
+    "replans_failed", "replan_latency_p50_s", "replan_latency_p95_s", "replan_latency_max_s",
+    "stops", "min_clearance_m", "min_clearance_moving_m", "robot_at_fault",
+    "struck_while_stopped", "audited_collision", "simulated_s", "wall_time_s", "path_file",
+    "run_file", "scene_file", "peak_rss_mb",
+)
+CLOSED_LOOP = "closed_loop"  # a closed-loop row's ``kind``
 
 # The reference peer's row name (``--with-ompl``): OMPL's RRTstar, our exact checker.
 OMPL_CHECKER = "ompl-rrtstar"
@@ -58,9 +76,10 @@ PARENT_POLL_S = 1.0
 # Seconds a stopped worker gets to end after SIGTERM before SIGKILL.
 STOP_GRACE_S = 3.0
 
-__all__ = ["HAND_RESAMPLE_STEP", "OMPL_CHECKER", "ROW_KEYS", "Job", "ProgressFn",
-           "dask_available", "hand_path_length", "job_dict", "ompl_available", "peak_rss_mb",
-           "run_job", "run_jobs", "run_ompl_job"]
+__all__ = ["CLOSED_LOOP", "CLOSED_LOOP_ROW_KEYS", "HAND_RESAMPLE_STEP", "OMPL_CHECKER",
+           "ROW_KEYS", "Job", "ProgressFn", "dask_available", "hand_path_length", "job_dict",
+           "ompl_available", "peak_rss_mb", "run_closed_loop_job", "run_job", "run_jobs",
+           "run_ompl_job"]
 
 
 @dataclass(frozen=True)
@@ -79,6 +98,9 @@ class Job:
         scene_file: the scene export of this trial, relative to ``out_dir``.
         improve_s: seconds of anytime improvement after the first solution (0: stop at
             the first solution, so wall time measures how fast a mission is solved).
+        clock: None for a planning job; ``measured`` or ``model`` for a closed-loop job
+            (the replan latency's clock, :data:`highfive.systems.closed_loop.CLOCKS`).
+        max_time_s: a closed-loop run's scene-time limit, seconds.
     """
 
     scenario: str
@@ -90,10 +112,21 @@ class Job:
     out_dir: str
     scene_file: str
     improve_s: float = 0.0
+    clock: str | None = None
+    max_time_s: float = 120.0
+
+    @property
+    def closed_loop(self) -> bool:
+        return self.clock is not None
 
     @property
     def path_file(self) -> str:
         return f"paths/{self.scenario}-t{self.trial}-{self.checker}.json"
+
+    @property
+    def run_file(self) -> str:
+        """A closed-loop job's run.json data, relative to ``out_dir``."""
+        return f"runs/{self.scenario}-t{self.trial}-{self.checker}.json"
 
     @property
     def key(self) -> tuple:
@@ -142,6 +175,8 @@ def run_job(job: Job) -> list[dict]:
     """
     if job.checker == OMPL_CHECKER:
         return run_ompl_job(job)
+    if job.closed_loop:
+        return run_closed_loop_job(job)
     from highfive.missions import MissionOptions, plan_missions, write_path_json
     from highfive.planning import RRTStarOptions
 
@@ -162,6 +197,65 @@ def run_job(job: Job) -> list[dict]:
         row, previous = _mission_row(job, index, m, audit, previous)
         rows.append(row)
     return _with_peak_rss(rows)
+
+
+def run_closed_loop_job(job: Job) -> list[dict]:
+    """One closed-loop run of the job's scene, checker and seed; one row for the run.
+
+    Writes the path file (the executed motion as ``python -m highfive.plan`` writes it,
+    ``path`` and ``times``, with every replan's work and the re-check's clearance over
+    time) and the run file (the ``run.json`` data of ``python -m highfive.simulate``),
+    each atomically, the run file last.
+    """
+    from highfive.experiments.closed_loop_run import CLEARANCE_BIN_S, run_closed_loop
+    from highfive.scene import get_scenario
+    from highfive.util import atomic_write_json, git_commit
+
+    scenario = get_scenario(job.source, job.seed)
+    result = run_closed_loop(scenario, job.checker, seed=job.seed, clock=job.clock,
+                             max_time_s=job.max_time_s)
+    run = dict(result.run, path_file=job.path_file, scene_file=job.scene_file)
+    out = Path(job.out_dir)
+    met = sum(1 for m in run["missions"] if m["met"])
+    solved = met == len(run["missions"]) and run["collisions"]["robot_at_fault"] == 0
+    atomic_write_json(out / job.path_file, {
+        "path": result.path.tolist(), "times": result.times.tolist(),
+        "status": "solved" if solved else "unsolved", "solved": solved,
+        "seed": job.seed, "scenario": job.scenario, "trial": job.trial,
+        "checker": job.checker, "clock": job.clock, "scene_file": job.scene_file,
+        "num_missions": len(run["missions"]), "missions": run["missions"],
+        "replan_details": result.replan_details,
+        "clearance_over_time": {"bin_s": CLEARANCE_BIN_S,
+                                "times": result.clearance_times.tolist(),
+                                "min_clearance_m": result.clearances.tolist()},
+        "recheck_points": result.recheck_points, "wall_time_s": result.wall_time_s,
+        "simulation_wall_time_s": result.simulation_wall_time_s,
+        "git_commit": git_commit()})
+    atomic_write_json(out / job.run_file, run)
+    latencies = [r["latency_s"] for r in run["replans"]]
+    row = {
+        "scenario": job.scenario, "trial": job.trial, "seed": job.seed,
+        "checker": job.checker, "mission": 0, "kind": CLOSED_LOOP, "clock": job.clock,
+        "status": "met" if solved else "unmet", "solved": solved,
+        "missions": len(run["missions"]), "missions_met": met,
+        "completion_time_s": run["completion_time_s"],
+        "replans": len(run["replans"]),
+        "replans_adopted": sum(1 for r in run["replans"] if r["outcome"] == "adopted"),
+        "replans_failed": sum(1 for r in run["replans"]
+                              if r["outcome"].startswith("failed")),
+        "replan_latency_p50_s": run["replan_latency_p50_s"],
+        "replan_latency_p95_s": run["replan_latency_p95_s"],
+        "replan_latency_max_s": float(max(latencies)) if latencies else None,
+        "stops": run["stops"], "min_clearance_m": run["min_clearance_m"],
+        "min_clearance_moving_m": result.min_clearance_moving_m,
+        "robot_at_fault": run["collisions"]["robot_at_fault"],
+        "struck_while_stopped": run["collisions"]["struck_while_stopped"],
+        "audited_collision": run["collisions"]["robot_at_fault"] > 0,
+        "simulated_s": result.simulated_s, "wall_time_s": result.wall_time_s,
+        "path_file": job.path_file, "run_file": job.run_file, "scene_file": job.scene_file,
+        "peak_rss_mb": 0.0,
+    }
+    return _with_peak_rss([row])
 
 
 def _mission_row(job: Job, index: int, m, audit, previous: dict) -> tuple[dict, dict]:
