@@ -21,12 +21,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 from highfive.cli import EXIT_BAD_INPUT, EXIT_OK, EXIT_UNSOLVED, OneLineParser, fail
-
-CHUNK_S = 0.5  # scene seconds simulated between checks of the loop's end
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -102,81 +99,24 @@ def simulate(scenario, checker: str, *, seed: int, clock: str, max_time_s: float
              html: str | None = None, progress=None) -> tuple[dict, dict]:
     """Run the closed loop once; returns (run.json data, path.json data)."""
     import numpy as np
-    from pydrake.systems.analysis import Simulator
 
-    from highfive.systems.closed_loop import (
-        RECHECK_INFLUENCE_M,
-        RECHECK_TIME_STEP_S,
-        ClosedLoopOptions,
-        ClosedLoopPlanner,
-        MakeClosedLoopDiagram,
-        mission_palm_errors,
-        recheck_executed,
-    )
+    from highfive.experiments.closed_loop_run import run_closed_loop
+    from highfive.systems.closed_loop import RECHECK_INFLUENCE_M, RECHECK_TIME_STEP_S
     from highfive.util import git_commit, machine, versions
 
-    wall0 = time.perf_counter()
-    options = ClosedLoopOptions(clock=clock, max_time_s=max_time_s)
-    logic = ClosedLoopPlanner(scenario, checker, seed=seed, options=options, progress=progress)
     meshcat = None
     if html:
         from pydrake.geometry import Meshcat
 
         meshcat = Meshcat()
         meshcat.SetCameraPose(np.array([4.5, -5.0, 4.0]), np.array([0.0, 0.0, 0.7]))
-    built = MakeClosedLoopDiagram(logic, meshcat=meshcat)
-    simulator = Simulator(built.diagram)
-    simulator.set_target_realtime_rate(0.0)
-    simulator.Initialize()
-    if built.visualizer is not None:
-        built.visualizer.StartRecording()
-    t = 0.0
-    while not logic.done and t < max_time_s:
-        t = min(t + CHUNK_S, max_time_s)
-        simulator.AdvanceTo(t)
-    if built.visualizer is not None:
-        simulator.AdvanceTo(t + 0.5)
-        built.visualizer.StopRecording()
-        draw_replans(meshcat, built.visualizer.get_mutable_recording(), logic.adoptions)
-        built.visualizer.PublishRecording()
-    times, path = logic.finish(t)
-    if logic.done:
-        # the run ends when the last mission is met
-        end = max(logic.met.values())
-        keep = times <= end + 1e-9
-        times, path = times[keep], path[keep]
-    sim_wall = time.perf_counter() - wall0
-    if progress:
-        progress(f"simulated to t = {logic.time:.2f} s; re-checking the executed motion")
-    recheck = recheck_executed(scenario, times, path)
-    errors = mission_palm_errors(scenario, times, path, logic.met)
-    missions = []
-    for m in range(len(scenario.missions)):
-        met = m in logic.met and errors[m] <= scenario.missions[m].tolerance + 1e-6
-        missions.append({"index": m, "met": bool(met),
-                         "t_met": float(logic.met[m]) if met else None})
-    latencies = logic.latencies()
-    all_met = all(m["met"] for m in missions)
-    run = {
-        "scenario": scenario.name,
-        "checker": checker,
-        "seed": int(seed),
-        "clock": clock,
-        "missions": missions,
-        "replans": [r.to_json() for r in logic.replans],
-        "replan_latency_p50_s": float(np.percentile(latencies, 50)) if len(latencies) else None,
-        "replan_latency_p95_s": float(np.percentile(latencies, 95)) if len(latencies) else None,
-        "stops": int(logic.stops),
-        "min_clearance_m": float(recheck.min_clearance_m),
-        "collisions": {"robot_at_fault": int(recheck.robot_at_fault),
-                       "struck_while_stopped": int(recheck.struck_while_stopped)},
-        "completion_time_s": float(max(m["t_met"] for m in missions)) if all_met else None,
-        "path_file": "path.json",
-        "scene_file": "scene.json",
-    }
+    res = run_closed_loop(scenario, checker, seed=seed, clock=clock, max_time_s=max_time_s,
+                          progress=progress, meshcat=meshcat, on_recording=draw_replans)
+    run, options = res.run, res.options
+    all_met = all(m["met"] for m in run["missions"])
     path_data = {
-        "path": path.tolist(),
-        "times": times.tolist(),
+        "path": res.path.tolist(),
+        "times": res.times.tolist(),
         "status": "solved" if all_met else "unsolved",
         "solved": all_met,
         "seed": int(seed),
@@ -184,22 +124,20 @@ def simulate(scenario, checker: str, *, seed: int, clock: str, max_time_s: float
         "checker": checker,
         "clock": clock,
         "num_missions": len(scenario.missions),
-        "replans": len(logic.replans),
-        "missions": [{**m, "palm_error_m": errors.get(m["index"])} for m in missions],
-        "replan_details": [{**r.to_json(), "mission": r.mission, "iterations": r.iterations,
-                            "exact_checks": r.exact_checks, "cache_queries": r.cache_queries,
-                            "wall_s": r.wall_s, "t_delivered": r.t_delivered}
-                           for r in logic.replans],
+        "replans": len(run["replans"]),
+        "missions": [{**m, "palm_error_m": res.palm_errors.get(m["index"])}
+                     for m in run["missions"]],
+        "replan_details": res.replan_details,
         "recheck": {"edge_step": 0.005, "time_step_s": RECHECK_TIME_STEP_S,
-                    "points": recheck.points, "influence_m": RECHECK_INFLUENCE_M,
-                    "min_clearance_m": recheck.min_clearance_m,
-                    "min_clearance_moving_m": recheck.min_clearance_moving_m},
+                    "points": res.recheck_points, "influence_m": RECHECK_INFLUENCE_M,
+                    "min_clearance_m": run["min_clearance_m"],
+                    "min_clearance_moving_m": res.min_clearance_moving_m},
         "options": {"tick_s": options.tick_s, "replan_period_s": options.replan_period_s,
                     "commit_s": options.commit_s, "lookahead_s": options.lookahead_s,
                     "planner_max_iterations": options.planner.max_iterations,
                     "planner_time_limit_s": options.planner.time_limit_s},
-        "wall_time_s": time.perf_counter() - wall0,
-        "simulation_wall_time_s": sim_wall,
+        "wall_time_s": res.wall_time_s,
+        "simulation_wall_time_s": res.simulation_wall_time_s,
         "git_commit": git_commit(),
         "versions": versions(),
         "machine": machine(),

@@ -7,11 +7,9 @@ checker against the true obstacle motions, and returns the same ``run.json`` dat
 meshcat recording), the executed motion, and the re-check's clearance over time for the
 comparison's figures.
 
-The loop is the CLI's, step for step (advance in chunks of :data:`CHUNK_S` scene
-seconds until every mission is met or ``max_time_s``, cut the motion at the last
-mission's time, re-check, palm errors). ``highfive.simulate`` is a CLI module, which
-library modules may not import (``tests/test_layers.py``); the shared part belongs in
-``highfive.systems.closed_loop``, where the CLI could call it too.
+The loop: advance in chunks of :data:`CHUNK_S` scene seconds until every mission is met
+or ``max_time_s``, cut the motion at the last mission's time, re-check, palm errors.
+``python -m highfive.simulate`` runs this same function (with its meshcat recording).
 """
 
 from __future__ import annotations
@@ -42,6 +40,8 @@ class ClosedLoopRun:
         min_clearance_moving_m: the re-check's smallest clearance to a moving obstacle.
         recheck_points: configurations the re-check checked.
         simulated_s: scene time simulated.
+        palm_errors: mission index -> the palm's distance from its target when met, metres.
+        options: the run's ``ClosedLoopOptions``.
         wall_time_s: wall time of the whole run (simulation and re-check).
         simulation_wall_time_s: wall time of the simulation only.
     """
@@ -55,6 +55,8 @@ class ClosedLoopRun:
     min_clearance_moving_m: float
     recheck_points: int
     simulated_s: float
+    palm_errors: dict
+    options: object  # the ClosedLoopOptions of the run
     wall_time_s: float
     simulation_wall_time_s: float
 
@@ -73,8 +75,14 @@ def binned_minimum(times, values, width: float) -> tuple[np.ndarray, np.ndarray]
 
 
 def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
-                    max_time_s: float = DEFAULT_MAX_TIME_S, progress=None) -> ClosedLoopRun:
-    """Run the closed loop once (see the module docstring)."""
+                    max_time_s: float = DEFAULT_MAX_TIME_S, progress=None, meshcat=None,
+                    on_recording=None) -> ClosedLoopRun:
+    """Run the closed loop once (see the module docstring).
+
+    With ``meshcat``, the diagram draws into it and records the run (0.5 s past its end);
+    ``on_recording(meshcat, recording, adoptions)`` may add to the recording before it is
+    published (``python -m highfive.simulate --html`` draws each adopted path there).
+    """
     from pydrake.systems.analysis import Simulator
 
     from highfive.systems.closed_loop import (
@@ -88,20 +96,30 @@ def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
     wall0 = time.perf_counter()
     options = ClosedLoopOptions(clock=clock, max_time_s=max_time_s)
     logic = ClosedLoopPlanner(scenario, checker, seed=seed, options=options, progress=progress)
-    built = MakeClosedLoopDiagram(logic)
+    built = MakeClosedLoopDiagram(logic, meshcat=meshcat)
     simulator = Simulator(built.diagram)
     simulator.set_target_realtime_rate(0.0)
     simulator.Initialize()
+    if built.visualizer is not None:
+        built.visualizer.StartRecording()
     t = 0.0
     while not logic.done and t < max_time_s:
         t = min(t + CHUNK_S, max_time_s)
         simulator.AdvanceTo(t)
+    if built.visualizer is not None:
+        simulator.AdvanceTo(t + 0.5)
+        built.visualizer.StopRecording()
+        if on_recording is not None:
+            on_recording(meshcat, built.visualizer.get_mutable_recording(), logic.adoptions)
+        built.visualizer.PublishRecording()
     times, path = logic.finish(t)
     if logic.done:  # the run ends when the last mission is met
         end = max(logic.met.values())
         keep = times <= end + 1e-9
         times, path = times[keep], path[keep]
     sim_wall = time.perf_counter() - wall0
+    if progress:
+        progress(f"simulated to t = {logic.time:.2f} s; re-checking the executed motion")
     recheck = recheck_executed(scenario, times, path)
     errors = mission_palm_errors(scenario, times, path, logic.met)
     missions = []
@@ -138,6 +156,7 @@ def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
                          clearances=bin_clearances,
                          min_clearance_moving_m=float(recheck.min_clearance_moving_m),
                          recheck_points=int(recheck.points), simulated_s=float(logic.time),
+                         palm_errors=errors, options=options,
                          wall_time_s=time.perf_counter() - wall0,
                          simulation_wall_time_s=sim_wall)
 
