@@ -376,68 +376,6 @@ static void hf_cert_slack(Py_ssize_t m, Py_ssize_t nb, Py_ssize_t P, Py_ssize_t 
     }
 }
 
-/* region_pairs: membership of Q[qi[p]] in region ri[p], in place (hit, which).
- *   Q (n, 7); qi, ri (np,); shift (np, 3); S, TAU (nR, 7); A (nR, rows, 7);
- *   B, C (nR, rows); TLO, THI (nR,); continuous (7,) bytes; hit (n,) bytes; which (n,). */
-static void hf_region_pairs(Py_ssize_t npairs, Py_ssize_t rows, const double *Q,
-                            const int64_t *qi, const int64_t *ri, const double *shift,
-                            const double *S, const double *TAU, const double *A,
-                            const double *B, const double *C, const double *TLO,
-                            const double *THI, const unsigned char *continuous,
-                            unsigned char *hit, int64_t *which)
-{
-    double dq[7];
-    for (Py_ssize_t p = 0; p < npairs; p++) {
-        int64_t i = qi[p];
-        if (hit[i])
-            continue;
-        int64_t r = ri[p];
-        if (fabs(shift[p * 3 + 2]) >= 1e-9)
-            continue;
-        int inside = 1;
-        for (int j = 0; j < 7; j++) {
-            double x = Q[i * 7 + j] - S[r * 7 + j];
-            if (j < 2)
-                x -= shift[p * 3 + j];
-            if (continuous[j])
-                x = hf_wrap(x);
-            if (fabs(x) > TAU[r * 7 + j]) {
-                inside = 0;
-                break;
-            }
-            dq[j] = x;
-        }
-        if (!inside)
-            continue;
-        double lo = TLO[r], hi = THI[r];
-        for (Py_ssize_t k = 0; k < rows; k++) {
-            double rhs = C[r * rows + k];
-            const double *Ark = A + (r * rows + k) * 7;
-            for (int j = 0; j < 7; j++)
-                rhs -= Ark[j] * dq[j];
-            double b = B[r * rows + k];
-            if (b > 1e-12) {
-                double v = rhs / b;
-                if (v < hi)
-                    hi = v;
-            } else if (b < -1e-12) {
-                double v = rhs / b;
-                if (v > lo)
-                    lo = v;
-            } else if (rhs < 0.0) {
-                lo = INFINITY;
-                break;
-            }
-            if (lo > hi)
-                break;
-        }
-        if (lo <= hi) {
-            hit[i] = 1;
-            which[i] = r;
-        }
-    }
-}
-
 /* capsule_segments: the six bodies' capsule segments from the DH rows (6 rows; joint < 0
  * for a fixed row). Q (n, 7); P0, P1 (n, 6, 3). */
 static void hf_capsule_segments(Py_ssize_t n, const double *Q, double l0, const double *d,
@@ -590,6 +528,31 @@ static inline int hf_in_region(const HfRegions *R, const double *q, int64_t r,
             return 0;
     }
     return lo <= hi;
+}
+
+/* region_pairs: membership of Q[qi[p]] in region ri[p], in place (hit, which).
+ *   Q (n, 7); qi, ri (np,); shift (np, 3); S, TAU (nR, 7); A (nR, rows, 7);
+ *   B, C (nR, rows); TLO, THI (nR,); continuous (7,) bytes; hit (n,) bytes; which (n,). */
+static void hf_region_pairs(Py_ssize_t npairs, Py_ssize_t rows, const double *Q,
+                            const int64_t *qi, const int64_t *ri, const double *shift,
+                            const double *S, const double *TAU, const double *A,
+                            const double *B, const double *C, const double *TLO,
+                            const double *THI, const unsigned char *continuous,
+                            unsigned char *hit, int64_t *which)
+{
+    HfRegions R;
+    memset(&R, 0, sizeof R);
+    R.rows = rows, R.S = S, R.TAU = TAU, R.A = A, R.Bc = B, R.C = C, R.TLO = TLO;
+    R.THI = THI, R.cont = continuous;
+    for (Py_ssize_t p = 0; p < npairs; p++) {
+        const int64_t i = qi[p];
+        if (hit[i])
+            continue;
+        if (hf_in_region(&R, Q + i * 7, ri[p], shift + p * 3)) {
+            hit[i] = 1;
+            which[i] = ri[p];
+        }
+    }
 }
 
 /* The first region containing q (-1: none); pos (M, 3): the moving obstacles at q's
