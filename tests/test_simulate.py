@@ -320,12 +320,39 @@ def test_model_clock_is_deterministic_and_an_unmet_mission_exits_3(tmp_path, cap
 
 @pytest.fixture(scope="module")
 def dynamic_run(tmp_path_factory):
+    """One model-clock run of dynamic, with its meshcat recording written apart
+    (``recording/dynamic.html``, so that the output directory holds only the run's files)."""
     from highfive.simulate import main
 
     out = tmp_path_factory.mktemp("dynamic")
+    html = tmp_path_factory.mktemp("recording") / "dynamic.html"
     code = main(["--scenario", "dynamic", "--checker", "cached-free", "--seed", "0",
-                 "--clock", "model", "--out", str(out), "--quiet"])
+                 "--clock", "model", "--out", str(out), "--html", str(html), "--quiet"])
     return code, out
+
+
+@pytest.mark.browser
+def test_the_recording_shows_the_scene_and_every_adopted_plan(dynamic_run, tmp_path):
+    """--html: a self-contained page that headless Chromium renders (not blank), with one
+    hand path per adopted plan, shown from its adoption on."""
+    from test_visualize import CHROMIUM, assert_shows_a_scene, screenshot
+
+    assert CHROMIUM is not None, "chromium is not installed: run `make debs` (make test does)"
+    code, out = dynamic_run
+    html = next(out.parent.glob("recording*/dynamic.html"))
+    text = html.read_text()
+    assert "<html" in text.lower() and len(text) > 100_000
+    run = json.loads((out / "run.json").read_text())
+    adopted = sum(r["outcome"] == "adopted" for r in run["replans"])
+    assert adopted >= 3
+    # meshcat's static page embeds its commands as base64 msgpack blobs
+    import base64
+    import re
+
+    blobs = b"".join(base64.b64decode(b) for b in re.findall(r"base64,([A-Za-z0-9+/=]+)", text))
+    drawn = set(re.findall(rb"/highfive/replans/(\d{3})", blobs))
+    assert drawn == {f"{k:03d}".encode() for k in range(adopted)}, (sorted(drawn), adopted)
+    assert_shows_a_scene(screenshot(html.resolve().as_uri(), tmp_path / "recording.png"))
 
 
 def test_dynamic_run_meets_every_mission_without_a_robot_at_fault_collision(dynamic_run):
