@@ -37,18 +37,29 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def screenshot(url: str, out: Path, budget_ms: int = 15000) -> np.ndarray:
-    """Load ``url`` in headless Chromium and return the screenshot as (h, w, 3) uint8."""
+def screenshot(url: str, out: Path, budget_ms: int = 15000, attempts: int = 2) -> np.ndarray:
+    """Load ``url`` in headless Chromium and return the screenshot as (h, w, 3) uint8.
+
+    A headless Chromium that hangs (seen once in many runs on a loaded machine, on the
+    served page) is killed after 90 s and started again with a fresh profile, once.
+    """
     from PIL import Image
 
-    with tempfile.TemporaryDirectory(prefix="chromium-profile-") as profile:
-        proc = subprocess.run(
-            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-             "--disable-background-networking", "--disable-component-update",
-             "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
-             f"--screenshot={out}", "--window-size=800,600",
-             f"--virtual-time-budget={budget_ms}", url],
-            capture_output=True, text=True, timeout=120)
+    for attempt in range(attempts):
+        with tempfile.TemporaryDirectory(prefix="chromium-profile-") as profile:
+            try:
+                proc = subprocess.run(
+                    [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+                     "--disable-background-networking", "--disable-component-update",
+                     "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
+                     f"--screenshot={out}", "--window-size=800,600",
+                     f"--virtual-time-budget={budget_ms}", url],
+                    capture_output=True, text=True, timeout=90)
+            except subprocess.TimeoutExpired:
+                if attempt + 1 == attempts:
+                    raise
+                continue
+        break
     assert out.exists(), f"no screenshot of {url}: {proc.stderr[-2000:]}"
     return np.asarray(Image.open(out).convert("RGB"))
 
