@@ -39,6 +39,7 @@ from highfive.systems.planner_system import (
     ObstacleMotionSource,
     PlannerSystem,
     TrajectoryFollower,
+    wire_planner_loop,
 )
 from highfive.util import atomic_write_text, quiet_drake_logging
 
@@ -89,26 +90,8 @@ def MakeHighFiveDiagram(problem: Problem, *, meshcat=None, seed: int = 0,
     planner = builder.AddSystem(PlannerSystem(
         problem, seed=seed, options=options, replan_period_s=replan_period_s,
         progress=progress))
-    obstacles = builder.AddSystem(ObstacleMotionSource(scenario))
-    follower = builder.AddSystem(TrajectoryFollower(
-        plant.num_positions(), geometry.robot_position_indices,
-        geometry.moving_position_indices, scenario.robot.start))
-    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
-    to_pose.set_name("position_to_geometry_pose")
-
-    builder.Connect(planner.trajectory_output, follower.trajectory_input)
-    if obstacles.num_obstacles:
-        builder.Connect(obstacles.obstacle_poses_output, planner.obstacle_poses_input)
-        builder.Connect(obstacles.obstacle_poses_output, follower.obstacle_poses_input)
-    builder.Connect(follower.plant_positions_output, to_pose.get_input_port())
-    builder.Connect(to_pose.get_output_port(),
-                    scene_graph.get_source_pose_port(plant.get_source_id()))
-    visualizer = None
-    if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
-
-        params = visualizer_params or MeshcatVisualizerParams()
-        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+    obstacles, follower, to_pose, visualizer = wire_planner_loop(
+        builder, plant, scene_graph, geometry, scenario, planner, meshcat, visualizer_params)
     diagram = builder.Build()
     diagram.set_name("highfive")
     return HighFiveDiagram(diagram, plant, scene_graph, planner, follower, obstacles, to_pose,

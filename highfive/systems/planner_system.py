@@ -319,3 +319,35 @@ __all__ = [
     "hold_trajectory", "make_trajectory", "obstacle_positions", "trajectory_value",
     "wrap_continuous",
 ]
+
+
+def wire_planner_loop(builder, plant, scene_graph, geometry, scenario, planner, meshcat=None,
+                      visualizer_params=None):
+    """The systems around a planner system, shared by both diagrams: the obstacle motion
+    source, the trajectory follower, the plant-positions-to-geometry-pose converter and
+    (with ``meshcat``) a MeshcatVisualizer, connected to ``planner`` and ``scene_graph``.
+
+    Returns (obstacles, follower, to_pose, visualizer or None).
+    """
+    from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+    obstacles = builder.AddSystem(ObstacleMotionSource(scenario))
+    follower = builder.AddSystem(TrajectoryFollower(
+        plant.num_positions(), geometry.robot_position_indices,
+        geometry.moving_position_indices, scenario.robot.start))
+    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+    to_pose.set_name("position_to_geometry_pose")
+    builder.Connect(planner.trajectory_output, follower.trajectory_input)
+    if obstacles.num_obstacles:
+        builder.Connect(obstacles.obstacle_poses_output, planner.obstacle_poses_input)
+        builder.Connect(obstacles.obstacle_poses_output, follower.obstacle_poses_input)
+    builder.Connect(follower.plant_positions_output, to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(),
+                    scene_graph.get_source_pose_port(plant.get_source_id()))
+    visualizer = None
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+
+        params = visualizer_params or MeshcatVisualizerParams()
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+    return obstacles, follower, to_pose, visualizer
