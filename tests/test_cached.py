@@ -767,3 +767,30 @@ def test_adopted_cache_answers_exactly_under_a_new_trajectory(missions_scenario)
     static = CachedChecker(generate("rooms", 0), free_space=True)
     with pytest.raises(ValueError, match="adopt_cache: the cache has"):
         static.adopt_cache(first.cache)
+
+
+def test_a_small_configuration_batch_skips_the_certificate_index(rooms_scenario):
+    """A replan's first query (its start and goals, a few configurations) must not pay
+    for indexing the thousands of certificates an adopted cache holds; its verdicts stay
+    the exact checker's, and a large batch still uses the index."""
+    checker = CachedChecker(rooms_scenario, free_space=True)
+    rng = np.random.default_rng(11)
+    space = checker.space
+    for _ in range(4):
+        A = space.sample(rng, 24)
+        checker.are_edges_free(A, A + rng.normal(0, 0.3, A.shape))
+    cache = checker.cache
+    assert cache.num_certificates > 200
+    indexed = cache._indexed_certs
+    assert indexed < cache.certs.n  # edges add certificates without indexing them
+    small = space.sample(rng, CachedChecker.CERT_INDEX_MIN_BATCH - 1)
+    np.testing.assert_array_equal(checker.are_configs_free(small),
+                                  checker.exact.are_configs_free(small))
+    assert cache._indexed_certs == indexed
+    # the certificates made at the edges' points prove those points, via the index
+    points = np.vstack([A, space.sample(rng, CachedChecker.CERT_INDEX_MIN_BATCH)])
+    before = checker.stats["cache_free_hits"]
+    np.testing.assert_array_equal(checker.are_configs_free(points),
+                                  checker.exact.are_configs_free(points))
+    assert cache._indexed_certs > indexed
+    assert checker.stats["cache_free_hits"] > before

@@ -444,7 +444,13 @@ class CachedChecker:
         if hit.any():
             np.add.at(self._hits_by_body, self.cache.regions["body"][which[hit]], 1)
         free = np.zeros(len(Q), bool)
-        if self.free_space and (~hit).any():
+        # A small batch with bound certificates skips the certificate index: indexing the
+        # certificates added since the last lookup (thousands, in a replan that adopted
+        # a cache) costs ~10 ms, bounding a configuration ~10 us, and a configuration
+        # the bound does not prove goes to the exact check: the same verdicts.
+        small = (len(Q) < self.CERT_INDEX_MIN_BATCH and self.learn
+                 and self.certificate_source == "bound")
+        if self.free_space and not small and (~hit).any():
             rest = np.flatnonzero(~hit)
             tt = per_row(t, len(Q))[rest]
             free[rest] = self.cache.certified_free(Q[rest], tt)
@@ -672,6 +678,9 @@ class CachedChecker:
         return free
 
     TRACK_STRIDE = 6
+    # configuration batches below this size are not looked up in the certificate index
+    # (_lookup)
+    CERT_INDEX_MIN_BATCH = 64
     # the fused pass's coarse region scan: every REGION_STRIDE-th undecided point of an
     # edge (and its last) before the probes
     REGION_STRIDE = 4
