@@ -217,3 +217,35 @@ def test_motion_is_piecewise_linear_and_held():
     assert np.allclose(crate.position_at(-1.0), [1.0, 1.0, 0.4])
     assert np.allclose(crate.position_at(2.5), [1.0, 0.0, 0.4])
     assert np.allclose(crate.position_at(99.0), [1.0, -1.0, 0.4])
+
+
+def test_a_moving_primitive_at_one_time_is_np_interp_bit_for_bit():
+    """Primitive.position_at(t) for one time takes a plain-Python path; it must give
+    np.interp's bits: inside intervals, at knots and one ulp either side, outside the
+    waypoints, with -0.0 and constant coordinates, and NaN for a NaN time."""
+    from highfive.scene.geometry import Primitive
+
+    rng = np.random.default_rng(3)
+    checked = 0
+    for trial in range(200):
+        times = np.unique(np.round(np.cumsum(rng.uniform(0.01, 3, rng.integers(2, 7)))
+                                   - 1.0, 1 if trial % 4 == 0 else 12))
+        if len(times) < 2:
+            continue
+        W = [[float(t), *map(float, rng.normal(0, 2, 3))] for t in times]
+        W[0][1] = W[1][1] = -0.0 if trial % 3 == 0 else W[0][1]
+        W[1][2] = W[0][2]
+        p = Primitive("o", "sphere", [0.1], [0.0, 0.0, 0.0], waypoints=W)
+        Wa = np.asarray(W)
+        ts = [*rng.uniform(times[0] - 1, times[-1] + 1, 30), *times,
+              *np.nextafter(times, np.inf), *np.nextafter(times, -np.inf)]
+        for t in ts:
+            want = np.array([np.interp(t, Wa[:, 0], Wa[:, i]) for i in (1, 2, 3)])
+            got = p.position_at(float(t))
+            assert got.tobytes() == want.tobytes(), (W, t, got, want)
+            checked += 1
+        # the vector path agrees with the scalar one
+        np.testing.assert_array_equal(p.position_at(np.asarray(ts)),
+                                      np.array([p.position_at(float(t)) for t in ts]))
+    assert checked > 5000
+    assert np.isnan(p.position_at(float("nan"))).all()

@@ -11,6 +11,7 @@ R / (4N) to first order).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -70,13 +71,50 @@ class Primitive:
                 or len(W) != len(self.waypoints):
             W = self.__dict__["_W"] = np.asarray(self.waypoints, dtype=float)
             self.__dict__["_W_of"] = self.waypoints
+        if np.ndim(t) == 0:
+            return np.array(self._at_scalar(float(t)))
         t = np.asarray(t, dtype=float)
-        if t.ndim == 0:
-            return np.array([np.interp(t, W[:, 0], W[:, i]) for i in (1, 2, 3)])
         out = np.empty(t.shape + (3,))
         for k, i in enumerate((1, 2, 3)):
             out[..., k] = np.interp(t, W[:, 0], W[:, i])
         return out
+
+    def _at_scalar(self, t: float) -> tuple[float, float, float]:
+        """``np.interp(t, W[:, 0], W[:, i])`` for i = 1, 2, 3, bit for bit, in plain
+        Python floats (a one-time query costs ~2 us instead of three np.interp calls):
+        numpy's formula ``slope * (t - x_j) + y_j`` with ``slope = (y_j1 - y_j) / (x_j1 -
+        x_j)`` inside the interval x_j < t < x_j1, the knot's value at a knot, the end
+        values outside, its NaN fallbacks, and NaN for a NaN time
+        (tests/test_scene.py checks it against np.interp)."""
+        rows = self.__dict__.get("_rows")
+        if rows is None or self.__dict__.get("_rows_of") is not self.waypoints \
+                or len(rows[0]) != len(self.waypoints):
+            xs = [float(w[0]) for w in self.waypoints]
+            rows = self.__dict__["_rows"] = (xs, [tuple(float(v) for v in w[1:4])
+                                                  for w in self.waypoints])
+            self.__dict__["_rows_of"] = self.waypoints
+        xs, ys = rows
+        if t != t:  # NaN
+            return (math.nan, math.nan, math.nan)
+        if t < xs[0]:
+            return ys[0]
+        if t >= xs[-1]:
+            return ys[-1]
+        j = bisect.bisect_right(xs, t) - 1
+        x0, x1 = xs[j], xs[j + 1]
+        y0, y1 = ys[j], ys[j + 1]
+        if t == x0:  # numpy returns the knot's value there
+            return y0
+        out = []
+        for a, b in zip(y0, y1, strict=True):
+            slope = (b - a) / (x1 - x0)
+            v = slope * (t - x0) + a
+            if v != v:  # numpy's fallbacks for a NaN result
+                v = slope * (t - x1) + b
+                if v != v and a == b:
+                    v = a
+            out.append(v)
+        return (out[0], out[1], out[2])
 
     def to_dict(self) -> dict:
         motion = {"waypoints": self.waypoints} if self.waypoints else None
