@@ -794,3 +794,35 @@ def test_a_small_configuration_batch_skips_the_certificate_index(rooms_scenario)
                                   checker.exact.are_configs_free(points))
     assert cache._indexed_certs > indexed
     assert checker.stats["cache_free_hits"] > before
+
+
+def _residue_run(scenario, rounds, batches=25):
+    """Fresh cached-free checker, seeded batches of RRT-like edges (12 edges into one
+    new configuration); (wrong verdicts, edges, its exact checks, edges colliding)."""
+    checker = CachedChecker(scenario, free_space=True)
+    checker.RESIDUE_ROUNDS = rounds
+    rng = np.random.default_rng(8)
+    space = checker.space
+    wrong = total = colliding = 0
+    for _ in range(batches):
+        x_new = space.sample(rng, 1)[0]
+        A = space.clip(x_new + rng.normal(0, 0.35, (12, 7)))
+        B = np.repeat(x_new[None], 12, axis=0)
+        got = checker.are_edges_free(A, B)
+        want = checker.exact.are_edges_free(A, B)
+        wrong += int((got != want).sum())
+        total += len(A)
+        colliding += int((~want).sum())
+    return wrong, total, checker.stats["classical_checks"], colliding
+
+
+def test_the_residue_is_checked_in_rounds_that_learn(rooms_scenario):
+    """The two-sided cache's Drake step (CachedChecker._residue_rounds): exact verdicts,
+    and fewer exact checks than handing Drake each edge's whole residue at once (the
+    middle point first finds most collisions with one configuration; a region learned
+    in a round decides other edges of the batch)."""
+    wrong, total, rounds_checks, colliding = _residue_run(rooms_scenario, ("middle", 4, 2, 1))
+    assert wrong == 0 and total == 300 and colliding > 60
+    wrong, _, whole_checks, _ = _residue_run(rooms_scenario, (1,))
+    assert wrong == 0
+    assert rounds_checks < 0.85 * whole_checks, (rounds_checks, whole_checks)  # 3261, 4218

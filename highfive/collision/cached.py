@@ -661,20 +661,89 @@ class CachedChecker:
         return self._exact_step(points, edge_index, times, free, known_free)
 
     def _exact_step(self, points, edge_index, times, free, known_free) -> np.ndarray:
-        """Drake's coarse-to-fine check of the points of the undecided edges that are not
-        known free, and the learning of what it finds; the edges' verdicts."""
+        """Drake's check of the points of the undecided edges that are not known free, and
+        the learning of what it finds; the edges' verdicts.
+
+        The learning two-sided cache (``free_space`` and ``learn``) checks the residue
+        (short runs of points next to obstacles) in rounds, learning after each
+        (:meth:`_residue_rounds`). The obstacle-only caches hand Drake whole edges: the
+        exact checker's coarse-to-fine check in one call, then one region per colliding
+        edge (their verdicts depend on what they learned when: the ``seed`` regions are
+        not sound, so this order is kept as it was measured).
+        """
         num_edges = len(free)
         self._free_hits += int((known_free & free[edge_index]).sum())
         skip = known_free | ~free[edge_index]
-        if (~skip).any():
-            ok_edges, collided = self.exact.check_edge_points(
-                points, edge_index, times, num_edges, skip=skip, return_collisions=True)
-            free &= ok_edges
-            if self.learn and len(collided):
-                # one witness configuration per colliding edge (the first found)
-                _, first = np.unique(edge_index[collided], return_index=True)
-                collided = collided[first]
-                self.learn_collisions(points[collided], times[collided])
+        if not (~skip).any():
+            return free
+        if self.learn and self.free_space:
+            return self._residue_rounds(points, edge_index, times, free, ~skip)
+        ok_edges, collided = self.exact.check_edge_points(
+            points, edge_index, times, num_edges, skip=skip, return_collisions=True)
+        free &= ok_edges
+        if self.learn and len(collided):
+            # one witness configuration per colliding edge (the first found)
+            _, first = np.unique(edge_index[collided], return_index=True)
+            collided = collided[first]
+            self.learn_collisions(points[collided], times[collided])
+        return free
+
+    # rounds of the residue check: the middle point of each edge's residue, then every
+    # 4th, every 2nd and the rest (ranks within the edge's residue)
+    RESIDUE_ROUNDS = ("middle", 4, 2, 1)
+
+    def _residue_rounds(self, points, edge_index, times, free, todo) -> np.ndarray:
+        """The exact check of the residue ``todo`` (points of undecided edges not known
+        free), learning as it goes.
+
+        An edge's residue is usually a short run of points next to an obstacle, and a
+        colliding edge collides inside it: the first round checks the middle point of
+        every edge's residue, the next ones every 4th, every 2nd and the rest of those of
+        the edges still free (a Drake call costs ~20 us, a configuration ~90 us, so
+        rounds are cheap and a colliding edge usually costs one configuration instead of
+        its whole residue). After a round, one collision per newly colliding edge is
+        learned (a region), and the residue of the edges still undecided is looked up in
+        the regions: edges of the same batch usually meet the same obstacle, and a hit
+        decides such an edge without Drake. Verdicts are exact either way: a point in a
+        region collides, and a free edge has every residue point checked by Drake.
+        """
+        idx = np.flatnonzero(todo)
+        e = edge_index[idx]
+        first = np.r_[True, e[1:] != e[:-1]]
+        group = np.flatnonzero(first)
+        counts = np.diff(np.r_[group, len(idx)])
+        rank = np.arange(len(idx)) - np.repeat(group, counts)
+        size = np.repeat(counts, counts)
+        pending = np.ones(len(idx), dtype=bool)
+        exact = self.exact
+        for r in self.RESIDUE_ROUNDS:
+            sel = pending & free[e] & ((rank == size // 2) if r == "middle" else (rank % r == 0))
+            if not sel.any():
+                continue
+            pick = idx[sel]
+            ok = exact.are_configs_free(points[pick], times[pick])
+            pending[sel] = False
+            if ok.all():
+                continue
+            bad = pick[~ok]
+            # one witness per newly colliding edge (its first colliding point)
+            _, first_bad = np.unique(edge_index[bad], return_index=True)
+            free[edge_index[bad]] = False
+            added = self.learn_collisions(points[bad[first_bad]], times[bad[first_bad]])
+            rest = pending & free[e]
+            if added and rest.any():
+                start = time.perf_counter()
+                look = idx[rest]
+                hit, which = self.cache.contains(points[look], times[look], return_region=True)
+                if hit.any():
+                    # one hit decides its edge (the first found, as in the edge pass)
+                    edges, first_hit = np.unique(edge_index[look[hit]], return_index=True)
+                    which = which[hit][first_hit]
+                    free[edges] = False
+                    self._hits += len(edges)
+                    np.add.at(self.cache.regions.cols["hits"], which, 1)
+                    np.add.at(self._hits_by_body, self.cache.regions["body"][which], 1)
+                self._cache_time += time.perf_counter() - start
         return free
 
     TRACK_STRIDE = 6
