@@ -21,6 +21,7 @@ from highfive.planning import (
     RRTStar,
     RRTStarOptions,
     SearchTree,
+    WarmStart,
     path_cost,
     resample,
     segment_durations,
@@ -104,13 +105,14 @@ class WallChecker:
 
 
 def plan(checker=None, *, seed: int = 0, goals=GOAL, start=START, verifier=None,
-         velocity_limits=None, t_start: float = 0.0, **option_kwargs):
+         velocity_limits=None, t_start: float = 0.0, warm=None, **option_kwargs):
     space = make_space()
     checker = checker if checker is not None else WallChecker(space)
     options = RRTStarOptions(**{"max_iterations": 1500, "time_limit_s": 30.0, **option_kwargs})
     planner = RRTStar(space, checker, options=options, verifier=verifier,
                       velocity_limits=velocity_limits)
-    result = planner.plan(start, goals, np.random.default_rng(seed), seed=seed, t_start=t_start)
+    result = planner.plan(start, goals, np.random.default_rng(seed), seed=seed, t_start=t_start,
+                          warm=warm)
     return planner, result
 
 
@@ -638,3 +640,82 @@ def test_planning_imports_no_heavy_dependencies():
             "bad = [m for m in sys.modules if m.startswith(('pydrake', 'cvxpy', 'meshcat', "
             "'highfive.collision'))]; assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO_ROOT, timeout=60)
+
+
+# -- warm starts (replanning that reuses work) ------------------------------------------
+
+
+def _subtree_below_root(planner: RRTStar) -> WarmStart:
+    """The whole last tree but its root, the root's children hanging below a new root."""
+    tree = planner.last_tree
+    keep = np.arange(1, tree.size)
+    parent = tree.parent[1:] - 1  # the root (0) becomes -1
+    return WarmStart(tree.nodes[keep].copy(), parent.copy())
+
+
+def test_warm_start_from_a_solved_tree_is_solved_at_once(gap_run):
+    """The same problem warm-started with the previous tree: the old solution is in it,
+    so the plan is solved before its first iteration, no dearer, every node kept."""
+    planner, result = gap_run
+    warm = _subtree_below_root(planner)
+    again, second = plan(seed=5, max_iterations=50, anytime=False, warm=warm)
+    assert second.solved and second.iterations_to_first_solution == 0
+    assert second.reused_nodes == second.warm_nodes == planner.last_tree.size - 1
+    assert second.cost <= result.cost + 1e-9
+    assert_tree_consistent(again)
+    assert_valid_solution(second, START, GOAL)
+
+
+def test_warm_start_prunes_exactly_the_subtrees_below_invalid_edges(gap_run):
+    """Under a checker that closed the gap, the kept nodes are exactly those whose tree
+    path from the root is free (brute force), the tree stays consistent, and no
+    solution survives (there is no way through)."""
+    planner, _ = gap_run
+    warm = _subtree_below_root(planner)
+    closed = WallChecker(make_space(), gap=False)
+    again, second = plan(closed, seed=1, max_iterations=30, warm=warm)
+    tree = planner.last_tree
+    ok = np.zeros(tree.size, dtype=bool)
+    ok[0] = True
+    for i in range(1, tree.size):
+        path = tree.path_indices(i)
+        ok[i] = bool(np.all(WallChecker(make_space(), gap=False).are_edges_free(
+            tree.nodes[path[:-1]], tree.nodes[path[1:]])))
+    assert second.reused_nodes == int(ok[1:].sum()) and 0 < second.reused_nodes < tree.size - 1
+    kept = again.last_tree.nodes[1:1 + second.reused_nodes]
+    np.testing.assert_array_equal(np.sort(kept, axis=0), np.sort(tree.nodes[ok][1:], axis=0))
+    assert_tree_consistent(again)
+    assert not second.solved
+
+
+def test_warm_start_recomputes_times_from_the_new_root():
+    """Timed (moving wall): the warm nodes' times follow the new start time, the edges
+    are checked at those times, and a tree grown before the wall appeared is pruned when
+    the same start comes after it."""
+    space = make_space()
+    planner, result = plan(WallChecker(space, gap=False, appears_at_s=12.0),
+                           velocity_limits=VMAX, seed=0, max_iterations=3000)
+    assert result.solved
+    warm = _subtree_below_root(planner)
+    again, same = plan(WallChecker(space, gap=False, appears_at_s=12.0), velocity_limits=VMAX,
+                       seed=0, max_iterations=0, warm=warm)
+    assert same.solved and same.reused_nodes == warm.nodes.shape[0]
+    assert_tree_consistent(again, velocity_limits=VMAX)
+    late_planner, late = plan(WallChecker(space, gap=False, appears_at_s=12.0),
+                              velocity_limits=VMAX, t_start=12.0, seed=0, max_iterations=0,
+                              warm=warm)
+    assert not late.solved and late.reused_nodes < warm.nodes.shape[0]
+    tree = late_planner.last_tree
+    assert np.all(np.abs(tree.nodes[1:, 0]) >= 0.1)  # nothing across the wall survives
+    assert_tree_consistent(late_planner, velocity_limits=VMAX)
+
+
+def test_warm_start_from_a_subtree_and_bad_input(gap_run):
+    planner, _ = gap_run
+    tree = planner.last_tree
+    node = int(tree.children[0][0])
+    warm = WarmStart.from_tree(tree, node)
+    assert len(warm.nodes) == len(tree.subtree(node)) and warm.parent[0] == -1
+    np.testing.assert_array_equal(warm.nodes[0], tree.nodes[node])
+    with pytest.raises(ValueError, match="warm start"):
+        plan(seed=0, max_iterations=1, warm=WarmStart(np.zeros((2, 7)), np.array([0, 5])))

@@ -21,6 +21,7 @@ from highfive.planning.rrt_star import (
     RRTStar,
     RRTStarOptions,
     SearchTree,
+    WarmStart,
     default_steering_range,
 )
 
@@ -31,6 +32,7 @@ __all__ = [
     "RRTStar",
     "RRTStarOptions",
     "SearchTree",
+    "WarmStart",
     "default_steering_range",
     "path_cost",
     "resample",

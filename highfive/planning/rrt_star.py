@@ -180,6 +180,8 @@ class PlanResult:
         times: (m,) times in seconds of the path's configurations (the times its
             edges were checked at) when velocity limits were given, else None.
         goal_index: index (into the ``goals`` given to ``plan``) of the reached goal.
+        warm_nodes: nodes of the ``warm`` start offered to ``plan``.
+        reused_nodes: of those, the nodes kept (their edges still free).
     """
 
     status: PlannerStatus
@@ -200,10 +202,43 @@ class PlanResult:
     verification_failures: int = 0
     times: np.ndarray | None = None
     goal_index: int | None = None
+    warm_nodes: int = 0
+    reused_nodes: int = 0
 
     @property
     def solved(self) -> bool:
         return self.status is PlannerStatus.SOLVED
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """Part of an earlier search tree that a plan starts from (replanning that reuses
+    work, in the spirit of Dynamic RRT / RRTX: prune what became invalid, regrow).
+
+    The nodes hang below the new plan's root: a node whose ``parent`` is -1 is a child
+    of the root. :meth:`RRTStar.plan` recomputes their costs and (timed planners) their
+    times from the root, checks all their edges in one checker call, keeps a node only
+    when its edge and all the edges above it are free (so a failing edge prunes its
+    subtree), and takes a kept node that is one of the goals as connected.
+
+    Attributes:
+        nodes: (k, 7) configurations.
+        parent: (k,) index into ``nodes`` of each node's parent (-1: the root); parents
+            need not come first.
+    """
+
+    nodes: np.ndarray
+    parent: np.ndarray
+
+    @classmethod
+    def from_tree(cls, tree: SearchTree, node: int) -> WarmStart:
+        """Node ``node`` of ``tree`` and its subtree, ``node`` a child of the new root."""
+        keep = np.asarray(tree.subtree(int(node)), dtype=np.intp)
+        new_index = np.full(tree.size, -1, dtype=np.intp)
+        new_index[keep] = np.arange(len(keep))
+        parent = new_index[tree._parent[keep]]
+        parent[0] = -1
+        return cls(tree._nodes[keep].copy(), parent)
 
 
 class SearchTree:
@@ -504,7 +539,7 @@ class RRTStar:
     # -- planning --------------------------------------------------------------
 
     def plan(self, start, goals, rng: np.random.Generator, *, seed: int | None = None,
-             t_start: float = 0.0) -> PlanResult:
+             t_start: float = 0.0, warm: WarmStart | None = None) -> PlanResult:
         """Plan from ``start`` to any of ``goals``.
 
         Args:
@@ -513,6 +548,9 @@ class RRTStar:
             rng: the only source of randomness.
             seed: the seed that made ``rng``, recorded in the result.
             t_start: scene time at the start configuration, seconds.
+            warm: part of an earlier tree to continue from (:class:`WarmStart`): its
+                edges are checked, the invalid ones pruned, and the search goes on
+                from what is left (a goal among it is a solution at once).
 
         Returns:
             A :class:`PlanResult`; ``INVALID_START`` / ``INVALID_GOAL`` immediately
@@ -550,6 +588,9 @@ class RRTStar:
                        static=static, t_start=t_start)
         self.last_tree = run.tree
         run.add_root(start)
+        if warm is not None and len(warm.nodes):
+            state.warm_nodes = len(warm.nodes)
+            state.reused_nodes = run.adopt(warm)
         run.update_best(iteration=0)
         run.grow()
         status = PlannerStatus.SOLVED if state.best_node >= 0 else PlannerStatus.TIMEOUT
@@ -580,7 +621,8 @@ class RRTStar:
             best_cost_history=list(state.history), time_split=split,
             verification_failed=state.verification_failures > 0,
             verification_failures=state.verification_failures, times=times,
-            goal_index=goal_index)
+            goal_index=goal_index, warm_nodes=state.warm_nodes,
+            reused_nodes=state.reused_nodes)
 
 
 _TIMED_SECTIONS = ("sampling", "nearest", "collision", "rewire", "verification")
@@ -673,6 +715,8 @@ class _RunState:
     history: list[tuple[float, int, float]] = field(default_factory=list)
     verified: set[tuple[int, int]] = field(default_factory=set)
     goal_ids: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.intp))
+    warm_nodes: int = 0
+    reused_nodes: int = 0
 
 
 class _EdgeBatch(NamedTuple):
@@ -834,6 +878,73 @@ class _PlanRun:
             free = self.check(_EdgeBatch(np.repeat(start[None, :], len(targets), axis=0),
                                          goals[targets], self.t_start, t_b, goals=targets))
             self._attach_goals(0, targets[free], d_goals)
+
+    def adopt(self, warm: WarmStart) -> int:
+        """Hang the nodes of ``warm`` below the root; returns how many were kept.
+
+        Costs and times come from the root down (metric distances, and the joint
+        speed limits for timed planners); every edge is checked in one call (a
+        "collision" section, at those times), and a node is kept when its edge and
+        every edge above it are free and it is not a duplicate of its parent. A kept
+        node that is a goal not yet connected becomes that goal's node.
+        """
+        nodes = np.atleast_2d(np.asarray(warm.nodes, dtype=float))
+        parent = np.asarray(warm.parent, dtype=np.intp).reshape(-1)
+        k = len(nodes)
+        if nodes.shape != (k, self.dim) or parent.shape != (k,) or (
+                k and (parent.min() < -1 or parent.max() >= k)):
+            raise ValueError("warm start: nodes must be (k, 7) and parent (k,) in [-1, k)")
+        # parents first (breadth-first from the root's children; unreachable nodes dropped)
+        children: list[list[int]] = [[] for _ in range(k + 1)]
+        for i, p in enumerate(parent.tolist()):
+            children[p if p >= 0 else k].append(i)
+        order: list[int] = []
+        queue = children[k]
+        while queue:
+            order.extend(queue)
+            queue = [c for i in queue for c in children[i]]
+        if not order:
+            return 0
+        order_a = np.asarray(order, dtype=np.intp)
+        tree = self.tree
+        root = tree._nodes[0]
+        P = np.where((parent[order_a] < 0)[:, None], root, nodes[np.maximum(parent[order_a], 0)])
+        C = nodes[order_a]
+        length = np.atleast_1d(self.space.distance(P, C))
+        duration = self.planner._durations(P, C) if self.timed else np.zeros(len(C))
+        position = np.full(k, -1, dtype=np.intp)
+        position[order_a] = np.arange(len(order_a))
+        cost = np.empty(len(order_a))
+        when = np.empty(len(order_a))
+        for r, i in enumerate(order):
+            p = int(parent[i])
+            base_cost = 0.0 if p < 0 else cost[position[p]]
+            base_time = self.t_start if p < 0 else when[position[p]]
+            cost[r] = base_cost + length[r]
+            when[r] = base_time + duration[r] if self.timed else self.t_start
+        t_a = np.where(parent[order_a] < 0, self.t_start,
+                       when[position[np.maximum(parent[order_a], 0)]])
+        free = self.check(_EdgeBatch(P, C, t_a if self.timed else self.t_start,
+                                     when if self.timed else self.t_start))
+        kept = np.zeros(len(order_a), dtype=bool)
+        tree_index = np.full(k, -1, dtype=np.intp)
+        goal_of = np.full(len(order_a), -1, dtype=np.intp)
+        for g in range(len(self.goals)):
+            d = np.atleast_1d(self.space.distance(C, self.goals[g]))
+            goal_of[(goal_of < 0) & (d <= _DUPLICATE)] = g
+        for r, i in enumerate(order):
+            p = int(parent[i])
+            up = 0 if p < 0 else int(tree_index[p])
+            if not (free[r] and up >= 0 and length[r] > _DUPLICATE):
+                continue
+            g = int(goal_of[r])
+            if g >= 0 and self.goal_node[g] >= 0:
+                g = -1  # that goal is connected already: an ordinary node here
+            tree_index[i] = tree.add(C[r], up, float(cost[r]), float(when[r]), g)
+            if g >= 0:
+                self.goal_node[g] = tree_index[i]
+            kept[r] = True
+        return int(kept.sum())
 
     def grow(self) -> None:
         """Iterate until a budget runs out (or the first solution, not anytime)."""
