@@ -11,7 +11,7 @@ export MPLBACKEND := Agg
 
 .PHONY: test compare venv debs lint clean figures diagrams
 
-$(STAMP): pyproject.toml setup.py highfive/collision/_ckernels.c highfive/planning/_cnear.c
+$(STAMP): pyproject.toml setup.py highfive/collision/_ckernels.c highfive/collision/_cregions.c highfive/planning/_cnear.c
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
@@ -43,4 +43,4 @@ diagrams: $(STAMP) debs
 	$(PY) -m highfive.systems.diagram --out diagrams/
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache build highfive/collision/_ckernels.*.so highfive/planning/_cnear.*.so
+	rm -rf $(VENV) .pytest_cache .ruff_cache build highfive/collision/_ckernels.*.so highfive/collision/_cregions.*.so highfive/planning/_cnear.*.so

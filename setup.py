@@ -11,6 +11,9 @@ SHA = hashlib.sha256((Path(__file__).parent / SOURCE).read_bytes()).hexdigest()
 # the planner's inner loops (highfive.planning._cnear), built the same way
 NEAR_SOURCE = "highfive/planning/_cnear.c"
 NEAR_SHA = hashlib.sha256((Path(__file__).parent / NEAR_SOURCE).read_bytes()).hexdigest()
+# the obstacle regions (highfive.collision._cregions), built the same way
+REGIONS_SOURCE = "highfive/collision/_cregions.c"
+REGIONS_SHA = hashlib.sha256((Path(__file__).parent / REGIONS_SOURCE).read_bytes()).hexdigest()
 
 setup(ext_modules=[Extension(
     "highfive.collision._ckernels", sources=[SOURCE],
@@ -21,5 +24,10 @@ setup(ext_modules=[Extension(
     "highfive.planning._cnear", sources=[NEAR_SOURCE],
     define_macros=[("HF_SOURCE_SHA256", f'"{NEAR_SHA}"')],
     # no -ffast-math: the planner's distances must keep numpy's bits (see the source)
+    extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno"],
+), Extension(
+    "highfive.collision._cregions", sources=[REGIONS_SOURCE],
+    define_macros=[("HF_SOURCE_SHA256", f'"{REGIONS_SHA}"')],
+    # no -ffast-math: the regions must keep the Python code's bits (see the source)
     extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno"],
 )])

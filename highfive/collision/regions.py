@@ -45,6 +45,8 @@ and a fixed trust region. It is not sound; its false-collision rate is measured.
 from __future__ import annotations
 
 import math
+import os
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -371,10 +373,56 @@ def horizontal_extent(p: Primitive) -> np.ndarray:
 
 def build_regions(body: int, body_name: str, p: Primitive, s: np.ndarray, *,
                   mode: str = "certified", position=None, solver: str = "numpy") -> list[Region]:
-    """Regions for one witness (body, obstacle, configuration)."""
+    """Regions for one witness (body, obstacle, configuration).
+
+    With the numpy solver this is :func:`highfive.collision.cregions.build_regions_compiled`
+    (the same regions, compiled) when the extension loads and is built from the source on
+    disk; the Python code below is the reference it is tested against
+    (``tests/test_cregions.py``) and the fallback.
+    """
+    if solver == "numpy":
+        compiled = compiled_builder()
+        if compiled is not None:
+            return compiled(body, body_name, p, s, mode=mode, position=position,
+                            depth_share=_DEPTH_SHARE)
+    return build_regions_python(body, body_name, p, s, mode=mode, position=position,
+                                solver=solver)
+
+
+def build_regions_python(body: int, body_name: str, p: Primitive, s: np.ndarray, *,
+                         mode: str = "certified", position=None,
+                         solver: str = "numpy") -> list[Region]:
+    """:func:`build_regions` in Python (the reference)."""
     if body_name in PLANAR_BODIES:
         region = planar_region(body, body_name, p, s, position)
     else:
         region = linearised_region(body, body_name, p, s, mode=mode, position=position,
                                    solver=solver)
     return [] if region is None else [region]
+
+
+_DEPTH_SHARE = linearised_region.__kwdefaults__["depth_share"]
+_COMPILED: list = []  # [the compiled builder or None], resolved on first use
+
+
+def compiled_builder():
+    """The compiled builder, or None: not built or not loading, built from another
+    version of ``_cregions.c`` (a warning says so), or ``HIGHFIVE_PYTHON_REGIONS=1``."""
+    if not _COMPILED:
+        builder = None
+        if os.environ.get("HIGHFIVE_PYTHON_REGIONS", "") not in ("", "0"):
+            pass
+        else:
+            try:
+                from highfive.collision import cregions
+            except ImportError:
+                pass
+            else:
+                if cregions.is_stale():
+                    warnings.warn("highfive/collision/_cregions.c changed since the extension "
+                                  "was built: regions are built in Python until it is rebuilt "
+                                  "(`pip install -e .`)", RuntimeWarning, stacklevel=3)
+                else:
+                    builder = cregions.build_regions_compiled
+        _COMPILED.append(builder)
+    return _COMPILED[0]
