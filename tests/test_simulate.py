@@ -299,10 +299,14 @@ def test_a_bad_scenario_file_exits_2_naming_the_field(tmp_path, capsys):
 RUN_KEYS = {"scenario", "checker", "seed", "clock", "missions", "replans",
             "replan_latency_p50_s", "replan_latency_p95_s", "stops", "min_clearance_m",
             "collisions", "completion_time_s", "path_file", "scene_file"}
+# the statistics added with moving out of the way and the iteration budget, in path.json
+STATS_KEYS = {"adopted_replan_latency_p50_s", "adopted_replan_latency_p95_s",
+              "stop_to_adoption_p50_s", "stop_to_adoption_max_s", "evasions",
+              "evasion_records"}
 
 
 def test_model_clock_is_deterministic_and_an_unmet_mission_exits_3(tmp_path, capsys):
-    runs = []
+    runs, stats = [], []
     for name in ("a", "b"):
         out = tmp_path / name
         code, _ = _main(["--scenario", "dynamic", "--checker", "cached-free", "--seed", "1",
@@ -310,12 +314,21 @@ def test_model_clock_is_deterministic_and_an_unmet_mission_exits_3(tmp_path, cap
                          "--quiet"], capsys)
         assert code == 3  # three missions cannot be met in 5 s
         runs.append((out / "run.json").read_bytes())
+        stats.append(json.loads((out / "path.json").read_text())["closed_loop_stats"])
     assert runs[0] == runs[1]
+    assert stats[0] == stats[1] and set(stats[0]) == STATS_KEYS
     run = json.loads(runs[0])
     assert set(run) == RUN_KEYS
     assert run["completion_time_s"] is None and not all(m["met"] for m in run["missions"])
     assert run["replans"] and all(set(r) == {"t_start", "latency_s", "reason", "outcome"}
                                   for r in run["replans"])
+    # every replan counts in the latency percentiles, failed ones included
+    latencies = [r["latency_s"] for r in run["replans"]]
+    assert run["replan_latency_p95_s"] == pytest.approx(float(np.percentile(latencies, 95)))
+    adopted = [r["latency_s"] for r in run["replans"] if r["outcome"] == "adopted"]
+    assert stats[0]["adopted_replan_latency_p50_s"] == pytest.approx(float(np.median(adopted)))
+    assert stats[0]["evasions"] == sum(e["outcome"] == "evaded"
+                                       for e in stats[0]["evasion_records"])
 
 
 @pytest.fixture(scope="module")
@@ -364,6 +377,7 @@ def test_dynamic_run_meets_every_mission_without_a_robot_at_fault_collision(dyna
     assert code == 0
     assert run["completion_time_s"] == max(m["t_met"] for m in run["missions"])
     assert run["min_clearance_m"] > 0
+    assert run["collisions"]["struck_while_stopped"] == 0
     # planning cost time: no plan took effect before its latency had passed
     details = json.loads((out / "path.json").read_text())["replan_details"]
     for r in details:

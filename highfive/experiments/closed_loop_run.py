@@ -10,6 +10,26 @@ comparison's figures.
 The loop: advance in chunks of :data:`CHUNK_S` scene seconds until every mission is met
 or ``max_time_s``, cut the motion at the last mission's time, re-check, palm errors.
 ``python -m highfive.simulate`` runs this same function (with its meshcat recording).
+
+``run.json`` has exactly the issue's keys (``scenario``, ``checker``, ``seed``,
+``clock``, ``missions``, ``replans``, ``replan_latency_p50_s``, ``replan_latency_p95_s``
+over every replan, failed ones included, ``stops``, ``min_clearance_m``, ``collisions``,
+``completion_time_s``, ``path_file``, ``scene_file``; the comparison's tests hold it to
+that set). The statistics added with moving out of the way and the iteration budget are
+in :attr:`ClosedLoopRun.stats` (``python -m highfive.simulate`` writes them to
+``path.json`` as ``closed_loop_stats``):
+
+* ``adopted_replan_latency_p50_s`` / ``_p95_s``: the latency percentiles over the
+  adopted replans only (None without one);
+* ``stop_to_adoption_p50_s`` / ``stop_to_adoption_max_s``: seconds from each stop (the
+  followed trajectory invalidated) to the adoption of the next plan; a stop the run
+  ends in is not counted (None without one);
+* ``evasions``: evasive motions the robot started;
+* ``evasion_records``: every evasion attempt ``{t_start, latency_s, outcome,
+  displacement_m}`` (outcomes ``evaded``, ``none valid``, ``late``; see
+  :class:`highfive.systems.closed_loop.EvasionRecord`).
+
+All of them depend only on the run (with ``--clock model``: only on the seed).
 """
 
 from __future__ import annotations
@@ -32,8 +52,12 @@ class ClosedLoopRun:
         run: the ``run.json`` data of ``python -m highfive.simulate``.
         times: (n,) scene times of the executed motion.
         path: (n, 7) its configurations.
+        stats: the statistics beyond ``run.json`` (module docstring), the same for the
+            same seed with the ``model`` clock.
         replan_details: every replan's record with its work (mission, iterations, exact
             checks, cache queries, wall time, delivery time).
+        evasion_details: every evasion attempt with its work (predicted impact time,
+            candidates, full checks, wall time).
         clearance_times: scene times of the clearance series (bin starts).
         clearances: the re-check's minimum clearance per bin, metres (capped as the
             re-check caps it; <= 0 in contact).
@@ -47,9 +71,11 @@ class ClosedLoopRun:
     """
 
     run: dict
+    stats: dict
     times: np.ndarray
     path: np.ndarray
     replan_details: list[dict]
+    evasion_details: list[dict]
     clearance_times: np.ndarray
     clearances: np.ndarray
     min_clearance_moving_m: float
@@ -76,12 +102,14 @@ def binned_minimum(times, values, width: float) -> tuple[np.ndarray, np.ndarray]
 
 def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
                     max_time_s: float = DEFAULT_MAX_TIME_S, progress=None, meshcat=None,
-                    on_recording=None) -> ClosedLoopRun:
+                    on_recording=None, options=None) -> ClosedLoopRun:
     """Run the closed loop once (see the module docstring).
 
     With ``meshcat``, the diagram draws into it and records the run (0.5 s past its end);
     ``on_recording(meshcat, recording, adoptions)`` may add to the recording before it is
     published (``python -m highfive.simulate --html`` draws each adopted path there).
+    ``options``: the loop's ``ClosedLoopOptions`` (default: its defaults); ``clock`` and
+    ``max_time_s`` always override its fields of the same meaning.
     """
     from pydrake.systems.analysis import Simulator
 
@@ -94,7 +122,9 @@ def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
     )
 
     wall0 = time.perf_counter()
-    options = ClosedLoopOptions(clock=clock, max_time_s=max_time_s)
+    from dataclasses import replace
+
+    options = replace(options or ClosedLoopOptions(), clock=clock, max_time_s=max_time_s)
     logic = ClosedLoopPlanner(scenario, checker, seed=seed, options=options, progress=progress)
     built = MakeClosedLoopDiagram(logic, meshcat=meshcat)
     simulator = Simulator(built.diagram)
@@ -128,7 +158,13 @@ def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
         missions.append({"index": m, "met": bool(met),
                          "t_met": float(logic.met[m]) if met else None})
     latencies = logic.latencies()
+    adopted = logic.latencies("adopted")
+    recovery = np.asarray(logic.stop_to_adoption, dtype=float)
     all_met = all(m["met"] for m in missions)
+
+    def pct(values, q):
+        return float(np.percentile(values, q)) if len(values) else None
+
     run = {
         "scenario": scenario.name,
         "checker": checker,
@@ -136,8 +172,8 @@ def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
         "clock": clock,
         "missions": missions,
         "replans": [r.to_json() for r in logic.replans],
-        "replan_latency_p50_s": float(np.percentile(latencies, 50)) if len(latencies) else None,
-        "replan_latency_p95_s": float(np.percentile(latencies, 95)) if len(latencies) else None,
+        "replan_latency_p50_s": pct(latencies, 50),
+        "replan_latency_p95_s": pct(latencies, 95),
         "stops": int(logic.stops),
         "min_clearance_m": float(recheck.min_clearance_m),
         "collisions": {"robot_at_fault": int(recheck.robot_at_fault),
@@ -146,13 +182,27 @@ def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
         "path_file": "path.json",
         "scene_file": "scene.json",
     }
+    stats = {
+        "adopted_replan_latency_p50_s": pct(adopted, 50),
+        "adopted_replan_latency_p95_s": pct(adopted, 95),
+        "stop_to_adoption_p50_s": pct(recovery, 50),
+        "stop_to_adoption_max_s": float(recovery.max()) if len(recovery) else None,
+        "evasions": int(logic.evasions),
+        "evasion_records": [r.to_json() for r in logic.evasion_records],
+    }
     details = [{**r.to_json(), "mission": r.mission, "iterations": r.iterations,
                 "exact_checks": r.exact_checks, "cache_queries": r.cache_queries,
                 "wall_s": r.wall_s, "t_delivered": r.t_delivered} for r in logic.replans]
     bin_times, bin_clearances = binned_minimum(recheck.clearance_times, recheck.clearances,
                                                CLEARANCE_BIN_S)
-    return ClosedLoopRun(run=run, times=np.asarray(times, float), path=np.asarray(path, float),
-                         replan_details=details, clearance_times=bin_times,
+    return ClosedLoopRun(run=run, stats=stats, times=np.asarray(times, float),
+                         path=np.asarray(path, float),
+                         replan_details=details,
+                         evasion_details=[{**r.to_json(), "t_impact": r.t_impact,
+                                           "candidates": r.candidates,
+                                           "full_checks": r.full_checks, "wall_s": r.wall_s}
+                                          for r in logic.evasion_records],
+                         clearance_times=bin_times,
                          clearances=bin_clearances,
                          min_clearance_moving_m=float(recheck.min_clearance_moving_m),
                          recheck_points=int(recheck.points), simulated_s=float(logic.time),

@@ -17,18 +17,26 @@ At every tick t the planner:
    consistent with what the robot did meanwhile and valid under the latest prediction;
 4. checks the trajectory it follows over the next ``lookahead_s`` against the latest
    prediction (exact checker on the planning scenario): if it is no longer free, the
-   robot stops at once (it is kinematic) and a replan is requested;
+   robot stops at once (it is kinematic) and a replan is requested; if the hold itself
+   is predicted to be hit within the look-ahead, it moves out of the way
+   (:meth:`ClosedLoopPlanner._evade`: the shortest base displacement, arm held, whose
+   timed motion and the hold after it pass the same check; none valid: it holds);
 5. starts a plan when none is pending and a replan is due (every ``replan_period_s``,
    on invalidation, or when the robot has nothing to do). The plan starts from where
    the robot will be ``commit_s`` later on its current trajectory, for the mission it
    will be working on then; it runs RRT* on a fresh planning problem built from the
-   latest predictions, with the learned cache of the previous replans carried over.
+   latest predictions, with the learned cache of the previous replans carried over,
+   until its first verified solution or its iteration budget (the same search for
+   every checker and both clocks; a wall-clock limit far above it is only a guard).
 
 The plan's latency d is the wall time of building the problem, the IK and RRT*
 (``clock="measured"``) or the :class:`CostModel` of the work done (``clock="model"``,
 deterministic: the same seed gives the same run on any machine load). Simulated time
 never stands still: the robot keeps following its current trajectory while a plan is
-computed, and nothing a plan decides takes effect before t0 + d.
+computed, and nothing a plan decides takes effect before t0 + d. An evasion is charged
+the same way (its wall time, or ``CostModel.evasion_s``): its motion starts
+``EvasionOptions.delay_s`` after the tick that computes it, and it is not used when its
+latency is longer than that.
 """
 
 from __future__ import annotations
@@ -45,7 +53,7 @@ from highfive.goals import NoGoalError
 from highfive.missions import mission_rng
 from highfive.planning import RRTStarOptions
 from highfive.problem import CHECKERS, ProblemConfig, make_problem
-from highfive.robot.model import CONTINUOUS, palm_pose
+from highfive.robot.model import CONTINUOUS, VELOCITY_LIMITS, palm_pose
 from highfive.scene.geometry import resolve, targets
 from highfive.scene.knowledge import (
     ObstacleTrack,
@@ -81,6 +89,12 @@ class CostModel:
         per_iteration_s: the planner's own work per RRT* iteration, seconds.
         per_exact_check_s: one configuration decided by Drake, seconds.
         per_cache_query_s: one configuration asked of the learned cache, seconds.
+        evasion_s: one evasion attempt (:meth:`ClosedLoopPlanner._evade`: building
+            the candidates, the coarse pre-check, at most ``max_full_checks`` full
+            checks), a fixed cost, seconds: the 95th percentile of the wall times of the
+            attempts on a scripted cart driving at the robot (2026-12-20, shared
+            machine at load average 3: median 0.04 s, 95th percentile 0.075 s), below
+            ``EvasionOptions.delay_s`` so that a model-clock evasion is never late.
     """
 
     fixed_s: float = 0.055
@@ -88,6 +102,7 @@ class CostModel:
     per_iteration_s: float = 4.3e-3
     per_exact_check_s: float = 4.3e-5
     per_cache_query_s: float = 3e-6
+    evasion_s: float = 0.075
 
     def latency(self, *, goals: int, iterations: int, exact_checks: int,
                 cache_queries: int) -> float:
@@ -98,7 +113,49 @@ class CostModel:
 
 
 def _default_planner() -> RRTStarOptions:
-    return RRTStarOptions(max_iterations=600, time_limit_s=0.5, anytime=False)
+    # the budget is the search (iterations), the same for every checker and both clocks;
+    # the wall-clock limit is only a guard, far above what 120 iterations take
+    return RRTStarOptions(max_iterations=120, time_limit_s=10.0, anytime=False)
+
+
+@dataclass(frozen=True)
+class EvasionOptions:
+    """Moving out of the way (:meth:`ClosedLoopPlanner._evade`).
+
+    Attributes:
+        enabled: False: the robot only stops, as before evasion was built.
+        choice: ``clearance``: the valid candidate whose base stays farthest from the
+            predicted obstacles over the look-ahead; ``displacement``: the shortest valid
+            displacement (ties: the farthest from them). See
+            :meth:`ClosedLoopPlanner._evade`.
+        directions: base displacement directions, evenly spaced in the world frame
+            starting along +x.
+        distances_m: displacement lengths, tried shortest first, metres.
+        delay_s: the evasive motion starts this long after the tick that computes it:
+            its latency budget (an evasion whose latency exceeds it is ``late`` and not
+            used), scene seconds.
+        precheck_stride: the coarse pre-check samples every this-many-th time of the
+            validity check's time grid (it only rejects; acceptance is the full check).
+        max_full_checks: at most this many survivors of the pre-check (the best by the
+            choice's order) get the full check per attempt, which bounds its time.
+    """
+
+    enabled: bool = True
+    choice: str = "clearance"
+    directions: int = 16
+    distances_m: tuple[float, ...] = (0.3, 0.6, 0.9, 1.2, 1.6)
+    delay_s: float = 0.1
+    precheck_stride: int = 5
+    max_full_checks: int = 6
+
+    def __post_init__(self) -> None:
+        if self.directions < 1 or not self.distances_m or min(self.distances_m) <= 0:
+            raise ValueError("EvasionOptions needs directions >= 1 and positive distances")
+        if self.choice not in ("clearance", "displacement"):
+            raise ValueError(f"EvasionOptions.choice must be clearance or displacement, "
+                             f"got {self.choice!r}")
+        if not self.delay_s > 0 or self.precheck_stride < 1 or self.max_full_checks < 1:
+            raise ValueError("EvasionOptions.delay_s must be positive, precheck_stride >= 1")
 
 
 @dataclass(frozen=True)
@@ -114,20 +171,23 @@ class ClosedLoopOptions:
         lookahead_s: horizon of the validity check.
         check_step_s: seconds between the configurations of a validity check.
         max_time_s: the run stops at this scene time if missions remain.
-        planner: RRT* tunables of one replan. With the ``model`` clock the wall-clock
-            ``time_limit_s`` is replaced by ``model_time_limit_s`` so that only the
-            iteration budget (or the first solution) stops the planner, and the
-            iteration budget is capped at ``time_limit_s / cost_model.per_iteration_s``
-            (the model's equivalent of the time limit).
+        planner: RRT* tunables of one replan. Its ``max_iterations`` is the replan's
+            budget under both clocks (the same search for every checker: a faster
+            checker fails faster); ``time_limit_s`` is only a wall-clock guard far above
+            it (``measured``), replaced by ``model_time_limit_s`` with the ``model``
+            clock so that only the iterations (or the first solution) stop the planner.
         max_budget_doublings: while the robot stands still without a plan, each failed
-            plan doubles the next one's budgets (time and iterations), at most this many
-            times; an adopted plan resets them.
+            plan doubles the next one's budgets (guard and iterations), at most this
+            many times; an adopted plan resets them. Default 0: on ``dynamic`` the
+            failures come from a way the prediction blocks, which no budget opens, and
+            doubling only delayed the plan that follows the way's reopening.
         path_reuse: probability that an RRT* sample is a knot of the current trajectory
             still ahead for the mission being replanned (ERRT's waypoint cache); 0: off.
         model_time_limit_s: the planner's wall-clock guard with the ``model`` clock.
         n_goals: IK goal configurations per mission (computed once per mission).
         prediction: margins and horizon bands of the predictions.
         cost_model: the ``model`` clock.
+        evasion: moving out of the way when the robot's hold is predicted to be hit.
     """
 
     clock: str = "model"
@@ -138,12 +198,13 @@ class ClosedLoopOptions:
     check_step_s: float = 0.05
     max_time_s: float = 120.0
     planner: RRTStarOptions = field(default_factory=_default_planner)
-    max_budget_doublings: int = 3
+    max_budget_doublings: int = 0
     path_reuse: float = 0.3
     model_time_limit_s: float = 120.0
     n_goals: int = 6
     prediction: PredictionOptions = field(default_factory=PredictionOptions)
     cost_model: CostModel = field(default_factory=CostModel)
+    evasion: EvasionOptions = field(default_factory=EvasionOptions)
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
@@ -255,6 +316,41 @@ class ReplanRecord:
 
 
 @dataclass
+class EvasionRecord:
+    """One evasion attempt (:meth:`ClosedLoopPlanner._evade`).
+
+    ``outcome``: ``evaded`` (the robot follows the chosen motion), ``none valid`` (no
+    candidate is free under the prediction: the robot holds), ``late`` (its latency
+    exceeded ``EvasionOptions.delay_s``: not used, the robot holds).
+
+    Attributes:
+        t_start: scene time of the tick that computed it.
+        latency_s: its latency on the run's clock (wall time or ``CostModel.evasion_s``).
+        outcome: see above.
+        displacement_m: (dx, dy) of the chosen base displacement, metres (None: none).
+        t_impact: the first time at which the hold was predicted to collide.
+        candidates: candidate displacements built (inside the workspace).
+        full_checks: candidates that passed the coarse pre-check and were fully checked.
+        wall_s: its wall time.
+    """
+
+    t_start: float
+    latency_s: float
+    outcome: str
+    displacement_m: tuple[float, float] | None = None
+    t_impact: float | None = None
+    candidates: int = 0
+    full_checks: int = 0
+    wall_s: float = 0.0
+
+    def to_json(self) -> dict:
+        return {"t_start": self.t_start, "latency_s": self.latency_s,
+                "outcome": self.outcome,
+                "displacement_m": (None if self.displacement_m is None
+                                   else [float(v) for v in self.displacement_m])}
+
+
+@dataclass
 class _Pending:
     record: int
     deliver_at: float
@@ -305,6 +401,10 @@ class ClosedLoopPlanner:
         self.adoptions: list[tuple[float, TimedPath]] = []  # (time, adopted trajectory)
         self.met: dict[int, float] = {}
         self.stops = 0
+        self.evasion_records: list[EvasionRecord] = []
+        self.stop_to_adoption: list[float] = []  # seconds from each stop to the next plan
+        self._stopped_since: float | None = None
+        self._evasion_busy_until = -math.inf
         self.time = 0.0
         self.goals: dict[int, np.ndarray] = {}
         self.goal_errors: dict[int, str] = {}
@@ -350,14 +450,21 @@ class ClosedLoopPlanner:
         self._mark_met(t)
         if self._pending is not None and self._pending.deliver_at <= t + _SAME:
             self._deliver(t)
-        if not self.done and not self._valid(self.motion.path, t):
-            if self.motion.path.moves_after(t):
-                self._switch(t, Motion(TimedPath.hold(self.motion.path.at(t), t),
-                                       adopted_at=t))
-                self.stops += 1
-                self.say(f"t = {t:.2f} s: stop (trajectory invalidated)")
-            if self._replan_reason is None:
-                self._replan_reason = "invalidated"
+        if not self.done:
+            hit = self._first_collision(self.motion.path, t)
+            if hit is not None:
+                if self.motion.path.moves_after(t):
+                    self._switch(t, Motion(TimedPath.hold(self.motion.path.at(t), t),
+                                           adopted_at=t))
+                    self.stops += 1
+                    if self._stopped_since is None:
+                        self._stopped_since = t
+                    self.say(f"t = {t:.2f} s: stop (trajectory invalidated)")
+                    hit = self._first_collision(self.motion.path, t)  # the hold itself
+                if hit is not None and self.options.evasion.enabled:
+                    self._evade(t, hit)  # the hold is predicted to be hit
+                if self._replan_reason is None:
+                    self._replan_reason = "invalidated"
         if self._pending is None and not self.done:
             reason = self._replan_reason
             if reason is None and t >= self._next_periodic - _SAME:
@@ -438,17 +545,17 @@ class ClosedLoopPlanner:
         self._cache = checker.cache
         return replace(problem, checker=checker)
 
-    def _valid(self, path: TimedPath, t: float) -> bool:
-        """Whether ``path`` is free over [t, t + lookahead_s] under the latest prediction.
+    def _check_grid(self, t: float) -> np.ndarray:
+        """The regular times of a validity check at t (before knots and subdivisions)."""
+        n = max(2, int(math.ceil(self.options.lookahead_s / self.options.check_step_s)) + 1)
+        return np.linspace(t, t + self.options.lookahead_s, n)
 
-        The configurations checked are at most ``check_step_s`` apart in time and the
-        planner's edge step apart in configuration space, knots included.
-        """
+    def _check_points(self, path: TimedPath, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Times and (wrapped) configurations of the validity check of ``path`` at t."""
         checker = self._base_problem().exact
         horizon = t + self.options.lookahead_s
-        n = max(2, int(math.ceil(self.options.lookahead_s / self.options.check_step_s)) + 1)
         knot_t, _ = path.knots_between(t, horizon)
-        times = np.union1d(np.linspace(t, horizon, n), knot_t)
+        times = np.union1d(self._check_grid(t), knot_t)
         Q = path.at(times)
         step = checker.space.edge_step
         extra = []
@@ -460,7 +567,148 @@ class ClosedLoopPlanner:
         if extra:
             times = np.union1d(times, np.concatenate(extra))
             Q = path.at(times)
-        return bool(np.all(checker.are_configs_free(wrapped(Q), times)))
+        return times, wrapped(Q)
+
+    def _first_collision(self, path: TimedPath, t: float) -> float | None:
+        """The first time of :meth:`_valid`'s check at which ``path`` collides (None: free)."""
+        times, Q = self._check_points(path, t)
+        free = self._base_problem().exact.are_configs_free(Q, times)
+        return None if bool(np.all(free)) else float(times[int(np.argmin(free))])
+
+    def _valid(self, path: TimedPath, t: float) -> bool:
+        """Whether ``path`` is free over [t, t + lookahead_s] under the latest prediction.
+
+        The configurations checked are at most ``check_step_s`` apart in time and the
+        planner's edge step apart in configuration space, knots included.
+        """
+        return self._first_collision(path, t) is None
+
+    # --- moving out of the way ------------------------------------------------------------
+
+    def _evade(self, t: float, t_impact: float) -> None:
+        """Move out of the way of an obstacle predicted to hit the robot where it holds.
+
+        Called only when the trajectory the robot follows is not free (the robot has
+        just stopped, or holds) and the hold itself is predicted to collide at
+        ``t_impact``: never while a valid moving trajectory exists. The candidates are
+        base displacements (arm and yaw held) along ``directions`` world directions of
+        each length in ``distances_m``, with the base inside the workspace: hold until
+        t_s = t + ``delay_s``, move in a straight line at the base velocity limits
+        (:data:`highfive.robot.model.VELOCITY_LIMITS`, x and y each at most 0.5 m/s),
+        then hold. A candidate is used only if :meth:`_valid` (the exact checker under
+        the latest prediction over the look-ahead, the same check as every trajectory
+        the robot follows) finds it free; a coarse pre-check of every
+        ``precheck_stride``-th time of the check's grid only rejects candidates sooner.
+
+        The choice (``EvasionOptions.choice``, default ``clearance``): the valid
+        candidate whose base stays farthest (planar distance, the smallest over the
+        look-ahead's check times) from the predicted centres of the unannounced
+        obstacles; ties keep the shorter length, then the direction order. Every valid
+        candidate keeps the prediction's growing margin over the whole look-ahead, so
+        either choice meets the standard every followed trajectory meets; what
+        decides is the prediction's error. An obstacle that has just started moving
+        is predicted too slow for about ``velocity_window_s`` (the finite difference
+        still spans the standstill), and the shortest valid displacement is then
+        systematically too short: the next tick invalidates it, the robot stops again
+        and loses ``delay_s`` each time. The farthest candidate leaves room for that
+        error. Measured on 15 scripted restarts of a 0.6 x 0.5 m cart 0.8-2.0 m in
+        front of a holding robot (0-0.37 m off its line): 7 strikes with
+        ``clearance``, 8 with ``displacement`` (every strike a restart at most 1.3 m
+        away, where the cart arrives before any candidate clears its predicted
+        margins), and a lower median wall time (0.042 against 0.048 s).
+        ``displacement`` (the shortest valid length, ties by clearance) keeps the robot
+        nearer its plan. The pre-check survivors are fully checked best first, so the
+        first valid one is the choice among the ``max_full_checks`` best.
+
+        Deterministic (no randomness; fixed candidate order). Like a plan it costs
+        time: its latency (wall time, or ``CostModel.evasion_s`` with the ``model``
+        clock) must not exceed ``delay_s``, so the robot's motion changes only after
+        the latency has passed (a longer one is ``late`` and not used); one evasion is
+        computed at a time (a reflex beside the planner, not queued behind a replan).
+        When no candidate is valid the robot holds, as without evasion, and the next
+        tick tries again.
+        """
+        options = self.options
+        ev = options.evasion
+        if t < self._evasion_busy_until - _SAME:
+            return
+        wall0 = time.perf_counter()
+        problem = self._base_problem()
+        exact, space = problem.exact, problem.space
+        q = self.motion.path.at(t)
+        t_s = t + ev.delay_s
+        speed = VELOCITY_LIMITS[:2]
+        grid = self._check_grid(t)
+        coarse = grid[::ev.precheck_stride]
+        # predicted obstacle centres (planar) at the check's times, (obstacles, times, 2)
+        centres = np.array([[p.position_at(s)[:2] for s in grid]
+                            for p in self._predictions.values()]).reshape(-1, len(grid), 2)
+
+        def room(path: TimedPath) -> float:
+            # the base's smallest planar distance to a predicted obstacle centre over the
+            # look-ahead: a cheap clearance proxy (the exact check decides validity)
+            if not len(centres):
+                return 0.0
+            base = path.at(grid)[:, :2]
+            return float(np.min(np.linalg.norm(centres - base[None], axis=2)))
+
+        if ev.choice == "clearance":
+            rings = [list(ev.distances_m)]  # one pool: all lengths compete on clearance
+        else:
+            rings = [[d] for d in ev.distances_m]
+        chosen, candidates, full_checks = None, 0, 0
+        for lengths in rings:
+            ring = []
+            for d in lengths:
+                for k in range(ev.directions):
+                    angle = 2 * math.pi * k / ev.directions
+                    delta = d * np.array([math.cos(angle), math.sin(angle)])
+                    q1 = q.copy()
+                    q1[:2] += delta
+                    if not (np.all(q1[:2] >= space.lower[:2])
+                            and np.all(q1[:2] <= space.upper[:2])):
+                        continue
+                    duration = float(np.max(np.abs(delta) / speed))
+                    ring.append((delta, TimedPath([t, t_s, t_s + duration], [q, q, q1])))
+            candidates += len(ring)
+            if not ring:
+                continue
+            Q = wrapped(np.concatenate([c[1].at(coarse) for c in ring]))
+            free = exact.are_configs_free(Q, np.tile(coarse, len(ring)))
+            survivors = [c for c, ok in zip(ring, free.reshape(len(ring), -1).all(axis=1),
+                                            strict=True) if ok]
+            # best clearance first; stable: ties keep the length, then direction, order
+            survivors.sort(key=lambda c: room(c[1]), reverse=True)
+            for candidate in survivors[:ev.max_full_checks]:
+                full_checks += 1
+                if self._valid(candidate[1], t):
+                    chosen = candidate
+                    break
+            if chosen is not None:
+                break
+        wall = time.perf_counter() - wall0
+        latency = options.cost_model.evasion_s if options.clock == "model" else wall
+        self._evasion_busy_until = t + latency
+        record = EvasionRecord(t, float(latency), "none valid", t_impact=float(t_impact),
+                               candidates=candidates, full_checks=full_checks, wall_s=wall)
+        self.evasion_records.append(record)
+        if chosen is None:
+            return
+        record.displacement_m = (float(chosen[0][0]), float(chosen[0][1]))
+        if latency > ev.delay_s + _SAME:
+            record.outcome = "late"
+            return
+        # the motion equals the hold until t_s >= t + latency: switching now is switching
+        # when the evasion is delivered
+        record.outcome = "evaded"
+        self._switch(t, Motion(chosen[1], adopted_at=t))
+        self.say(f"t = {t:.2f} s: evade by ({chosen[0][0]:+.2f}, {chosen[0][1]:+.2f}) m "
+                 f"(hold predicted hit at {t_impact:.2f} s)")
+
+    @property
+    def evasions(self) -> int:
+        """Evasive motions the robot started."""
+        return sum(r.outcome == "evaded" for r in self.evasion_records)
 
     # --- switching ----------------------------------------------------------------------
 
@@ -540,11 +788,8 @@ class ClosedLoopPlanner:
         planner_options = replace(options.planner,
                                   time_limit_s=options.planner.time_limit_s * growth,
                                   max_iterations=int(options.planner.max_iterations * growth))
-        if options.clock == "model":
-            budget = int(planner_options.time_limit_s / options.cost_model.per_iteration_s)
-            planner_options = replace(planner_options, time_limit_s=options.model_time_limit_s,
-                                      max_iterations=min(planner_options.max_iterations,
-                                                         budget))
+        if options.clock == "model":  # only the iterations stop it (deterministic)
+            planner_options = replace(planner_options, time_limit_s=options.model_time_limit_s)
         k = self._plans_of_mission.get(mission, 0)
         self._plans_of_mission[mission] = k + 1
         rng = np.random.default_rng([self.seed, mission, k])
@@ -656,13 +901,18 @@ class ClosedLoopPlanner:
             return
         self._switch(t, Motion(candidate, ends, adopted_at=t))
         self._failures = 0
+        if self._stopped_since is not None:
+            self.stop_to_adoption.append(t - self._stopped_since)
+            self._stopped_since = None
         self.adoptions.append((t, candidate))
         record.outcome = "adopted"
 
     # --- results ------------------------------------------------------------------------
 
-    def latencies(self) -> np.ndarray:
-        return np.array([r.latency_s for r in self.replans], dtype=float)
+    def latencies(self, outcome: str | None = None) -> np.ndarray:
+        """Replan latencies, seconds: all of them, or those with this outcome."""
+        return np.array([r.latency_s for r in self.replans
+                         if outcome is None or r.outcome == outcome], dtype=float)
 
 
 class ClosedLoopPlannerSystem(LeafSystem):
@@ -845,6 +1095,7 @@ def mission_palm_errors(scenario: Scenario, times, path, met: dict[int, float]) 
 
 __all__ = [
     "CLOCKS", "ClosedLoopDiagram", "ClosedLoopOptions", "ClosedLoopPlanner",
-    "ClosedLoopPlannerSystem", "CostModel", "MakeClosedLoopDiagram", "Recheck",
+    "ClosedLoopPlannerSystem", "CostModel", "EvasionOptions", "EvasionRecord",
+    "MakeClosedLoopDiagram", "Recheck",
     "ReplanRecord", "TimedPath", "mission_palm_errors", "recheck_executed",
 ]

@@ -1,0 +1,168 @@
+"""The closed loop's reflexes and budgets: moving out of the way of an obstacle predicted
+to hit the stopped robot, and a replan budget that is a search budget (iterations), the
+same for every checker, under the measured clock."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from highfive.planning import RRTStarOptions
+from highfive.scene import resolve, scenario_from_dict
+from highfive.systems.closed_loop import (
+    ClosedLoopOptions,
+    ClosedLoopPlanner,
+    CostModel,
+    EvasionOptions,
+    recheck_executed,
+)
+
+# A cart waits 1 s at y = 1.8, then drives at 1 m/s straight down x = -1 through the
+# robot's start. The mission's hand is out of reach (no goal configuration), so the robot
+# never gets a plan: it holds where it is unless it moves out of the way.
+DRIVE_AT = {
+    "name": "drive-at",
+    "workspace": {"x": [-2.0, 2.0], "y": [-2.0, 2.0]},
+    "robot": {"start": [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]},
+    "obstacles": [{"name": "cart", "shape": "box", "size": [0.4, 0.4, 0.6],
+                   "motion": {"waypoints": [[0.0, -1.0, 1.8, 0.3], [1.0, -1.0, 1.8, 0.3],
+                                            [5.0, -1.0, -2.2, 0.3]],
+                              "announced": False}}],
+    "missions": [{"hand": [1.4, 0.0, 3.5], "tolerance": 0.05}],
+}
+
+# The same cart parked far away, the hand reachable: nothing is ever in the robot's way.
+CLEAR = {
+    "name": "clear",
+    "workspace": {"x": [-2.0, 2.0], "y": [-2.0, 2.0]},
+    "robot": {"start": [-1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]},
+    "obstacles": [{"name": "cart", "shape": "box", "size": [0.4, 0.4, 0.6],
+                   "motion": {"waypoints": [[0.0, 1.5, 1.8, 0.3], [9.0, 1.5, 1.8, 0.3]],
+                              "announced": False}}],
+    "missions": [{"hand": [0.8, 0.0, 1.1], "tolerance": 0.05}],
+}
+
+# A box between the start and the hand: no straight connection, so a tiny iteration
+# budget cannot solve it and every replan fails by its budget.
+BLOCKED = {
+    "name": "blocked",
+    "workspace": {"x": [-2.0, 2.0], "y": [-2.0, 2.0]},
+    "robot": {"start": [-1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]},
+    "obstacles": [{"name": "block", "shape": "box", "size": [0.4, 1.6, 2.0],
+                   "position": [-0.2, 0.0, 1.0]},
+                  {"name": "cart", "shape": "box", "size": [0.4, 0.4, 0.6],
+                   "motion": {"waypoints": [[0.0, 1.5, 1.8, 0.3], [9.0, 1.5, 1.8, 0.3]],
+                              "announced": False}}],
+    "missions": [{"hand": [1.2, 0.0, 1.0], "tolerance": 0.05}],
+}
+
+
+def _run(data, checker="cached-free", *, until=5.0, spy=None, **options):
+    """Tick the loop's logic on the TRUE motion of ``data`` (no Simulator) up to ``until``;
+    returns the logic and the exact re-check of what the robot executed."""
+    true = scenario_from_dict(data)
+    moving = [p for p in resolve(true) if p.moving]
+    logic = ClosedLoopPlanner(true, checker, seed=0,
+                              options=ClosedLoopOptions(**{"clock": "model", **options}))
+    if spy is not None:
+        spy(logic)
+    t = 0.0
+    while t <= until + 1e-9 and not logic.done:
+        logic.step(t, np.concatenate([p.position_at(t) for p in moving]))
+        t = round(t + 0.05, 10)
+    times, path = logic.finish()
+    return logic, recheck_executed(true, times, path), (times, path)
+
+
+def test_a_cart_driving_at_the_stopped_robot_strikes_it_without_evasion():
+    logic, recheck, _ = _run(DRIVE_AT, evasion=EvasionOptions(enabled=False))
+    assert logic.goal_errors and not logic.replans  # the robot never had a plan
+    assert logic.evasion_records == []
+    assert recheck.struck_while_stopped >= 1 and recheck.min_clearance_m <= 0.0
+
+
+def test_with_evasion_the_robot_moves_out_of_the_way_and_the_exact_recheck_finds_no_collision():
+    logic, recheck, (times, path) = _run(DRIVE_AT)
+    assert logic.evasions >= 1
+    assert recheck.robot_at_fault == 0 and recheck.struck_while_stopped == 0
+    assert recheck.min_clearance_m > 0.0
+    # the robot moved its base only (arm and yaw held), within the workspace, no faster
+    # than the base velocity limits, and not before the evasion's latency had passed
+    assert np.allclose(path[:, 2:], path[0, 2:])
+    assert np.all(np.abs(path[:, :2]) <= 2.0 + 1e-9)
+    speed = np.abs(np.diff(path[:, :2], axis=0)) / np.diff(times)[:, None]
+    assert np.all(speed <= 0.5 + 1e-6)
+    first = next(r for r in logic.evasion_records if r.outcome == "evaded")
+    moved = times[np.flatnonzero(np.any(np.abs(path[:, :2] - path[0, :2]) > 1e-9, axis=1))]
+    assert moved[0] >= first.t_start + first.latency_s - 1e-9
+    assert first.t_impact > first.t_start  # it was a predicted impact, not a contact
+
+
+def test_evasion_is_deterministic_and_charged_on_the_model_clock():
+    runs = [_run(DRIVE_AT) for _ in range(2)]
+    records = [json.dumps([r.to_json() for r in logic.evasion_records]) for logic, _, _ in runs]
+    assert records[0] == records[1]
+    assert np.array_equal(runs[0][2][0], runs[1][2][0])
+    assert np.array_equal(runs[0][2][1], runs[1][2][1])
+    cost = ClosedLoopOptions().cost_model.evasion_s
+    assert all(r.latency_s == cost for r in runs[0][0].evasion_records)
+    # a latency over the evasion's budget makes it late: the robot holds and is struck
+    slow = CostModel(evasion_s=0.2)
+    logic, recheck, _ = _run(DRIVE_AT, cost_model=slow)
+    assert logic.evasion_records and logic.evasions == 0
+    assert {r.outcome for r in logic.evasion_records} <= {"late", "none valid"}
+    assert recheck.struck_while_stopped >= 1
+
+
+def test_evasion_is_only_tried_when_the_followed_trajectory_is_invalid():
+    calls = []
+
+    def spy(logic):
+        original_step, original_evade = logic.step, logic._evade
+        state = {}
+
+        def step(t, observed):
+            state["before"] = logic.motion
+            original_step(t, observed)
+
+        def evade(t, t_impact):
+            # the trajectory the robot followed at the start of the tick is not free, and
+            # neither is the hold it stopped at
+            assert not logic._valid(state["before"].path, t)
+            assert not logic._valid(logic.motion.path, t)
+            calls.append(t)
+            original_evade(t, t_impact)
+
+        logic.step, logic._evade = step, evade
+
+    _run(DRIVE_AT, spy=spy)
+    assert calls  # the spy did see the evasions
+    # nothing in the way: the robot meets its mission and never evades
+    logic, recheck, _ = _run(CLEAR, until=20.0, spy=spy)
+    assert logic.done and logic.evasion_records == [] and logic.stops == 0
+    assert recheck.robot_at_fault == recheck.struck_while_stopped == 0
+
+
+@pytest.mark.parametrize("checker", ["classical", "cached-free"])
+def test_the_measured_clock_stops_a_replan_by_its_iterations_not_the_wall_clock(checker):
+    planner = RRTStarOptions(max_iterations=4, time_limit_s=30.0, anytime=False)
+    logic, _, _ = _run(BLOCKED, checker, until=1.0, clock="measured", planner=planner)
+    failed = [r for r in logic.replans if r.outcome.startswith("failed")]
+    assert failed, [r.outcome for r in logic.replans]
+    # every failure ran exactly its iteration budget (no doubling by default), far
+    # within the wall-clock guard, and its latency is its wall time
+    assert all(r.iterations == 4 for r in failed)
+    assert all(r.wall_s < 5.0 and r.latency_s == r.wall_s for r in failed)
+    assert ClosedLoopOptions().max_budget_doublings == 0
+    defaults = ClosedLoopOptions().planner
+    assert defaults.max_iterations == 120 and defaults.time_limit_s >= 10.0
+
+
+def test_doubling_after_failures_when_asked_doubles_the_iterations():
+    planner = RRTStarOptions(max_iterations=4, time_limit_s=30.0, anytime=False)
+    logic, _, _ = _run(BLOCKED, "classical", until=1.0, planner=planner,
+                       max_budget_doublings=2)
+    iterations = [r.iterations for r in logic.replans if r.outcome.startswith("failed")]
+    assert iterations[:4] == [4, 8, 16, 16], iterations
