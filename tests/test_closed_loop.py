@@ -166,3 +166,20 @@ def test_doubling_after_failures_when_asked_doubles_the_iterations():
                        max_budget_doublings=2)
     iterations = [r.iterations for r in logic.replans if r.outcome.startswith("failed")]
     assert iterations[:4] == [4, 8, 16, 16], iterations
+
+
+def test_tree_reuse_carries_the_search_across_failed_replans():
+    """``tree_reuse``: with a budget of 3 iterations no fresh replan reaches the hand behind
+    the block, while replans that continue the previous tree (re-timed, re-checked,
+    pruned) accumulate a search that does; the executed motion stays collision-free."""
+    budget = RRTStarOptions(max_iterations=3, time_limit_s=10.0)
+    fresh, fresh_check, _ = _run(BLOCKED, until=12.0, planner=budget)
+    assert not fresh.met and all(r.reused_nodes == 0 for r in fresh.replans)
+    reuse, reuse_check, _ = _run(BLOCKED, until=12.0, planner=budget, tree_reuse=True)
+    assert 0 in reuse.met
+    reused = [r.reused_nodes for r in reuse.replans]
+    assert max(reused) > 5 and all(r.reused_nodes <= r.warm_nodes for r in reuse.replans)
+    assert reuse_check.robot_at_fault == 0 and fresh_check.robot_at_fault == 0
+    # periodic replans start fresh trees (a reused tree holds the current path: the
+    # planner would stop at it and never look for a better one)
+    assert all(r.warm_nodes == 0 for r in reuse.replans if r.reason == "periodic")

@@ -647,16 +647,16 @@ def test_planning_imports_no_heavy_dependencies():
 
 def _subtree_below_root(planner: RRTStar) -> WarmStart:
     """The whole last tree but its root, the root's children hanging below a new root."""
-    tree = planner.last_tree
-    keep = np.arange(1, tree.size)
-    parent = tree.parent[1:] - 1  # the root (0) becomes -1
-    return WarmStart(tree.nodes[keep].copy(), parent.copy())
+    warm = WarmStart.below_root(planner.last_tree)
+    assert np.all(warm.parent >= -1) and len(warm.nodes) == planner.last_tree.size - 1
+    return warm
 
 
 def test_warm_start_from_a_solved_tree_is_solved_at_once(gap_run):
     """The same problem warm-started with the previous tree: the old solution is in it,
     so the plan is solved before its first iteration, no dearer, every node kept."""
     planner, result = gap_run
+    np.testing.assert_array_equal(planner.last_tree.nodes[result.path_nodes], result.path)
     warm = _subtree_below_root(planner)
     again, second = plan(seed=5, max_iterations=50, anytime=False, warm=warm)
     assert second.solved and second.iterations_to_first_solution == 0

@@ -192,7 +192,9 @@ def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
     }
     details = [{**r.to_json(), "mission": r.mission, "iterations": r.iterations,
                 "exact_checks": r.exact_checks, "cache_queries": r.cache_queries,
-                "wall_s": r.wall_s, "t_delivered": r.t_delivered} for r in logic.replans]
+                "wall_s": r.wall_s, "t_delivered": r.t_delivered,
+                "warm_nodes": r.warm_nodes, "reused_nodes": r.reused_nodes}
+               for r in logic.replans]
     bin_times, bin_clearances = binned_minimum(recheck.clearance_times, recheck.clearances,
                                                CLEARANCE_BIN_S)
     return ClosedLoopRun(run=run, stats=stats, times=np.asarray(times, float),

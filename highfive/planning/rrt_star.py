@@ -182,6 +182,7 @@ class PlanResult:
         goal_index: index (into the ``goals`` given to ``plan``) of the reached goal.
         warm_nodes: nodes of the ``warm`` start offered to ``plan``.
         reused_nodes: of those, the nodes kept (their edges still free).
+        path_nodes: (m,) the path's nodes in the planner's ``last_tree`` (None unsolved).
     """
 
     status: PlannerStatus
@@ -204,6 +205,7 @@ class PlanResult:
     goal_index: int | None = None
     warm_nodes: int = 0
     reused_nodes: int = 0
+    path_nodes: np.ndarray | None = None
 
     @property
     def solved(self) -> bool:
@@ -229,6 +231,13 @@ class WarmStart:
 
     nodes: np.ndarray
     parent: np.ndarray
+
+    @classmethod
+    def below_root(cls, tree: SearchTree) -> WarmStart:
+        """Every node of ``tree`` but its root, the root's children below the new root
+        (a plan from the same configuration, later or under another prediction)."""
+        parent = tree.parent[1:] - 1  # the old root (0) becomes -1
+        return cls(tree.nodes[1:].copy(), np.where(parent < 0, -1, parent))
 
     @classmethod
     def from_tree(cls, tree: SearchTree, node: int) -> WarmStart:
@@ -602,6 +611,7 @@ class RRTStar:
         times = None
         cost = math.inf
         goal_index = None
+        idx = None
         if status is PlannerStatus.SOLVED:
             idx = tree.path_indices(state.best_node)
             path = tree._nodes[idx].copy()
@@ -622,7 +632,7 @@ class RRTStar:
             verification_failed=state.verification_failures > 0,
             verification_failures=state.verification_failures, times=times,
             goal_index=goal_index, warm_nodes=state.warm_nodes,
-            reused_nodes=state.reused_nodes)
+            reused_nodes=state.reused_nodes, path_nodes=idx)
 
 
 _TIMED_SECTIONS = ("sampling", "nearest", "collision", "rewire", "verification")

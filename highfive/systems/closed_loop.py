@@ -51,7 +51,7 @@ from pydrake.systems.framework import LeafSystem
 
 from highfive.goals import NoGoalError
 from highfive.missions import mission_rng
-from highfive.planning import RRTStarOptions
+from highfive.planning import RRTStarOptions, WarmStart
 from highfive.problem import CHECKERS, ProblemConfig, make_problem
 from highfive.robot.model import CONTINUOUS, VELOCITY_LIMITS, palm_pose
 from highfive.scene.geometry import resolve, targets
@@ -188,6 +188,11 @@ class ClosedLoopOptions:
         prediction: margins and horizon bands of the predictions.
         cost_model: the ``model`` clock.
         evasion: moving out of the way when the robot's hold is predicted to be hit.
+        tree_reuse: a replan starts from what is left of an earlier tree
+            (:meth:`ClosedLoopPlanner._warm_start`: the subtree ahead of the robot on the
+            adopted plan's tree, or, while the robot holds where the last plan of the same
+            mission started, that whole tree), re-timed from the new start, its invalid
+            edges pruned.
     """
 
     clock: str = "model"
@@ -205,6 +210,7 @@ class ClosedLoopOptions:
     prediction: PredictionOptions = field(default_factory=PredictionOptions)
     cost_model: CostModel = field(default_factory=CostModel)
     evasion: EvasionOptions = field(default_factory=EvasionOptions)
+    tree_reuse: bool = False
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
@@ -281,11 +287,15 @@ class Motion:
         path: the motion (from the time it was adopted on).
         mission_ends: scene time at which the motion reaches each mission's goal.
         adopted_at: scene time the robot started following it.
+        tree: the plan behind it, for tree reuse: (the planner's search tree, the tree
+            nodes of the planned path, the shift from tree times to trajectory times,
+            the mission); None for holds and evasions.
     """
 
     path: TimedPath
     mission_ends: dict[int, float] = field(default_factory=dict)
     adopted_at: float = 0.0
+    tree: tuple | None = None
 
 
 @dataclass
@@ -309,6 +319,8 @@ class ReplanRecord:
     cache_queries: int = 0
     wall_s: float = 0.0
     t_delivered: float | None = None
+    warm_nodes: int = 0
+    reused_nodes: int = 0
 
     def to_json(self) -> dict:
         return {"t_start": self.t_start, "latency_s": self.latency_s, "reason": self.reason,
@@ -359,6 +371,7 @@ class _Pending:
     mission: int
     times: np.ndarray | None
     path: np.ndarray | None
+    tree: tuple | None = None  # (search tree, path nodes) of a solved plan
 
 
 class ClosedLoopPlanner:
@@ -411,6 +424,8 @@ class ClosedLoopPlanner:
         self._plans_of_mission: dict[int, int] = {}
         self._failures = 0  # failed plans in a row while the robot stood still
         self._pending: _Pending | None = None
+        # (search tree, mission, root configuration) of the last plan, for tree reuse
+        self._last_tree: tuple | None = None
         self._next_periodic = 0.0
         self._replan_reason: str | None = "initial"
         self._cache = None  # the learned cache, carried from replan to replan
@@ -794,8 +809,11 @@ class ClosedLoopPlanner:
         self._plans_of_mission[mission] = k + 1
         rng = np.random.default_rng([self.seed, mission, k])
         sampler = self._reuse_sampler(problem.space, base, mission, t_commit)
-        result = problem.planner(planner_options, sampler=sampler).plan(
-            q_commit, self.goals[mission], rng, seed=self.seed, t_start=t_commit)
+        warm = (self._warm_start(base, mission, t, t_commit, q_commit)
+                if reason != "periodic" else None)
+        planner = problem.planner(planner_options, sampler=sampler)
+        result = planner.plan(q_commit, self.goals[mission], rng, seed=self.seed,
+                              t_start=t_commit, warm=warm)
         wall = time.perf_counter() - wall0
         stats = dict(checker.stats)
         exact_checks = int(stats.get("classical_checks", 0)) + int(
@@ -809,11 +827,15 @@ class ClosedLoopPlanner:
             latency = wall
         record = ReplanRecord(t, float(latency), reason, mission=mission,
                               iterations=int(result.iterations), exact_checks=exact_checks,
-                              cache_queries=queries, wall_s=wall)
+                              cache_queries=queries, wall_s=wall,
+                              warm_nodes=int(result.warm_nodes),
+                              reused_nodes=int(result.reused_nodes))
         self.replans.append(record)
         self.say(f"t = {t:.2f} s: plan for mission {mission + 1} ({reason}): "
                  f"{result.status.value}, {result.iterations} iterations, "
                  f"latency {latency:.3f} s")
+        tree = planner.last_tree
+        self._last_tree = (tree, mission, np.array(q_commit))
         if result.solved:
             times, path = np.asarray(result.times, float), np.asarray(result.path, float)
         else:
@@ -822,7 +844,37 @@ class ClosedLoopPlanner:
             if not base.path.moves_after(t):
                 self._failures += 1
         self._pending = _Pending(len(self.replans) - 1, t + latency, t_commit, base, mission,
-                                 times, path)
+                                 times, path,
+                                 (tree, result.path_nodes) if result.solved else None)
+
+    def _warm_start(self, base: Motion, mission: int, t: float, t_commit: float,
+                    q_commit) -> WarmStart | None:
+        """What a replan of ``mission`` from (q_commit, t_commit) reuses (``tree_reuse``).
+
+        * The robot follows an adopted plan of the same mission: the subtree of that
+          plan's tree below the first path node ahead of t_commit (the robot reaches it
+          from q_commit along the path, so its branches are still reachable).
+        * The robot holds at q_commit and the last plan (any outcome) of the same mission
+          started there: that whole tree (a plan that failed while the way was blocked
+          leaves its exploration to the next one).
+
+        The planner re-times the nodes from t_commit, checks their edges under the new
+        prediction in one call and prunes the subtrees below invalid ones
+        (:class:`highfive.planning.WarmStart`). None: a fresh tree.
+        """
+        if not self.options.tree_reuse:
+            return None
+        if base.tree is not None and base.tree[3] == mission and base.path.moves_after(t):
+            tree, nodes, shift, _ = base.tree
+            ahead = np.flatnonzero(tree.time[nodes] + shift > t_commit + _SAME)
+            if len(ahead):
+                return WarmStart.from_tree(tree, int(nodes[ahead[0]]))
+            return None
+        last = self._last_tree
+        if (last is not None and last[1] == mission and not base.path.moves_after(t - _SAME)
+                and last[0].size > 1 and np.allclose(last[2], q_commit, atol=1e-9)):
+            return WarmStart.below_root(last[0])
+        return None
 
     def _reuse_sampler(self, space, base: Motion, mission: int, t_commit: float):
         """ERRT's waypoint cache (Bruce & Veloso 2002): with probability ``path_reuse`` a
@@ -899,7 +951,10 @@ class ClosedLoopPlanner:
             record.outcome = "invalid"
             self._replan_reason = self._replan_reason or "invalid on delivery"
             return
-        self._switch(t, Motion(candidate, ends, adopted_at=t))
+        tree = None
+        if pending.tree is not None:
+            tree = (*pending.tree, start_t - pending.t_commit, pending.mission)
+        self._switch(t, Motion(candidate, ends, adopted_at=t, tree=tree))
         self._failures = 0
         if self._stopped_since is not None:
             self.stop_to_adoption.append(t - self._stopped_since)
