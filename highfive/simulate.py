@@ -127,7 +127,6 @@ def simulate(scenario, checker: str, *, seed: int, clock: str, max_time_s: float
         "replans": len(run["replans"]),
         "missions": [{**m, "palm_error_m": res.palm_errors.get(m["index"])}
                      for m in run["missions"]],
-        "closed_loop_stats": res.stats,
         "replan_details": res.replan_details,
         "evasion_details": res.evasion_details,
         "recheck": {"edge_step": 0.005, "time_step_s": RECHECK_TIME_STEP_S,

@@ -399,7 +399,11 @@ def test_resume_config_difference(scenario_file):
 
 RUN_JSON_KEYS = {"scenario", "checker", "seed", "clock", "missions", "replans",
                  "replan_latency_p50_s", "replan_latency_p95_s", "stops", "min_clearance_m",
-                 "collisions", "completion_time_s", "path_file", "scene_file"}
+                 "collisions", "completion_time_s", "path_file", "scene_file",
+                 # the statistics of moving out of the way and the iteration budget
+                 "adopted_replan_latency_p50_s", "adopted_replan_latency_p95_s",
+                 "stop_to_adoption_p50_s", "stop_to_adoption_max_s", "evasions",
+                 "evasion_records"}
 DYNAMIC_ARGV = ["--scenario", "dynamic", "--quick", "--clock", "model", "--checkers",
                 "classical,cached-free", "--workers", "2"]
 

@@ -299,7 +299,7 @@ def test_a_bad_scenario_file_exits_2_naming_the_field(tmp_path, capsys):
 RUN_KEYS = {"scenario", "checker", "seed", "clock", "missions", "replans",
             "replan_latency_p50_s", "replan_latency_p95_s", "stops", "min_clearance_m",
             "collisions", "completion_time_s", "path_file", "scene_file"}
-# the statistics added with moving out of the way and the iteration budget, in path.json
+# the statistics added with moving out of the way and the iteration budget, in run.json too
 STATS_KEYS = {"adopted_replan_latency_p50_s", "adopted_replan_latency_p95_s",
               "stop_to_adoption_p50_s", "stop_to_adoption_max_s", "evasions",
               "evasion_records"}
@@ -314,11 +314,12 @@ def test_model_clock_is_deterministic_and_an_unmet_mission_exits_3(tmp_path, cap
                          "--quiet"], capsys)
         assert code == 3  # three missions cannot be met in 5 s
         runs.append((out / "run.json").read_bytes())
-        stats.append(json.loads((out / "path.json").read_text())["closed_loop_stats"])
+        stats.append({k: v for k, v in json.loads((out / "run.json").read_text()).items()
+                      if k in STATS_KEYS})
     assert runs[0] == runs[1]
     assert stats[0] == stats[1] and set(stats[0]) == STATS_KEYS
     run = json.loads(runs[0])
-    assert set(run) == RUN_KEYS
+    assert set(run) == RUN_KEYS | STATS_KEYS
     assert run["completion_time_s"] is None and not all(m["met"] for m in run["missions"])
     assert run["replans"] and all(set(r) == {"t_start", "latency_s", "reason", "outcome"}
                                   for r in run["replans"])
@@ -371,7 +372,7 @@ def test_the_recording_shows_the_scene_and_every_adopted_plan(dynamic_run, tmp_p
 def test_dynamic_run_meets_every_mission_without_a_robot_at_fault_collision(dynamic_run):
     code, out = dynamic_run
     run = json.loads((out / "run.json").read_text())
-    assert set(run) == RUN_KEYS
+    assert set(run) == RUN_KEYS | STATS_KEYS
     assert run["collisions"]["robot_at_fault"] == 0
     assert all(m["met"] for m in run["missions"]) and len(run["missions"]) == 3
     assert code == 0

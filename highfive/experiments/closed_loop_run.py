@@ -11,13 +11,11 @@ The loop: advance in chunks of :data:`CHUNK_S` scene seconds until every mission
 or ``max_time_s``, cut the motion at the last mission's time, re-check, palm errors.
 ``python -m highfive.simulate`` runs this same function (with its meshcat recording).
 
-``run.json`` has exactly the issue's keys (``scenario``, ``checker``, ``seed``,
-``clock``, ``missions``, ``replans``, ``replan_latency_p50_s``, ``replan_latency_p95_s``
-over every replan, failed ones included, ``stops``, ``min_clearance_m``, ``collisions``,
-``completion_time_s``, ``path_file``, ``scene_file``; the comparison's tests hold it to
-that set). The statistics added with moving out of the way and the iteration budget are
-in :attr:`ClosedLoopRun.stats` (``python -m highfive.simulate`` writes them to
-``path.json`` as ``closed_loop_stats``):
+``run.json`` has the issue's keys (``scenario``, ``checker``, ``seed``, ``clock``,
+``missions``, ``replans``, ``replan_latency_p50_s``, ``replan_latency_p95_s`` over every
+replan, failed ones included, ``stops``, ``min_clearance_m``, ``collisions``,
+``completion_time_s``, ``path_file``, ``scene_file``) and the statistics added with
+moving out of the way and the iteration budget (also :attr:`ClosedLoopRun.stats`):
 
 * ``adopted_replan_latency_p50_s`` / ``_p95_s``: the latency percentiles over the
   adopted replans only (None without one);
@@ -190,6 +188,7 @@ def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
         "evasions": int(logic.evasions),
         "evasion_records": [r.to_json() for r in logic.evasion_records],
     }
+    run.update(stats)
     details = [{**r.to_json(), "mission": r.mission, "iterations": r.iterations,
                 "exact_checks": r.exact_checks, "cache_queries": r.cache_queries,
                 "wall_s": r.wall_s, "t_delivered": r.t_delivered,

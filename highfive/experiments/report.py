@@ -35,7 +35,9 @@ CLOSED_LOOP_COLUMNS = (("completion_time_s", "completion time s"),
                        ("replans_failed", "failed replans"),
                        ("replan_latency_p50_s", "latency p50 s"),
                        ("replan_latency_p95_s", "latency p95 s"),
-                       ("stops", "stops"))
+                       ("adopted_replan_latency_p95_s", "adopted p95 s"),
+                       ("stops", "stops"),
+                       ("evasions", "evasions"))
 # Paired ratios checker/classical of the closed loop's run figures.
 CLOSED_LOOP_RATIO_METRICS = ("completion_time_s", "replan_latency_p50_s",
                              "replan_latency_p95_s", "replans", "stops", "min_clearance_m")
