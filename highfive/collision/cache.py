@@ -196,6 +196,10 @@ class _MultiGrid:
         per_level = cells * (1 + yaw_bins)
         self.base = np.concatenate([[0], np.cumsum(per_level)[:-1]]).astype(np.int64)
         self.plain = cells  # keys [base, base + cells) are plain, the rest binned
+        # per level, for insert_many: the largest cell indices, and the same as ints
+        self._ij_max = np.stack([self.nx - 1, self.ny - 1], axis=1)
+        self._py_levels = list(zip(self.base.tolist(), self.plain.tolist(),
+                                   self.ny.tolist(), strict=True))
         self.main = _CSR(int(per_level.sum()))
         self.pending = _CSR(int(per_level.sum()))
         self.version = 0  # a new number (unique across grids) at every change of the entries
@@ -227,18 +231,47 @@ class _MultiGrid:
         return (np.floor(((np.asarray(q3) + math.pi) % TWO_PI) / TWO_PI * self.nb)
                 .astype(np.int64) % self.nb)
 
+    # batches of at most this many entries get their keys from a Python loop (a few
+    # microseconds per entry) instead of some twenty numpy calls (the same keys)
+    SMALL_INSERT = 16
+
     def insert_many(self, entries, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
+        """Register entries over the cells of their (q1, q2) boxes and q3 ranges.
+
+        The keys of entry r, in order: its cells (i over [i0, i1], j over [j0, j1], j
+        fastest), each with its q3 bins b0, b0 + 1, ... (mod nb) unless its q3 range
+        covers the circle. The cells and bins come from one vectorised prelude for the
+        whole batch (the same element-wise operations as :meth:`_level`, :meth:`_ij`
+        and :meth:`yaw_bin`); the keys of a small batch from a Python loop, of a large
+        one from numpy (``tests/test_learning.py`` holds both to the reference).
+        """
         entries = np.asarray(entries)
-        if len(entries) == 0:
+        n = len(entries)
+        if n == 0:
             return
         xy_lo, xy_hi = np.atleast_2d(xy_lo), np.atleast_2d(xy_hi)
         q3_lo, q3_hi = np.atleast_1d(q3_lo), np.atleast_1d(q3_hi)
-        level = self._level(xy_lo, xy_hi)
-        i0, j0 = self._ij(xy_lo, level)
-        i1, j1 = self._ij(xy_hi, level)
+        # _level: the finest level whose cells are as large as the box
+        size = np.max(xy_hi - xy_lo, axis=-1)
+        level = np.ceil(np.log2(np.maximum(size / self.cell, 1.0))).astype(int)
+        level = np.minimum(np.maximum(level, 0), len(self.sizes) - 1)  # np.clip
+        # _ij of both corners in one go: rows [0, n) the low corners, [n, 2n) the high
+        sz = self.sizes[level]
+        ij = np.floor((np.concatenate((xy_lo, xy_hi)) - self.lo)
+                      / np.concatenate((sz, sz))[:, None]).astype(np.int64)
+        top = self._ij_max[level]
+        ij = np.minimum(np.maximum(ij, 0), np.concatenate((top, top)))  # np.clip
         full = (q3_hi - q3_lo) >= TWO_PI - TWO_PI / self.nb
-        b0 = self.yaw_bin(q3_lo)
-        nbins = np.where(full, 1, (self.yaw_bin(q3_hi) - b0) % self.nb + 1)
+        bins = self.yaw_bin(np.concatenate((q3_lo, q3_hi)))
+        b0 = bins[:n]
+        nbins = np.where(full, 1, (bins[n:] - b0) % self.nb + 1)
+        if n <= self.SMALL_INSERT:
+            got = self._keys_small(entries, level, ij, full, b0, nbins)
+            if got is not None:
+                self._append_pending(*got)
+                return
+        i0, j0 = ij[:n, 0], ij[:n, 1]
+        i1, j1 = ij[n:, 0], ij[n:, 1]
         nx, ny = i1 - i0 + 1, j1 - j0 + 1
         per = nx * ny * nbins
         owner = np.repeat(np.arange(len(entries)), per)
@@ -252,8 +285,43 @@ class _MultiGrid:
         keys = np.where(full[owner], self.base[lv] + flat,
                         self.base[lv] + self.plain[lv] + flat * self.nb
                         + (b0[owner] + b) % self.nb)
-        self._pend_keys.append(keys.astype(np.int32))
-        self._pend_ents.append(entries[owner].astype(np.int32))
+        self._append_pending(keys.astype(np.int32), entries[owner].astype(np.int32))
+
+    def _keys_small(self, entries, level, ij, full, b0, nbins):
+        """The keys and entries of :meth:`insert_many`'s numpy expansion, from a Python
+        loop; None when a box is empty or inverted (the numpy code's case, kept there)."""
+        n = len(entries)
+        rows = ij.tolist()
+        nb = self.nb
+        keys: list[int] = []
+        ents: list[int] = []
+        for r, e, lv, whole, first, count in zip(range(n), entries.tolist(), level.tolist(),
+                                                 full.tolist(), b0.tolist(), nbins.tolist(),
+                                                 strict=True):
+            i0, j0 = rows[r]
+            i1, j1 = rows[n + r]
+            if i1 < i0 or j1 < j0:
+                return None
+            base, plain, ny = self._py_levels[lv]
+            before = len(keys)
+            if whole:
+                for i in range(i0, i1 + 1):
+                    row = base + i * ny
+                    keys.extend(range(row + j0, row + j1 + 1))
+            else:
+                binned = base + plain
+                offs = [(first + b) % nb for b in range(count)]
+                for i in range(i0, i1 + 1):
+                    for j in range(j0, j1 + 1):
+                        at = binned + (i * ny + j) * nb
+                        keys.extend([at + o for o in offs])
+            ents.extend([e] * (len(keys) - before))
+        return (np.array(keys, dtype=np.int64).astype(np.int32),
+                np.array(ents, dtype=np.int64).astype(np.int32))
+
+    def _append_pending(self, keys: np.ndarray, ents: np.ndarray) -> None:
+        self._pend_keys.append(keys)
+        self._pend_ents.append(ents)
         self._dirty = True
         self.version = next(_GRID_VERSIONS)
 
@@ -448,12 +516,87 @@ class CSpaceCache:
             self._evict_regions()
         return kept
 
+    def add_region_arrays(self, arrays, body, obstacles, refs=None) -> int:
+        """Add the regions of a batch given as arrays: :meth:`add_regions` of the Region
+        objects they describe, without making them.
+
+        Args:
+            arrays: row i of ``s, tau, A, b, c, t_lo, t_hi, bbox, planar`` is region i,
+                a region only where ``ok[i]`` (the buffers
+                :func:`highfive.collision.cregions.build_arrays` returns).
+            body: (n,) the colliding body of each row (index into BODY_NAMES).
+            obstacles: the obstacle name of each row.
+            refs: per row, None or the moving obstacle's position when it was learned.
+
+        The same rows in the same order as :meth:`add_regions` (every row that is ok,
+        minus the planar regions of a (body, obstacle) already kept, with the same
+        obstacle ids, ``born`` stamps and zero hits), appended in one call and indexed
+        with one :meth:`_MultiGrid.insert_many` per grid; eviction, if the cap is
+        exceeded, once after the batch. Returns how many were kept.
+        """
+        body = np.asarray(body)
+        ok = arrays.ok.tolist()
+        planar = arrays.planar.tolist()
+        bodies = body.tolist()
+        moving_index = self._moving_index
+        kept_planar = self._planar
+        rows, oids, moving, ref_rows = [], [], [], []
+        for i, good in enumerate(ok):
+            if not good:
+                continue
+            name = obstacles[i]
+            if planar[i]:
+                key = (bodies[i], name)
+                if key in kept_planar:
+                    continue
+                kept_planar.add(key)
+            rows.append(i)
+            oids.append(self._oid(name))
+            moving.append(name in moving_index)
+            ref_rows.append(None if refs is None else refs[i])
+        k = len(rows)
+        if k:
+            # every row kept (the common case): slices instead of copies
+            sel = slice(0, k) if rows[-1] == k - 1 else np.array(rows, dtype=np.int64)
+            ref = np.zeros((k, 3))
+            for r, value in enumerate(ref_rows):
+                if value is not None:
+                    ref[r] = value
+            born = np.arange(self._clock + 1, self._clock + k + 1, dtype=np.int64)
+            self._clock += k
+            ids = self.regions.extend(
+                k, s=arrays.s[sel], tau=arrays.tau[sel], A=arrays.A[sel], b=arrays.b[sel],
+                c=arrays.c[sel], t_lo=arrays.t_lo[sel], t_hi=arrays.t_hi[sel],
+                body=body[sel], obstacle=np.array(oids, dtype=np.int64), ref=ref,
+                moving=np.array(moving, dtype=bool), hits=0, born=born,
+                bbox=arrays.bbox[sel])
+            self._index_regions(ids)
+        if self.regions.n > self.max_regions:
+            self._evict_regions()
+        return k
+
     def _index_regions(self, ids: np.ndarray) -> None:
+        """Index regions ``ids`` (ascending): one insert into the static grid and one into
+        each moving obstacle's grid (made in the order their first region comes), the
+        keys in the order of one :meth:`_index_region` per region."""
         R = self.regions
         moving = R["moving"][ids]
-        for i in ids[moving]:
-            self._index_region(int(i))
-        static = ids[~moving]
+        if moving.any():
+            mids = ids[moving]
+            obst = R["obstacle"][mids]
+            for oid in dict.fromkeys(obst.tolist()):
+                grid = self._moving_grid(oid)
+                sel = mids[obst == oid]
+                bbox = R["bbox"][sel]
+                # indexed relative to the obstacle's position when the region was learned
+                ref = R["ref"][sel, :2]
+                half = np.minimum(R["tau"][sel, 2], math.pi)
+                s3 = R["s"][sel, 2]
+                grid.insert_many(sel, bbox[:, :2] - ref, bbox[:, 2:] - ref, s3 - half,
+                                 s3 + half)
+            static = ids[~moving]
+        else:
+            static = ids
         if len(static):
             bbox = R["bbox"][static]
             half = np.minimum(R["tau"][static, 2], math.pi)

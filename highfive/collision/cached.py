@@ -20,7 +20,8 @@ from highfive.collision.bounds import ClearanceBound
 from highfive.collision.cache import CERT_MARGIN, CSpaceCache, cache_key, per_row
 from highfive.collision.classical import ClassicalChecker, edge_samples
 from highfive.collision.protocol import CheckerStats
-from highfive.collision.regions import build_regions
+from highfive.collision.regions import _DEPTH_SHARE as DEPTH_SHARE
+from highfive.collision.regions import build_regions, compiled_builder
 from highfive.robot.model import BODY_NAMES
 from highfive.scene.geometry import export, resolve
 from highfive.scene.model import Scenario
@@ -268,31 +269,50 @@ class CachedChecker:
     # --- learning ----------------------------------------------------------------------
 
     def learn_collisions(self, Q, t=0.0) -> int:
-        """Turn exact collisions at configurations Q into regions; returns regions added."""
+        """Turn exact collisions at configurations Q into regions; returns regions added.
+
+        The witnesses of every configuration are found first; their regions are then
+        built in one call of the compiled builder (:func:`cregions.build_arrays`) and
+        added to the cache in one batch (:meth:`CSpaceCache.add_region_arrays`), or,
+        without the compiled builder (or with the cvxpy solver), built one by one in
+        Python and added with :meth:`CSpaceCache.add_regions`: the same regions, rows
+        and index either way.
+        """
         Q = np.atleast_2d(Q)
         tt = per_row(t, len(Q))
         start = time.perf_counter()
-        new_regions, refs = [], []
-        for q, ti in zip(Q, tt, strict=True):
+        found, refs = [], []  # (body, primitive, q, position) per witness
+        primitives = self.primitives
+        for q, ti in zip(Q, tt.tolist(), strict=True):
             seen = set()
             # the deepest contact(s) only: measured on rooms, regions from further
             # witnesses of the same configuration avoided no exact check but cost their
             # build time
-            for w in self.exact.witnesses(q, float(ti))[:self.WITNESSES_PER_COLLISION]:
+            for w in self.exact.witnesses(q, ti)[:self.WITNESSES_PER_COLLISION]:
                 self._witnesses += 1
                 if w.obstacle.startswith("self:") or (w.body, w.obstacle) in seen:
                     continue
                 seen.add((w.body, w.obstacle))
-                prim = self.primitives.get(w.obstacle)
+                prim = primitives.get(w.obstacle)
                 if prim is None:
                     continue
-                pos = prim.position_at(float(ti)) if prim.moving else None
-                k = BODY_NAMES.index(w.body)
-                for region in build_regions(k, w.body, prim, q, mode=self.mode, position=pos,
-                                            solver=self.solver):
+                pos = prim.position_at(ti) if prim.moving else None
+                found.append((BODY_NAMES.index(w.body), prim, q, pos))
+                refs.append(pos)
+        if self.solver == "numpy" and found and compiled_builder() is not None:
+            from highfive.collision.cregions import build_arrays
+
+            arrays, body = build_arrays(found, mode=self.mode, depth_share=DEPTH_SHARE)
+            added = self.cache.add_region_arrays(arrays, body, [p.name for _, p, _, _ in found],
+                                                 refs)
+        else:
+            new_regions, region_refs = [], []
+            for (k, prim, q, pos), ref in zip(found, refs, strict=True):
+                for region in build_regions(k, BODY_NAMES[k], prim, q, mode=self.mode,
+                                            position=pos, solver=self.solver):
                     new_regions.append(region)
-                    refs.append(pos)
-        added = self.cache.add_regions(new_regions, refs)
+                    region_refs.append(ref)
+            added = self.cache.add_regions(new_regions, region_refs)
         self._build_time += time.perf_counter() - start
         self._regions_built += added
         return added

@@ -147,14 +147,12 @@ def _region(out: Outputs, i: int, body: int, name: str):
                   bool(out.planar[i]))
 
 
-def build_many(witnesses, *, mode: str = "certified", depth_share: float = 0.5) -> list:
-    """Regions of many witnesses in one call: ``witnesses`` is a sequence of
-    ``(body, primitive, s, position)`` (body: index into BODY_NAMES; position: None or
-    the obstacle's centre); returns, per witness, the Region or None (no region).
-
-    Every region's arrays are views of shared (n, ...) buffers (one allocation per
-    field for the batch); they are not written after the call.
-    """
+def build_arrays(witnesses, *, mode: str = "certified", depth_share: float = 0.5
+                 ) -> tuple[Outputs, np.ndarray]:
+    """The regions of many witnesses in one call, as arrays: ``witnesses`` as in
+    :func:`build_many`; returns the output buffers (row i: witness i's region, valid
+    where ``ok[i]``) and the witnesses' body indices. No Region objects are made
+    (``CSpaceCache.add_region_arrays`` takes the buffers as they are)."""
     n = len(witnesses)
     body = _empty(n, _INT)
     kind = _empty(n, _INT)
@@ -163,9 +161,11 @@ def build_many(witnesses, *, mode: str = "certified", depth_share: float = 0.5) 
     pos = _empty((n, 3))
     S = _empty((n, 7))
     skip = []
+    planar = _planar_names()
+    names = _model.BODY_NAMES
     for i, (k, p, s, position) in enumerate(witnesses):
         body[i] = k
-        if p.shape not in SHAPES and _model.BODY_NAMES[k] in _planar_names():
+        if p.shape not in SHAPES and names[k] in planar:
             skip.append(i)  # as planar_region: no region for another shape
             kind[i], size[i] = BOX, 0.0
         else:
@@ -176,7 +176,20 @@ def build_many(witnesses, *, mode: str = "certified", depth_share: float = 0.5) 
     out = Outputs(n)
     _c.build_regions(_MODEL, body, kind, size, rpy, pos, S, _mode(mode), float(depth_share),
                      *out.args())
-    out.ok[skip] = False
+    if skip:
+        out.ok[skip] = False
+    return out, body
+
+
+def build_many(witnesses, *, mode: str = "certified", depth_share: float = 0.5) -> list:
+    """Regions of many witnesses in one call: ``witnesses`` is a sequence of
+    ``(body, primitive, s, position)`` (body: index into BODY_NAMES; position: None or
+    the obstacle's centre); returns, per witness, the Region or None (no region).
+
+    Every region's arrays are views of shared (n, ...) buffers (one allocation per
+    field for the batch); they are not written after the call.
+    """
+    out, body = build_arrays(witnesses, mode=mode, depth_share=depth_share)
     return [_region(out, i, int(body[i]), w[1].name) if out.ok[i] else None
             for i, w in enumerate(witnesses)]
 

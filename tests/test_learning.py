@@ -1,0 +1,360 @@
+"""Learning regions in batches: ``CachedChecker.learn_collisions`` builds every region of
+a call in one compiled call and adds them with ``CSpaceCache.add_region_arrays``, which
+must store exactly what one ``add_region`` per region stores: the same rows in the same
+order, the same index entries, the same planar bookkeeping, the same answers.
+
+The comparison (:func:`differences`) is itself tested: broken variants of the batch
+(no index insert, no moving-obstacle index, no planar bookkeeping, shifted ``born``)
+must be caught by it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from highfive.collision import cache as cache_mod
+from highfive.collision import cached as cached_mod
+from highfive.collision import cregions, regions
+from highfive.collision.cache import CSpaceCache, _MultiGrid
+from highfive.collision.cached import CachedChecker
+from highfive.robot.model import BODY_NAMES
+from highfive.scene import generate
+
+TWO_PI = 2 * math.pi
+
+pytestmark = pytest.mark.skipif(regions.compiled_builder() is None,
+                                reason="the compiled region builder is not available")
+
+
+# --- fixtures --------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def checker():
+    return CachedChecker(generate("dynamic", 0))
+
+
+@pytest.fixture(scope="module")
+def learned(checker):
+    """Colliding configurations of the dynamic scene (static walls and crate, the moving
+    person and cart) with their times, and their witnesses as learn_collisions takes
+    them: (body, primitive, q, position or None)."""
+    exact = checker.exact
+    rng = np.random.default_rng(3)
+    Q = exact.space.sample(rng, 6000)
+    t = rng.uniform(0.0, 14.0, len(Q))
+    # bring half of them next to the moving obstacles at their times
+    near = np.flatnonzero(np.arange(len(Q)) % 2 == 0)
+    for name, sel in (("person", near[0::2]), ("cart", near[1::2])):
+        prim = checker.primitives[name]
+        pos = np.atleast_2d(prim.position_at(t[sel]))
+        Q[sel, :2] = pos[:, :2] + rng.normal(size=(len(sel), 2)) * 0.5
+    Q[:, :2] = np.clip(Q[:, :2], exact.space.lower[:2], exact.space.upper[:2])
+    bad = ~exact.are_configs_free(Q, t)
+    Q, t = Q[bad][:400], t[bad][:400]
+    found = []
+    for q, ti in zip(Q, t.tolist(), strict=True):
+        for w in exact.witnesses(q, ti)[:2]:  # two per configuration: more planar repeats
+            prim = checker.primitives.get(w.obstacle)
+            if prim is None:
+                continue
+            pos = prim.position_at(ti) if prim.moving else None
+            found.append((BODY_NAMES.index(w.body), prim, q, pos, ti))
+    kinds = {"moving": sum(w[3] is not None for w in found),
+             "static": sum(w[3] is None for w in found)}
+    assert min(kinds.values()) > 80, kinds
+    return Q, t, found
+
+
+def new_cache(checker, **kw) -> CSpaceCache:
+    c = checker.cache
+    return CSpaceCache(c.lower, c.upper, moving=c.moving, position=c.position,
+                       robot_pairs=c.robot_pairs, **kw)
+
+
+def feed_one_by_one(cache, found, mode="certified"):
+    """The reference: one add_region per region, each indexed at once."""
+    for k, prim, q, pos, _ in found:
+        for r in cregions.build_regions_compiled(k, BODY_NAMES[k], prim, q, mode=mode,
+                                                 position=pos):
+            cache.add_region(r, pos)
+
+
+def feed_batches(cache, found, sizes=(1, 3, 2, 5, 4), mode="certified"):
+    """The batch path: build_arrays + add_region_arrays, in batches of varying size."""
+    i = b = 0
+    while i < len(found):
+        part = found[i:i + sizes[b % len(sizes)]]
+        arrays, body = cregions.build_arrays([w[:4] for w in part], mode=mode)
+        cache.add_region_arrays(arrays, body, [w[1].name for w in part], [w[3] for w in part])
+        i += len(part)
+        b += 1
+
+
+def grid_entries(grid: _MultiGrid):
+    """The grid's table contents (main and pending, after a refresh)."""
+    _, _, csr = grid.tables()
+    return [(st.copy(), en.copy()) for st, en in csr]
+
+
+def differences(a: CSpaceCache, b: CSpaceCache, Q, t) -> list[str]:
+    """What differs between two caches: region columns (bit for bit), obstacle ids,
+    planar set, clock and counters, index tables (static and moving, in order), and the
+    answers (hit, region, hit counts) of ``contains`` on Q at times t."""
+    out = []
+    if a.regions.n != b.regions.n:
+        return [f"regions {a.regions.n} != {b.regions.n}"]
+    for name in a.regions.cols:
+        x, y = a.regions[name], b.regions[name]
+        if x.dtype != y.dtype or x.tobytes() != y.tobytes():
+            out.append(f"column {name}")
+    for what in ("obstacles", "_planar", "_clock", "evicted_regions"):
+        if getattr(a, what) != getattr(b, what):
+            out.append(what)
+    if list(a._moving_grids) != list(b._moving_grids):
+        out.append("moving grids")
+    grids = [("static", a._grid, b._grid)] + [
+        (f"moving {o}", g, b._moving_grids.get(o)) for o, g in a._moving_grids.items()]
+    for name, ga, gb in grids:
+        if gb is None:
+            continue
+        for (sa, ea), (sb, eb) in zip(grid_entries(ga), grid_entries(gb), strict=True):
+            if not (np.array_equal(sa, sb) and np.array_equal(ea, eb)):
+                out.append(f"index {name}")
+    ha, wa = a.contains(Q, t, return_region=True)
+    hb, wb = b.contains(Q, t, return_region=True)
+    if not (np.array_equal(ha, hb) and np.array_equal(wa, wb)):
+        out.append("contains")
+    if not np.array_equal(a.regions["hits"], b.regions["hits"]):
+        out.append("hits")
+    return out
+
+
+def probes(checker, learned, n=6000):
+    """Configurations near the learned witnesses (at their times, the moving obstacles'
+    regions transported) and random ones."""
+    Q, t, _ = learned
+    rng = np.random.default_rng(9)
+    i = rng.integers(0, len(Q), n)
+    P = Q[i] + rng.normal(size=(n, 7)) * np.array([0.05, 0.05, 0.3, 0.1, 0.1, 0.1, 0.3])
+    tp = t[i] + rng.uniform(-0.5, 0.5, n)
+    U = checker.space.sample(rng, 2000)
+    return np.concatenate([P, U]), np.concatenate([tp, rng.uniform(0.0, 14.0, len(U))])
+
+
+# --- the batch equals one add_region per region ----------------------------------------
+
+
+def test_batches_store_what_one_region_at_a_time_stores(checker, learned):
+    _, _, found = learned
+    a, b, c = new_cache(checker), new_cache(checker), new_cache(checker)
+    feed_one_by_one(a, found)
+    feed_batches(b, found)
+    arrays, body = cregions.build_arrays([w[:4] for w in found])
+    c.add_region_arrays(arrays, body, [w[1].name for w in found], [w[3] for w in found])
+    P, tp = probes(checker, learned)
+    # the probes really reach static, moving and planar regions
+    hit, which = a.contains(P, tp, return_region=True)
+    R = a.regions
+    assert hit.sum() > 1000
+    assert R["moving"][which[hit]].sum() > 200
+    assert np.isinf(R["tau"][which[hit]]).all(axis=1).sum() > 100  # planar
+    assert (~R["moving"][which[hit]]).sum() > 200
+    a.regions.cols["hits"][:] = 0
+    assert len(a._moving_grids) == 2 and len(a._planar) >= 4
+    assert a.regions.n < sum(r is not None for r in
+                             cregions.build_many([w[:4] for w in found]))  # planar repeats
+    assert differences(a, b, P, tp) == []
+    a.regions.cols["hits"][:] = 0  # the hit counts of the last comparison (equal)
+    assert differences(a, c, P, tp) == []
+
+
+def test_add_regions_and_region_arrays_agree(checker, learned):
+    """The Python fallback path (Region objects, add_regions) and the batch path."""
+    _, _, found = learned
+    a, b = new_cache(checker), new_cache(checker)
+    for lo in range(0, len(found), 4):
+        part = found[lo:lo + 4]
+        regs, refs = [], []
+        for k, prim, q, pos, _ in part:
+            for r in cregions.build_regions_compiled(k, BODY_NAMES[k], prim, q, position=pos):
+                regs.append(r)
+                refs.append(pos)
+        a.add_regions(regs, refs)
+        arrays, body = cregions.build_arrays([w[:4] for w in part])
+        b.add_region_arrays(arrays, body, [w[1].name for w in part], [w[3] for w in part])
+    P, tp = probes(checker, learned, 3000)
+    assert differences(a, b, P, tp) == []
+
+
+def test_eviction_timing_and_counters(checker, learned):
+    """A batch crossing the cap evicts once after it, as add_regions does."""
+    _, _, found = learned
+    cap = 60
+    a, b = new_cache(checker, max_regions=cap), new_cache(checker, max_regions=cap)
+    rng = np.random.default_rng(4)
+    P, tp = probes(checker, learned, 2000)
+    for lo in range(0, len(found), 7):
+        part = found[lo:lo + 7]
+        regs, refs = [], []
+        for k, prim, q, pos, _ in part:
+            for r in cregions.build_regions_compiled(k, BODY_NAMES[k], prim, q, position=pos):
+                regs.append(r)
+                refs.append(pos)
+        kept_a = a.add_regions(regs, refs)
+        arrays, body = cregions.build_arrays([w[:4] for w in part])
+        kept_b = b.add_region_arrays(arrays, body, [w[1].name for w in part],
+                                     [w[3] for w in part])
+        assert kept_a == kept_b
+        sel = rng.integers(0, len(P), 200)  # hits decide what eviction keeps
+        assert differences(a, b, P[sel], tp[sel]) == []
+    assert a.evicted_regions > 100
+
+
+def test_learn_collisions_batch_equals_the_per_region_path(checker, learned, monkeypatch):
+    Q, t, _ = learned
+    one = CachedChecker(checker.scenario, exact=checker.exact)
+    batch = CachedChecker(checker.scenario, exact=checker.exact)
+    added_batch = [batch.learn_collisions(Q[i:i + 3], t[i:i + 3]) for i in range(0, len(Q), 3)]
+    # the per-region path: build_regions (compiled, one witness at a time), add_regions
+    monkeypatch.setattr(cached_mod, "compiled_builder", lambda: None)
+    added_one = [one.learn_collisions(Q[i:i + 3], t[i:i + 3]) for i in range(0, len(Q), 3)]
+    assert added_one == added_batch
+    assert sum(added_one) > 100, sum(added_one)
+    assert one._witnesses == batch._witnesses
+    assert one._regions_built == batch._regions_built
+    P, tp = probes(checker, learned, 3000)
+    assert differences(one.cache, batch.cache, P, tp) == []
+
+
+def test_learn_collisions_without_the_compiled_builder(checker, learned, monkeypatch):
+    """The fallback (regions built in Python) still learns: regions that claim the
+    witnesses."""
+    Q, t, _ = learned
+    monkeypatch.setattr(regions, "_COMPILED", [None])
+    cc = CachedChecker(checker.scenario, exact=checker.exact)
+    assert cc.learn_collisions(Q[:40], t[:40]) > 10
+    assert cc.cache.contains(Q[:40], t[:40]).sum() > 10
+
+
+# --- the comparison catches broken batches ----------------------------------------------
+
+
+def _broken_no_index(self, ids):
+    pass
+
+
+def _broken_static_only(self, ids):
+    R = self.regions
+    static = ids[~R["moving"][ids]]
+    if len(static):
+        bbox = R["bbox"][static]
+        half = np.minimum(R["tau"][static, 2], math.pi)
+        s3 = R["s"][static, 2]
+        self._grid.insert_many(static, bbox[:, :2], bbox[:, 2:], s3 - half, s3 + half)
+
+
+@pytest.mark.parametrize("broken", ["no index", "static index only", "no planar set",
+                                    "born"])
+def test_a_broken_batch_is_caught(checker, learned, monkeypatch, broken):
+    _, _, found = learned
+    a, b = new_cache(checker), new_cache(checker)
+    feed_one_by_one(a, found)
+    if broken == "no index":
+        monkeypatch.setattr(CSpaceCache, "_index_regions", _broken_no_index)
+    elif broken == "static index only":
+        monkeypatch.setattr(CSpaceCache, "_index_regions", _broken_static_only)
+    elif broken == "no planar set":
+        b._planar = _Forgetful()
+    else:
+        b._clock = 1
+    feed_batches(b, found)
+    P, tp = probes(checker, learned, 3000)
+    assert differences(a, b, P, tp) != []
+
+
+class _Forgetful(set):
+    def add(self, item):
+        pass
+
+
+# --- insert_many equals the reference expansion ------------------------------------------
+
+
+def reference_keys(grid: _MultiGrid, entries, xy_lo, xy_hi, q3_lo, q3_hi):
+    """The keys and entries insert_many appended before the batch path (the numpy
+    expansion, verbatim)."""
+    entries = np.asarray(entries)
+    xy_lo, xy_hi = np.atleast_2d(xy_lo), np.atleast_2d(xy_hi)
+    q3_lo, q3_hi = np.atleast_1d(q3_lo), np.atleast_1d(q3_hi)
+    level = grid._level(xy_lo, xy_hi)
+    i0, j0 = grid._ij(xy_lo, level)
+    i1, j1 = grid._ij(xy_hi, level)
+    full = (q3_hi - q3_lo) >= TWO_PI - TWO_PI / grid.nb
+    b0 = grid.yaw_bin(q3_lo)
+    nbins = np.where(full, 1, (grid.yaw_bin(q3_hi) - b0) % grid.nb + 1)
+    nx, ny = i1 - i0 + 1, j1 - j0 + 1
+    per = nx * ny * nbins
+    owner = np.repeat(np.arange(len(entries)), per)
+    k = np.arange(per.sum()) - np.repeat(np.cumsum(per) - per, per)
+    b = k % nbins[owner]
+    cell = k // nbins[owner]
+    lv = level[owner]
+    i = i0[owner] + cell // ny[owner]
+    j = j0[owner] + cell % ny[owner]
+    flat = i * grid.ny[lv] + j
+    keys = np.where(full[owner], grid.base[lv] + flat,
+                    grid.base[lv] + grid.plain[lv] + flat * grid.nb + (b0[owner] + b) % grid.nb)
+    return keys.astype(np.int32), entries[owner].astype(np.int32)
+
+
+def random_boxes(rng, n):
+    lo = rng.uniform(-7.0, 7.0, (n, 2))
+    scale = rng.choice([0.01, 0.25, 0.5, 1.0, 4.0, 30.0], n)
+    hi = lo + rng.uniform(0.0, 1.0, (n, 2)) * scale[:, None]
+    # exact multiples of the cell sizes and corners on cell borders
+    edge = rng.uniform(size=n) < 0.2
+    lo[edge] = np.round(lo[edge] * 4) / 4
+    hi[edge] = lo[edge] + 0.25 * 2.0 ** rng.integers(0, 6, (int(edge.sum()), 1))
+    s3 = rng.uniform(-8.0, 8.0, n)
+    s3[rng.uniform(size=n) < 0.1] = math.pi
+    half = rng.choice([0.0, 0.1, 0.5, 1.5, math.pi / 2, 3.0, math.pi], n)
+    return lo, hi, s3 - half, s3 + half
+
+
+@pytest.mark.parametrize("cell, bins", [(0.25, 8), (0.1, 16)])
+def test_insert_many_keys_equal_the_reference(cell, bins):
+    rng = np.random.default_rng(21)
+    grid = _MultiGrid([-5.0, -4.0], [5.0, 4.0], cell, bins)
+    total = 0
+    for n in [1, 2, 3, 5, 16, 17, 40, 300] * 6:
+        lo, hi, q_lo, q_hi = random_boxes(rng, n)
+        ids = rng.integers(0, 10**6, n)
+        want = reference_keys(grid, ids, lo, hi, q_lo, q_hi)
+        grid._pend_keys, grid._pend_ents = [], []
+        grid.insert_many(ids, lo, hi, q_lo, q_hi)
+        got = (np.concatenate(grid._pend_keys), np.concatenate(grid._pend_ents))
+        assert got[0].dtype == np.int32 and got[1].dtype == np.int32
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]), n
+        total += len(want[0])
+        if n == 1:  # insert() of one entry, 1-D arguments
+            grid._pend_keys, grid._pend_ents = [], []
+            grid.insert(int(ids[0]), lo[0], hi[0], q_lo[0], q_hi[0])
+            assert np.array_equal(grid._pend_keys[0], want[0])
+    assert total > 10_000
+
+
+def test_insert_many_small_batches_take_the_python_loop(monkeypatch):
+    grid = _MultiGrid([-5.0, -4.0], [5.0, 4.0], 0.25, 8)
+    calls = []
+    real = _MultiGrid._keys_small
+    monkeypatch.setattr(_MultiGrid, "_keys_small",
+                        lambda self, *a: calls.append(len(a[0])) or real(self, *a))
+    rng = np.random.default_rng(2)
+    for n in (1, 4, cache_mod._MultiGrid.SMALL_INSERT, cache_mod._MultiGrid.SMALL_INSERT + 1):
+        lo, hi, q_lo, q_hi = random_boxes(rng, n)
+        grid.insert_many(np.arange(n), lo, hi, q_lo, q_hi)
+    assert calls == [1, 4, cache_mod._MultiGrid.SMALL_INSERT]
