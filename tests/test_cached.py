@@ -826,3 +826,26 @@ def test_the_residue_is_checked_in_rounds_that_learn(rooms_scenario):
     wrong, _, whole_checks, _ = _residue_run(rooms_scenario, (1,))
     assert wrong == 0
     assert rounds_checks < 0.85 * whole_checks, (rounds_checks, whole_checks)  # 3261, 4218
+
+
+def test_a_region_hit_in_the_residue_rounds_is_counted_once(rooms_scenario):
+    """The rounds' lookup counts a region's hit once (CSpaceCache.contains counts it):
+    edge 0 is one colliding point, edge 1 the same point between two free ones, its free
+    middle point first; Drake's collision on edge 0 is learned, and the lookup decides
+    edge 1 with one hit."""
+    checker = CachedChecker(rooms_scenario, free_space=True)
+    rng = np.random.default_rng(4)
+    space, exact = checker.space, checker.exact
+    q = next(x for x in space.sample(rng, 400)
+             if not exact.is_config_free(x)
+             and CachedChecker(rooms_scenario, free_space=True).learn_collisions(x[None]))
+    f = [x for x in space.sample(rng, 200) if exact.is_config_free(x)][:2]
+    # edge 1's residue: q, f0 (its middle: rank 1 of 3), f1
+    points = np.array([q, q, f[0], f[1]])
+    edge_index = np.array([0, 1, 1, 1])
+    todo = np.ones(4, dtype=bool)
+    free = checker._residue_rounds(points, edge_index, np.zeros(4), np.ones(2, bool), todo)
+    assert not free.any()
+    regions = checker.cache.regions
+    assert int(regions["hits"][:regions.n].sum()) == 1
+    assert checker.stats["cache_collision_hits"] == 1

@@ -760,8 +760,7 @@ class CachedChecker:
                     edges, first_hit = np.unique(edge_index[look[hit]], return_index=True)
                     which = which[hit][first_hit]
                     free[edges] = False
-                    self._hits += len(edges)
-                    np.add.at(self.cache.regions.cols["hits"], which, 1)
+                    self._hits += len(edges)  # (contains counted the regions' hits)
                     np.add.at(self._hits_by_body, self.cache.regions["body"][which], 1)
                 self._cache_time += time.perf_counter() - start
         return free
