@@ -155,7 +155,8 @@ class EvasionOptions:
             raise ValueError(f"EvasionOptions.choice must be clearance or displacement, "
                              f"got {self.choice!r}")
         if not self.delay_s > 0 or self.precheck_stride < 1 or self.max_full_checks < 1:
-            raise ValueError("EvasionOptions.delay_s must be positive, precheck_stride >= 1")
+            raise ValueError("EvasionOptions.delay_s must be positive, precheck_stride and "
+                             "max_full_checks >= 1")
 
 
 @dataclass(frozen=True)
