@@ -26,6 +26,7 @@ from conftest import identical
 from highfive.collision import ckernels
 from highfive.collision.cache import CERT_MARGIN
 from highfive.collision.cached import CachedChecker
+from highfive.robot.model import CONTINUOUS
 
 TWO_PI = 2 * math.pi
 
@@ -58,9 +59,10 @@ def near_regions(checker, rng, n):
 
 
 def contains_first(cache, Q, t):
-    """contains(..., return_region=True), leaving the region hit counts untouched."""
+    """contains_reference(..., return_region=True) (the numpy path), leaving the region
+    hit counts untouched."""
     hits = cache.regions.cols["hits"].copy()
-    hit, which = cache.contains(Q, t, return_region=True)
+    hit, which = cache.contains_reference(Q, t, return_region=True)
     cache.regions.cols["hits"][:] = hits
     return hit, which
 
@@ -385,3 +387,49 @@ def test_obstacle_only_pass_decides_the_edges_contains_decides(request, name):
         wrong += int((checker.are_edges_free(A, B, t_a, t_b)
                       != checker.exact.are_edges_free(A, B, t_a, t_b)).sum())
     assert decided > 10 and wrong == 0
+
+
+@pytest.mark.parametrize("name", ["rooms", "missions"])
+def test_contains_is_the_compiled_scan_of_the_reference(request, name):
+    """CSpaceCache.contains (the compiled scan, ckernels.region_hits) finds for every
+    configuration the region the numpy reference finds, and counts the same hits: static
+    and moving grids, wrapped angles, points off the grid, scalar and per-row times."""
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = learned(scenario, 3, 60)
+    cache = checker.cache
+    rng = np.random.default_rng(5)
+    Q = np.concatenate([near_regions(checker, rng, 1500), checker.space.sample(rng, 300)])
+    moving = not checker.is_static
+    for t in ([0.0, 5.0, 12.5, 31.0] if moving else [0.0]):
+        tt = rng.choice([0.0, 5.0, 12.5, 20.0, 31.0], len(Q)) if moving else t
+        for times in ([t, tt] if moving else [t]):
+            before = cache.regions.cols["hits"][:cache.regions.n].copy()
+            want_hit, want = cache.contains_reference(Q, times, return_region=True)
+            after_reference = cache.regions.cols["hits"][:cache.regions.n].copy()
+            cache.regions.cols["hits"][:cache.regions.n] = before
+            hit, which = cache.contains(Q, times, return_region=True)
+            identical(which, want, "which vs contains_reference")
+            identical(hit, want_hit, "hit vs contains_reference")
+            identical(cache.regions.cols["hits"][:cache.regions.n], after_reference, "hits")
+            assert 100 < hit.sum() < len(Q) - 100, hit.sum()
+    # no regions: nothing is contained, the shapes hold
+    empty = learned(scenario, 0, 0).cache
+    hit, which = empty.contains(Q[:5], return_region=True)
+    assert not hit.any() and (which == -1).all() and which.shape == (5,)
+
+
+def test_region_hits_refuses_corrupt_tables(rooms_scenario):
+    checker = learned(rooms_scenario, 3, 30)
+    cache = checker.cache
+    tables = list(cache.region_tables())
+    Q = near_regions(checker, np.random.default_rng(1), 50)
+    pos = np.zeros((len(Q), 1, 3))
+    which = np.empty(len(Q), np.int64)
+    assert ckernels.region_hits(Q, pos, CONTINUOUS, tuple(tables), which) > 0
+    entries = tables[5].copy()
+    entries[:] = 10**9  # every entry points past the regions
+    tables[5] = entries
+    with pytest.raises(ValueError, match="region tables are inconsistent"):
+        ckernels.region_hits(Q, pos, CONTINUOUS, tuple(tables), which)
+    with pytest.raises(ValueError, match="pos must have shape"):
+        ckernels.region_hits(Q, np.zeros((3, 1, 3)), CONTINUOUS, tuple(tables), which)

@@ -1517,7 +1517,7 @@ fail:
 /* The region tables of edge_pass (buffers EP_GF .. EP_RREF), checked: every CSR start
  * array lies in starts, increases, and points into its own entries; every entry is a
  * region row; every grid's moving obstacle is one of the M. Fills R (R->G = 0: none). */
-static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M);
+static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M, int base);
 
 /* argument (and buffer) positions of edge_pass */
 enum {
@@ -1535,10 +1535,12 @@ enum {
     EP_NBUF
 };
 
-static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M)
+static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M, int base)
 {
-    const Py_ssize_t G = dim(B, EP_GF, 0), nR = dim(B, EP_RS, 0);
-    const Py_ssize_t L = dim(B, EP_GF, 1) - 2, rows = dim(B, EP_RA, 1);
+    /* buffer positions: the tables start at buffer base (EP_GF in edge_pass) */
+#define RT(x) (base + ((x) - EP_GF))
+    const Py_ssize_t G = dim(B, RT(EP_GF), 0), nR = dim(B, RT(EP_RS), 0);
+    const Py_ssize_t L = dim(B, RT(EP_GF), 1) - 2, rows = dim(B, RT(EP_RA), 1);
     R->G = G;
     if (G == 0)
         return 0;
@@ -1547,27 +1549,27 @@ static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M)
                      "1 <= L <= %d", B->fn, HF_MAX_LEVELS);
         return -1;
     }
-    const Py_ssize_t ns = dim(B, EP_STARTS, 0), ne = dim(B, EP_ENTS, 0);
-    if (shape_is(B, EP_GI, "grid_i", "(G, 4 L + 1)", 2, (Py_ssize_t[]){G, 4 * L + 1})
-        || shape_is(B, EP_GM, "grid_moving", "(G,)", 1, (Py_ssize_t[]){G})
-        || shape_is(B, EP_SOFF, "start_offsets", "(2 G,)", 1, (Py_ssize_t[]){2 * G})
-        || shape_is(B, EP_EOFF, "entry_offsets", "(2 G,)", 1, (Py_ssize_t[]){2 * G})
-        || shape_is(B, EP_RS, "region_s", "(nR, 7)", 2, (Py_ssize_t[]){-1, 7})
-        || shape_is(B, EP_RTAU, "region_tau", "(nR, 7)", 2, (Py_ssize_t[]){nR, 7})
-        || shape_is(B, EP_RA, "region_A", "(nR, rows, 7)", 3, (Py_ssize_t[]){nR, -1, 7})
-        || shape_is(B, EP_RB, "region_b", "(nR, rows)", 2, (Py_ssize_t[]){nR, rows})
-        || shape_is(B, EP_RC, "region_c", "(nR, rows)", 2, (Py_ssize_t[]){nR, rows})
-        || shape_is(B, EP_RTLO, "region_t_lo", "(nR,)", 1, (Py_ssize_t[]){nR})
-        || shape_is(B, EP_RTHI, "region_t_hi", "(nR,)", 1, (Py_ssize_t[]){nR})
-        || shape_is(B, EP_RREF, "region_ref", "(nR, 3)", 2, (Py_ssize_t[]){nR, 3}))
+    const Py_ssize_t ns = dim(B, RT(EP_STARTS), 0), ne = dim(B, RT(EP_ENTS), 0);
+    if (shape_is(B, RT(EP_GI), "grid_i", "(G, 4 L + 1)", 2, (Py_ssize_t[]){G, 4 * L + 1})
+        || shape_is(B, RT(EP_GM), "grid_moving", "(G,)", 1, (Py_ssize_t[]){G})
+        || shape_is(B, RT(EP_SOFF), "start_offsets", "(2 G,)", 1, (Py_ssize_t[]){2 * G})
+        || shape_is(B, RT(EP_EOFF), "entry_offsets", "(2 G,)", 1, (Py_ssize_t[]){2 * G})
+        || shape_is(B, RT(EP_RS), "region_s", "(nR, 7)", 2, (Py_ssize_t[]){-1, 7})
+        || shape_is(B, RT(EP_RTAU), "region_tau", "(nR, 7)", 2, (Py_ssize_t[]){nR, 7})
+        || shape_is(B, RT(EP_RA), "region_A", "(nR, rows, 7)", 3, (Py_ssize_t[]){nR, -1, 7})
+        || shape_is(B, RT(EP_RB), "region_b", "(nR, rows)", 2, (Py_ssize_t[]){nR, rows})
+        || shape_is(B, RT(EP_RC), "region_c", "(nR, rows)", 2, (Py_ssize_t[]){nR, rows})
+        || shape_is(B, RT(EP_RTLO), "region_t_lo", "(nR,)", 1, (Py_ssize_t[]){nR})
+        || shape_is(B, RT(EP_RTHI), "region_t_hi", "(nR,)", 1, (Py_ssize_t[]){nR})
+        || shape_is(B, RT(EP_RREF), "region_ref", "(nR, 3)", 2, (Py_ssize_t[]){nR, 3}))
         return -1;
     R->L = L, R->rows = rows;
-    R->gf = B->v[EP_GF].buf, R->gi = B->v[EP_GI].buf, R->gm = B->v[EP_GM].buf;
-    R->starts = B->v[EP_STARTS].buf, R->soff = B->v[EP_SOFF].buf;
-    R->ents = B->v[EP_ENTS].buf, R->eoff = B->v[EP_EOFF].buf;
-    R->S = B->v[EP_RS].buf, R->TAU = B->v[EP_RTAU].buf, R->A = B->v[EP_RA].buf;
-    R->Bc = B->v[EP_RB].buf, R->C = B->v[EP_RC].buf, R->TLO = B->v[EP_RTLO].buf;
-    R->THI = B->v[EP_RTHI].buf, R->REF = B->v[EP_RREF].buf;
+    R->gf = B->v[RT(EP_GF)].buf, R->gi = B->v[RT(EP_GI)].buf, R->gm = B->v[RT(EP_GM)].buf;
+    R->starts = B->v[RT(EP_STARTS)].buf, R->soff = B->v[RT(EP_SOFF)].buf;
+    R->ents = B->v[RT(EP_ENTS)].buf, R->eoff = B->v[RT(EP_EOFF)].buf;
+    R->S = B->v[RT(EP_RS)].buf, R->TAU = B->v[RT(EP_RTAU)].buf, R->A = B->v[RT(EP_RA)].buf;
+    R->Bc = B->v[RT(EP_RB)].buf, R->C = B->v[RT(EP_RC)].buf, R->TLO = B->v[RT(EP_RTLO)].buf;
+    R->THI = B->v[RT(EP_RTHI)].buf, R->REF = B->v[RT(EP_RREF)].buf;
     if (indices_ok(B, R->gm, G, 1, -1, M, "grid_moving", "-1 or a moving obstacle"))
         return -1;
     R->nR = nR;
@@ -1604,6 +1606,7 @@ static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M)
     }
     R->navail = R->tables_avail;
     return 0;
+#undef RT
 }
 
 static PyObject *py_edge_pass(PyObject *self, PyObject *args)
@@ -1741,7 +1744,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
         || SHAPE(EP_SELF, "self_", "(L, P)", L, P)
         || SHAPE(EP_EHIT, "edge_hit", "(E,)", E) || SHAPE(EP_HITPT, "hit_point", "(E,)", E))
         goto fail;
-    if (region_tables(&B, &R, M) < 0)
+    if (region_tables(&B, &R, M, EP_GF) < 0)
         goto fail;
     R.cont = cont; /* CONTINUOUS, as contains hands it to region_pairs */
     int bad_table = 0;
@@ -1837,6 +1840,70 @@ fail:
     return NULL;
 }
 
+
+/* region_hits(Q, pos, continuous, grid_f, grid_i, grid_moving, starts, start_offsets,
+ * entries, entry_offsets, region_s, region_tau, region_A, region_b, region_c, region_t_lo,
+ * region_t_hi, region_ref, which) -> hits: the region scan of edge_pass for configurations:
+ * which[i] = the region CSpaceCache.contains finds for Q[i] (the first containing
+ * candidate), -1 for none; pos (n, M, 3): each moving obstacle's position at Q[i]'s time. */
+enum { RH_Q, RH_POS, RH_CONT, RH_TABLES, RH_WHICH = RH_TABLES + (EP_RREF - EP_GF) + 1,
+       RH_NBUF };
+
+static PyObject *py_region_hits(PyObject *self, PyObject *args)
+{
+    PyObject *o[RH_NBUF];
+    Bufs B;
+    B.fn = "region_hits";
+    B.n = 0;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOOOOOO:region_hits", &o[0], &o[1], &o[2], &o[3],
+                          &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12],
+                          &o[13], &o[14], &o[15], &o[16], &o[17], &o[18]))
+        return NULL;
+    static const char *names[] = {"grid_f", "grid_i", "grid_moving", "starts",
+                                  "start_offsets", "entries", "entry_offsets", "region_s",
+                                  "region_tau", "region_A", "region_b", "region_c",
+                                  "region_t_lo", "region_t_hi", "region_ref"};
+    static const char kinds[] = "dqqqqqqddddddd" "d";
+    static const int ndims[] = {2, 2, 1, 1, 1, 1, 1, 2, 2, 3, 2, 2, 1, 1, 2};
+    double *Q, *pos;
+    unsigned char *cont;
+    int64_t *which;
+    TAKE(Q, o[RH_Q], "Q", 'd', 2, 0);
+    TAKE(pos, o[RH_POS], "pos", 'd', 3, 0);
+    TAKE(cont, o[RH_CONT], "continuous", '?', 1, 0);
+    for (int k = 0; k < RH_WHICH - RH_TABLES; k++) {
+        void *v;
+        TAKE(v, o[RH_TABLES + k], names[k], kinds[k], ndims[k], 0);
+        (void)v;
+    }
+    TAKE(which, o[RH_WHICH], "which", 'q', 1, 1);
+    const Py_ssize_t n = dim(&B, RH_Q, 0), M = dim(&B, RH_POS, 1);
+    if (SHAPE(RH_Q, "Q", "(n, 7)", -1, 7) || SHAPE(RH_POS, "pos", "(n, M, 3)", n, -1, 3)
+        || SHAPE(RH_CONT, "continuous", "(7,)", 7) || SHAPE(RH_WHICH, "which", "(n,)", n))
+        goto fail;
+    HfRegions R;
+    if (region_tables(&B, &R, M, RH_TABLES) < 0)
+        goto fail;
+    R.cont = cont;
+    int bad_table = 0;
+    R.bad = &bad_table;
+    Py_ssize_t hits = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        which[i] = R.G ? hf_region_hit(&R, Q + i * 7, pos + i * M * 3) : -1;
+        if (bad_table) {
+            PyErr_Format(PyExc_ValueError, "region_hits(): the region tables are "
+                         "inconsistent (a start or an entry out of range)");
+            goto fail;
+        }
+        hits += which[i] >= 0;
+    }
+    bufs_release(&B);
+    return PyLong_FromSsize_t(hits);
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"_point_seg_sq", py_point_seg_sq, METH_VARARGS,
      "_point_seg_sq(x, y, z, px, py, pz, dx, dy, dz) -> squared point-segment distance"},
@@ -1872,6 +1939,11 @@ static PyMethodDef methods[] = {
      "hit_point) "
      "-> (m, probes): the cached-free edge check up to Drake's step (see "
      "highfive/collision/ckernels.py)"},
+    {"region_hits", py_region_hits, METH_VARARGS,
+     "region_hits(Q, pos, continuous, grid_f, grid_i, grid_moving, starts, start_offsets, "
+     "entries, entry_offsets, region_s, region_tau, region_A, region_b, region_c, "
+     "region_t_lo, region_t_hi, region_ref, which) -> hits: the region each configuration "
+     "lies in (CSpaceCache.contains), -1 for none"},
     {NULL, NULL, 0, NULL},
 };
 

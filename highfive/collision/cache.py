@@ -644,7 +644,36 @@ class CSpaceCache:
 
         ``t`` (scalar or (n,)) is the scene time, used for moving obstacles' regions.
         With ``return_region``, also the index of one containing region (-1 if none).
+
+        The compiled region scan of the edge pass (``ckernels.region_hits``: the same
+        index tables, the same first containing candidate) answers it; each hit counts
+        once in its region's ``hits``. :meth:`contains_reference` is the numpy path it is
+        tested against (``tests/test_region_scan.py``).
         """
+        Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, dtype=float)))
+        n = len(Q)
+        if self.regions.n == 0 or n == 0:
+            hit = np.zeros(n, dtype=bool)
+            return (hit, np.full(n, -1, dtype=np.int64)) if return_region else hit
+        from highfive.collision.ckernels import region_hits
+
+        tables = self.region_tables()
+        pos = np.zeros((n, max(1, len(self.moving)), 3))
+        if self._moving_grids:
+            tt = per_row(t, n)
+            for oid in self._moving_grids:
+                name = self.obstacles[oid]
+                pos[:, self._moving_index[name]] = np.atleast_2d(self.position(name, tt))
+        which = np.empty(n, dtype=np.int64)
+        region_hits(Q, pos, CONTINUOUS, tables, which)
+        hit = which >= 0
+        if hit.any():
+            np.add.at(self.regions.cols["hits"], which[hit], 1)
+        return (hit, which) if return_region else hit
+
+    def contains_reference(self, Q, t=0.0, *, return_region: bool = False):
+        """:meth:`contains` in numpy (candidate pairs from the index, then the membership
+        test of each pair); the reference of the compiled scan."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         n = len(Q)
         hit = np.zeros(n, dtype=bool)

@@ -283,3 +283,11 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
                         int(region_stride), bool(march), edge_hit, hit_point)
     return EdgePass(points, times, edge_index, known_free, is_probe, proved, probe[:k],
                     env[:k], moving[:k], self_[:k], edge_hit, hit_point)
+
+
+def region_hits(Q, pos, continuous, tables, which) -> int:
+    """The region each configuration lies in, as :meth:`CSpaceCache.contains` finds it
+    (the region scan of :func:`edge_pass`): ``which`` (n,) int64, written (-1: none);
+    ``pos`` (n, M, 3) each moving obstacle's position at the configuration's time;
+    ``tables`` :meth:`CSpaceCache.region_tables`. Returns the number of hits."""
+    return _c.region_hits(Q, pos, continuous, *tables[:15], which)
