@@ -25,8 +25,6 @@ from highfive.scene import generate
 
 TWO_PI = 2 * math.pi
 
-pytestmark = pytest.mark.skipif(regions.compiled_builder() is None,
-                                reason="the compiled region builder is not available")
 
 
 # --- fixtures --------------------------------------------------------------------------

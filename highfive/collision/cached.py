@@ -20,8 +20,7 @@ from highfive.collision.bounds import ClearanceBound
 from highfive.collision.cache import CERT_MARGIN, CSpaceCache, cache_key, per_row
 from highfive.collision.classical import ClassicalChecker, edge_samples
 from highfive.collision.protocol import CheckerStats
-from highfive.collision.regions import _DEPTH_SHARE as DEPTH_SHARE
-from highfive.collision.regions import build_regions, compiled_builder
+from highfive.collision.regions import DEPTH_SHARE, build_regions, compiled_builder
 from highfive.robot.model import BODY_NAMES
 from highfive.scene.geometry import export, resolve
 from highfive.scene.model import Scenario

@@ -384,7 +384,7 @@ def build_regions(body: int, body_name: str, p: Primitive, s: np.ndarray, *,
         compiled = compiled_builder()
         if compiled is not None:
             return compiled(body, body_name, p, s, mode=mode, position=position,
-                            depth_share=_DEPTH_SHARE)
+                            depth_share=DEPTH_SHARE)
     return build_regions_python(body, body_name, p, s, mode=mode, position=position,
                                 solver=solver)
 
@@ -401,7 +401,8 @@ def build_regions_python(body: int, body_name: str, p: Primitive, s: np.ndarray,
     return [] if region is None else [region]
 
 
-_DEPTH_SHARE = linearised_region.__kwdefaults__["depth_share"]
+# the share of the deepest axis point's depth the certified error budget takes
+DEPTH_SHARE = linearised_region.__kwdefaults__["depth_share"]
 _COMPILED: list = []  # [the compiled builder or None], resolved on first use
 
 
@@ -409,20 +410,20 @@ def compiled_builder():
     """The compiled builder, or None: not built or not loading, built from another
     version of ``_cregions.c`` (a warning says so), or ``HIGHFIVE_PYTHON_REGIONS=1``."""
     if not _COMPILED:
-        builder = None
-        if os.environ.get("HIGHFIVE_PYTHON_REGIONS", "") not in ("", "0"):
-            pass
-        else:
-            try:
-                from highfive.collision import cregions
-            except ImportError:
-                pass
-            else:
-                if cregions.is_stale():
-                    warnings.warn("highfive/collision/_cregions.c changed since the extension "
-                                  "was built: regions are built in Python until it is rebuilt "
-                                  "(`pip install -e .`)", RuntimeWarning, stacklevel=3)
-                else:
-                    builder = cregions.build_regions_compiled
-        _COMPILED.append(builder)
+        _COMPILED.append(_load_compiled_builder())
     return _COMPILED[0]
+
+
+def _load_compiled_builder():
+    if os.environ.get("HIGHFIVE_PYTHON_REGIONS", "") not in ("", "0"):
+        return None
+    try:
+        from highfive.collision import cregions
+    except ImportError:
+        return None
+    if cregions.is_stale():
+        warnings.warn("highfive/collision/_cregions.c changed since the extension was built: "
+                      "regions are built in Python until it is rebuilt (`pip install -e .`)",
+                      RuntimeWarning, stacklevel=4)
+        return None
+    return cregions.build_regions_compiled

@@ -15,7 +15,7 @@ or ``max_time_s``, cut the motion at the last mission's time, re-check, palm err
 ``missions``, ``replans``, ``replan_latency_p50_s``, ``replan_latency_p95_s`` over every
 replan, failed ones included, ``stops``, ``min_clearance_m``, ``collisions``,
 ``completion_time_s``, ``path_file``, ``scene_file``) and the statistics added with
-moving out of the way and the iteration budget (also :attr:`ClosedLoopRun.stats`):
+moving out of the way and the iteration budget:
 
 * ``adopted_replan_latency_p50_s`` / ``_p95_s``: the latency percentiles over the
   adopted replans only (None without one);
@@ -50,8 +50,6 @@ class ClosedLoopRun:
         run: the ``run.json`` data of ``python -m highfive.simulate``.
         times: (n,) scene times of the executed motion.
         path: (n, 7) its configurations.
-        stats: the statistics beyond ``run.json`` (module docstring), the same for the
-            same seed with the ``model`` clock.
         replan_details: every replan's record with its work (mission, iterations, exact
             checks, cache queries, wall time, delivery time).
         evasion_details: every evasion attempt with its work (predicted impact time,
@@ -69,7 +67,6 @@ class ClosedLoopRun:
     """
 
     run: dict
-    stats: dict
     times: np.ndarray
     path: np.ndarray
     replan_details: list[dict]
@@ -180,15 +177,14 @@ def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
         "path_file": "path.json",
         "scene_file": "scene.json",
     }
-    stats = {
+    run.update({
         "adopted_replan_latency_p50_s": pct(adopted, 50),
         "adopted_replan_latency_p95_s": pct(adopted, 95),
         "stop_to_adoption_p50_s": pct(recovery, 50),
         "stop_to_adoption_max_s": float(recovery.max()) if len(recovery) else None,
         "evasions": int(logic.evasions),
         "evasion_records": [r.to_json() for r in logic.evasion_records],
-    }
-    run.update(stats)
+    })
     details = [{**r.to_json(), "mission": r.mission, "iterations": r.iterations,
                 "exact_checks": r.exact_checks, "cache_queries": r.cache_queries,
                 "wall_s": r.wall_s, "t_delivered": r.t_delivered,
@@ -196,7 +192,7 @@ def run_closed_loop(scenario, checker: str, *, seed: int, clock: str,
                for r in logic.replans]
     bin_times, bin_clearances = binned_minimum(recheck.clearance_times, recheck.clearances,
                                                CLEARANCE_BIN_S)
-    return ClosedLoopRun(run=run, stats=stats, times=np.asarray(times, float),
+    return ClosedLoopRun(run=run, times=np.asarray(times, float),
                          path=np.asarray(path, float),
                          replan_details=details,
                          evasion_details=[{**r.to_json(), "t_impact": r.t_impact,

@@ -236,8 +236,7 @@ class WarmStart:
     def below_root(cls, tree: SearchTree) -> WarmStart:
         """Every node of ``tree`` but its root, the root's children below the new root
         (a plan from the same configuration, later or under another prediction)."""
-        parent = tree.parent[1:] - 1  # the old root (0) becomes -1
-        return cls(tree.nodes[1:].copy(), np.where(parent < 0, -1, parent))
+        return cls(tree.nodes[1:].copy(), tree.parent[1:] - 1)  # the old root 0 becomes -1
 
     @classmethod
     def from_tree(cls, tree: SearchTree, node: int) -> WarmStart:
@@ -936,7 +935,7 @@ class _PlanRun:
                        when[position[np.maximum(parent[order_a], 0)]])
         free = self.check(_EdgeBatch(P, C, t_a if self.timed else self.t_start,
                                      when if self.timed else self.t_start))
-        kept = np.zeros(len(order_a), dtype=bool)
+        kept = 0
         tree_index = np.full(k, -1, dtype=np.intp)
         goal_of = np.full(len(order_a), -1, dtype=np.intp)
         for g in range(len(self.goals)):
@@ -953,8 +952,8 @@ class _PlanRun:
             tree_index[i] = tree.add(C[r], up, float(cost[r]), float(when[r]), g)
             if g >= 0:
                 self.goal_node[g] = tree_index[i]
-            kept[r] = True
-        return int(kept.sum())
+            kept += 1
+        return kept
 
     def grow(self) -> None:
         """Iterate until a budget runs out (or the first solution, not anytime)."""

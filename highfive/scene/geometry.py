@@ -66,13 +66,13 @@ class Primitive:
         if not self.waypoints:
             base = np.asarray(self.position, dtype=float)
             return base if np.ndim(t) == 0 else np.tile(base, (len(np.atleast_1d(t)), 1))
+        if np.ndim(t) == 0:
+            return np.array(self._at_scalar(float(t)))
         W = self.__dict__.get("_W")
         if W is None or self.__dict__.get("_W_of") is not self.waypoints \
                 or len(W) != len(self.waypoints):
             W = self.__dict__["_W"] = np.asarray(self.waypoints, dtype=float)
             self.__dict__["_W_of"] = self.waypoints
-        if np.ndim(t) == 0:
-            return np.array(self._at_scalar(float(t)))
         t = np.asarray(t, dtype=float)
         out = np.empty(t.shape + (3,))
         for k, i in enumerate((1, 2, 3)):

@@ -19,8 +19,9 @@ At every tick t the planner:
    prediction (exact checker on the planning scenario): if it is no longer free, the
    robot stops at once (it is kinematic) and a replan is requested; if the hold itself
    is predicted to be hit within the look-ahead, it moves out of the way
-   (:meth:`ClosedLoopPlanner._evade`: the shortest base displacement, arm held, whose
-   timed motion and the hold after it pass the same check; none valid: it holds);
+   (:meth:`ClosedLoopPlanner._evade`: a base displacement, arm held, whose timed motion
+   and the hold after it pass the same check, by default the one farthest from the
+   predicted obstacles; none valid: it holds);
 5. starts a plan when none is pending and a replan is due (every ``replan_period_s``,
    on invalidation, or when the robot has nothing to do). The plan starts from where
    the robot will be ``commit_s`` later on its current trajectory, for the mission it
@@ -810,8 +811,7 @@ class ClosedLoopPlanner:
         self._plans_of_mission[mission] = k + 1
         rng = np.random.default_rng([self.seed, mission, k])
         sampler = self._reuse_sampler(problem.space, base, mission, t_commit)
-        warm = (self._warm_start(base, mission, t, t_commit, q_commit)
-                if reason != "periodic" else None)
+        warm = self._warm_start(base, mission, reason, t, t_commit, q_commit)
         planner = problem.planner(planner_options, sampler=sampler)
         result = planner.plan(q_commit, self.goals[mission], rng, seed=self.seed,
                               t_start=t_commit, warm=warm)
@@ -835,8 +835,9 @@ class ClosedLoopPlanner:
         self.say(f"t = {t:.2f} s: plan for mission {mission + 1} ({reason}): "
                  f"{result.status.value}, {result.iterations} iterations, "
                  f"latency {latency:.3f} s")
-        tree = planner.last_tree
-        self._last_tree = (tree, mission, np.array(q_commit))
+        tree = planner.last_tree if options.tree_reuse else None  # kept only for reuse
+        if tree is not None:
+            self._last_tree = (tree, mission, np.array(q_commit))
         if result.solved:
             times, path = np.asarray(result.times, float), np.asarray(result.path, float)
         else:
@@ -846,11 +847,15 @@ class ClosedLoopPlanner:
                 self._failures += 1
         self._pending = _Pending(len(self.replans) - 1, t + latency, t_commit, base, mission,
                                  times, path,
-                                 (tree, result.path_nodes) if result.solved else None)
+                                 (tree, result.path_nodes)
+                                 if result.solved and tree is not None else None)
 
-    def _warm_start(self, base: Motion, mission: int, t: float, t_commit: float,
+    def _warm_start(self, base: Motion, mission: int, reason: str, t: float, t_commit: float,
                     q_commit) -> WarmStart | None:
         """What a replan of ``mission`` from (q_commit, t_commit) reuses (``tree_reuse``).
+
+        A periodic replan starts fresh: a reused tree holds the current path, at which
+        the planner would stop without looking for a better one. Otherwise:
 
         * The robot follows an adopted plan of the same mission: the subtree of that
           plan's tree below the first path node ahead of t_commit (the robot reaches it
@@ -863,7 +868,7 @@ class ClosedLoopPlanner:
         prediction in one call and prunes the subtrees below invalid ones
         (:class:`highfive.planning.WarmStart`). None: a fresh tree.
         """
-        if not self.options.tree_reuse:
+        if not self.options.tree_reuse or reason == "periodic":
             return None
         if base.tree is not None and base.tree[3] == mission and base.path.moves_after(t):
             tree, nodes, shift, _ = base.tree
