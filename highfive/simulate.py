@@ -40,8 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the generated scenario and of the planner (default 0)")
     parser.add_argument("--clock", default="measured", choices=CLOCKS,
-                        help="replan latency: measured wall time, or the deterministic cost "
-                             "model (default measured)")
+                        help="replan latency: measured wall time, the deterministic cost "
+                             "model, or instant (0: the bound of an infinitely fast "
+                             "planner) (default measured)")
     parser.add_argument("--max-time", type=float, default=120.0,
                         help="scene seconds after which the run stops (default 120)")
     parser.add_argument("--html", default=None,

@@ -183,3 +183,30 @@ def test_tree_reuse_carries_the_search_across_failed_replans():
     # periodic replans start fresh trees (a reused tree holds the current path: the
     # planner would stop at it and never look for a better one)
     assert all(r.warm_nodes == 0 for r in reuse.replans if r.reason == "periodic")
+
+
+def test_the_instant_clock_charges_nothing_and_adopts_a_plan_one_tick_later():
+    """``clock="instant"``: the bound of an infinitely fast planner with the same search.
+    Every replan and evasion has latency 0 (its wall time is still recorded), an adopted
+    plan is delivered at the tick after its start (a tick delivers before it starts), the
+    run is deterministic, and the robot meets the mission no later than with the model
+    clock's latencies."""
+    runs = [_run(CLEAR, until=20.0, clock="instant") for _ in range(2)]
+    logic = runs[0][0]
+    assert logic.done and logic.replans
+    assert all(r.latency_s == 0.0 and r.wall_s > 0.0 for r in logic.replans)
+    tick = ClosedLoopOptions().tick_s
+    adopted = [r for r in logic.replans if r.outcome == "adopted"]
+    assert adopted and all(0 < r.t_delivered - r.t_start <= tick + 1e-9 for r in adopted)
+    assert np.array_equal(runs[0][2][0], runs[1][2][0])
+    assert np.array_equal(runs[0][2][1], runs[1][2][1])
+    model, _, _ = _run(CLEAR, until=20.0)
+    assert model.replans[0].latency_s > 0.0
+    assert logic.met[0] <= model.met[0] + 1e-9
+    # evasions are free too
+    evading, recheck, _ = _run(DRIVE_AT, clock="instant")
+    assert evading.evasion_records and all(r.latency_s == 0.0
+                                           for r in evading.evasion_records)
+    assert recheck.robot_at_fault == 0
+    with pytest.raises(ValueError, match="instant"):
+        ClosedLoopOptions(clock="wall")

@@ -80,7 +80,7 @@ QUICK_TRIALS = 1
 QUICK_TIME_LIMIT_S = 8.0
 DEFAULT_OUT = "experiments/results/latest"
 # The closed loop's replan latency clocks (highfive.systems.closed_loop.CLOCKS).
-CLOCKS = ("measured", "model")
+CLOCKS = ("measured", "model", "instant")
 DEFAULT_CLOCK = "measured"
 # --scenario value that selects no built-in scenario (only the --scenario-file files).
 NO_SCENARIO = "none"
@@ -129,7 +129,8 @@ def parse_args(argv):
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--clock", default=DEFAULT_CLOCK, choices=CLOCKS,
                    help="closed-loop scenarios (dynamic): replan latency = the replan's "
-                        "wall time (measured) or the deterministic cost model (model); "
+                        "wall time (measured), the deterministic cost model (model) or 0 "
+                        "(instant: the bound of an infinitely fast planner); "
                         f"default {DEFAULT_CLOCK}")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="local worker processes (default: one per core)")

@@ -28,14 +28,16 @@ At every tick t the planner:
    will be working on then; it runs RRT* on a fresh planning problem built from the
    latest predictions, with the learned cache of the previous replans carried over,
    until its first verified solution or its iteration budget (the same search for
-   every checker and both clocks; a wall-clock limit far above it is only a guard).
+   every checker and every clock; a wall-clock limit far above it is only a guard).
 
 The plan's latency d is the wall time of building the problem, the IK and RRT*
-(``clock="measured"``) or the :class:`CostModel` of the work done (``clock="model"``,
-deterministic: the same seed gives the same run on any machine load). Simulated time
+(``clock="measured"``), the :class:`CostModel` of the work done (``clock="model"``,
+deterministic: the same seed gives the same run on any machine load), or zero
+(``clock="instant"``: an infinitely fast planner with the same search, deterministic;
+the bound no checker can beat, which tells what latency costs a run). Simulated time
 never stands still: the robot keeps following its current trajectory while a plan is
 computed, and nothing a plan decides takes effect before t0 + d. An evasion is charged
-the same way (its wall time, or ``CostModel.evasion_s``): its motion starts
+the same way (its wall time, ``CostModel.evasion_s``, or zero): its motion starts
 ``EvasionOptions.delay_s`` after the tick that computes it, and it is not used when its
 latency is longer than that.
 """
@@ -67,7 +69,7 @@ from highfive.scene.model import Scenario
 from highfive.space import wrap_angle
 from highfive.systems.planner_system import make_trajectory
 
-CLOCKS = ("measured", "model")
+CLOCKS = ("measured", "model", "instant")
 RECHECK_EDGE_STEP = 0.005  # C-space metric units between re-checked configurations
 RECHECK_TIME_STEP_S = 0.01  # scene seconds between re-checked configurations
 RECHECK_INFLUENCE_M = 0.25  # clearances are computed up to this distance, metres
@@ -165,7 +167,8 @@ class ClosedLoopOptions:
     """Tunables of the closed loop (seconds are scene seconds).
 
     Attributes:
-        clock: ``measured`` (latency = wall time) or ``model`` (:class:`CostModel`).
+        clock: ``measured`` (latency = wall time), ``model`` (:class:`CostModel`) or
+            ``instant`` (latency 0).
         tick_s: period of observation, validity check and plan delivery.
         replan_period_s: a periodic replan starts at most this long after the last one.
         commit_s: a plan starts from the robot's state this far ahead of the time it
@@ -174,9 +177,9 @@ class ClosedLoopOptions:
         check_step_s: seconds between the configurations of a validity check.
         max_time_s: the run stops at this scene time if missions remain.
         planner: RRT* tunables of one replan. Its ``max_iterations`` is the replan's
-            budget under both clocks (the same search for every checker: a faster
+            budget under every clock (the same search for every checker: a faster
             checker fails faster); ``time_limit_s`` is only a wall-clock guard far above
-            it (``measured``), replaced by ``model_time_limit_s`` with the ``model``
+            it (``measured``), replaced by ``model_time_limit_s`` with the other
             clock so that only the iterations (or the first solution) stop the planner.
         max_budget_doublings: while the robot stands still without a plan, each failed
             plan doubles the next one's budgets (guard and iterations), at most this
@@ -185,7 +188,8 @@ class ClosedLoopOptions:
             doubling only delayed the plan that follows the way's reopening.
         path_reuse: probability that an RRT* sample is a knot of the current trajectory
             still ahead for the mission being replanned (ERRT's waypoint cache); 0: off.
-        model_time_limit_s: the planner's wall-clock guard with the ``model`` clock.
+        model_time_limit_s: the planner's wall-clock guard with the ``model`` and ``instant``
+            clocks.
         n_goals: IK goal configurations per mission (computed once per mission).
         prediction: margins and horizon bands of the predictions.
         cost_model: the ``model`` clock.
@@ -339,7 +343,7 @@ class EvasionRecord:
 
     Attributes:
         t_start: scene time of the tick that computed it.
-        latency_s: its latency on the run's clock (wall time or ``CostModel.evasion_s``).
+        latency_s: its latency on the run's clock (wall time, ``CostModel.evasion_s`` or 0).
         outcome: see above.
         displacement_m: (dx, dy) of the chosen base displacement, metres (None: none).
         t_impact: the first time at which the hold was predicted to collide.
@@ -704,7 +708,8 @@ class ClosedLoopPlanner:
             if chosen is not None:
                 break
         wall = time.perf_counter() - wall0
-        latency = options.cost_model.evasion_s if options.clock == "model" else wall
+        latency = {"model": options.cost_model.evasion_s, "instant": 0.0}.get(options.clock,
+                                                                             wall)
         self._evasion_busy_until = t + latency
         record = EvasionRecord(t, float(latency), "none valid", t_impact=float(t_impact),
                                candidates=candidates, full_checks=full_checks, wall_s=wall)
@@ -805,7 +810,7 @@ class ClosedLoopPlanner:
         planner_options = replace(options.planner,
                                   time_limit_s=options.planner.time_limit_s * growth,
                                   max_iterations=int(options.planner.max_iterations * growth))
-        if options.clock == "model":  # only the iterations stop it (deterministic)
+        if options.clock != "measured":  # only the iterations stop it (deterministic)
             planner_options = replace(planner_options, time_limit_s=options.model_time_limit_s)
         k = self._plans_of_mission.get(mission, 0)
         self._plans_of_mission[mission] = k + 1
@@ -824,6 +829,8 @@ class ClosedLoopPlanner:
             latency = options.cost_model.latency(goals=new_goals, iterations=result.iterations,
                                                  exact_checks=exact_checks,
                                                  cache_queries=queries)
+        elif options.clock == "instant":
+            latency = 0.0
         else:
             latency = wall
         record = ReplanRecord(t, float(latency), reason, mission=mission,
