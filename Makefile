@@ -9,13 +9,21 @@ STAMP := $(VENV)/.installed
 DEBS := graphviz chromium
 export MPLBACKEND := Agg
 
-.PHONY: test compare venv debs lint clean figures diagrams
+.PHONY: test compare venv debs lint clean figures diagrams bytecode
 
 $(STAMP): pyproject.toml setup.py highfive/collision/_ckernels.c highfive/collision/_cregions.c highfive/planning/_cnear.c
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m compileall -q highfive
 	@touch $(STAMP)
+
+# The package's bytecode, written even where PYTHONDONTWRITEBYTECODE is set (an editable
+# install is not compiled by pip): without it every process compiles every module it
+# imports again, which costs a one-shot `python -m highfive.plan` about 0.07 s. Only
+# changed modules are rewritten.
+bytecode: $(STAMP)
+	@$(PY) -m compileall -q highfive
 
 venv: $(STAMP)
 
@@ -36,7 +44,7 @@ lint: $(STAMP)
 test: $(STAMP) debs lint
 	$(PY) -m pytest -p no:cacheprovider
 
-compare: $(STAMP) debs
+compare: $(STAMP) debs bytecode
 	$(PY) -m highfive.experiments.compare --out experiments/results/latest
 
 diagrams: $(STAMP) debs
