@@ -273,6 +273,44 @@ def test_env_bounds_is_identical():
         identical(ckernels.env_bounds(*args), kernels.env_bounds(*args), "raw segments")
 
 
+@pytest.mark.parametrize("name", ["arch", "rooms", "missions", "dynamic"])
+def test_chunked_env_bounds_equal_the_loop_over_every_obstacle(name):
+    """The static bounds skip whole chunks of 8 obstacles on their box gap
+    (``hf_chunk_boxes``): bit for bit the bounds of the loop over every obstacle, on the
+    scenes' own obstacles, for random configurations, for configurations within a few
+    millimetres of contact (where the gap tests decide) and for obstacles shifted so that
+    the robot's segments touch their boxes; at every influence the bounds use."""
+    rng = np.random.default_rng(11)
+    bound = ClearanceBound(resolve(generate(name, 0)), PAIRS)
+    kinds, centers, rot, size, ext = bound._flat(bound.static)
+    assert len(kinds) > 8  # more than one chunk
+    Q = random_configs(rng, 4000)
+    P0, P1 = ckernels.capsule_segments(Q, L0, *DH)
+    for influence in (1.0, bound.influence, 0.05, 10.0):
+        args = (P0, P1, CAPSULE_RADIUS, kinds, centers, False, rot, size, ext, influence)
+        chunked = ckernels.env_bounds(*args)
+        out = np.empty_like(chunked)
+        _ckernels.env_bounds(*args, out, False)
+        identical(chunked, out, f"{name} influence {influence}")
+    # near contact: keep the configurations whose bound is small, move them a little
+    near = Q[(chunked < 0.01).any(axis=1) & (chunked > -0.01).all(axis=1)]
+    assert len(near) > 20
+    Qn = np.repeat(near, 20, axis=0) + rng.normal(size=(20 * len(near), 7)) * 1e-3
+    P0, P1 = ckernels.capsule_segments(Qn, L0, *DH)
+    # obstacles whose box face passes through a body's segment end (gap exactly 0) or
+    # sits one capsule radius from it
+    shifted = centers.copy()
+    for k in range(0, len(kinds), 5):
+        i, b = rng.integers(len(Qn)), rng.integers(6)
+        shifted[0, k, 0] = P0[i, b, 0] + ext[k, 0] + CAPSULE_RADIUS[b] * rng.integers(2)
+    for cen in (centers, shifted):
+        args = (P0, P1, CAPSULE_RADIUS, kinds, cen, False, rot, size, ext, 1.0)
+        chunked = ckernels.env_bounds(*args)
+        out = np.empty_like(chunked)
+        _ckernels.env_bounds(*args, out, False)
+        identical(chunked, out, f"{name} near contact")
+
+
 def c_kernels(monkeypatch):
     """Make the callers in bounds.py and cache.py use the C kernels."""
     for name in ("env_bounds", "self_bounds", "capsule_segments", "cert_slack",
@@ -618,7 +656,7 @@ def test_bad_input_errors():
         with pytest.raises(error, match=match):
             ckernels.region_pairs(*bad)
         assert not hit.any() and (which == -1).all()
-    with pytest.raises(TypeError, match="takes exactly"):
+    with pytest.raises(TypeError, match="takes at least 11 arguments"):
         _ckernels.env_bounds(*_env_args()[:10])
 
 

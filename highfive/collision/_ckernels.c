@@ -225,16 +225,55 @@ static inline double hf_seg_box(const double *p, const double *q, const double *
     return best;
 }
 
+/* Obstacles are visited in chunks of HF_CHUNK consecutive indices. A chunk's box
+ * (hf_chunk_boxes) holds the boxes (center +- ext) of its obstacles, widened by
+ * HF_CHUNK_SLACK metres on every side. A chunk whose box gap is not below the best
+ * bound so far is skipped whole: every obstacle in it would have been skipped by its own
+ * gap test, so the bounds are bit-identical to visiting every obstacle (the numba
+ * kernel's loop). Why: per axis, the chunk's terms are (lo - SLACK) - hi_body and
+ * lo_body - (hi + SLACK), where lo is the smallest of the obstacles' c - e exactly as
+ * their own test computes it, and rounding is monotone, so the first is <= the
+ * obstacle's c - e - hi_body; the second differs from the obstacle's lo_body - c - e by
+ * the SLACK less at most a few ulps of coordinates of at most ~1e5 m (~1e-11 m), so it
+ * is smaller too; max(., 0), squares and sums keep the order. tests/test_ckernels.py
+ * checks the bounds against the unchunked loop. */
+#define HF_CHUNK 8
+#define HF_CHUNK_SLACK 1e-9
+
+static Py_ssize_t hf_num_chunks(Py_ssize_t K) { return (K + HF_CHUNK - 1) / HF_CHUNK; }
+
+/* box (hf_num_chunks(K), 6): per chunk the lower and upper corners (see above) of the
+ * obstacles' boxes; centers (K, 3), ext (K, 3). */
+static void hf_chunk_boxes(Py_ssize_t K, const double *centers, const double *ext,
+                           double *box)
+{
+    for (Py_ssize_t c0 = 0, c = 0; c0 < K; c0 += HF_CHUNK, c++) {
+        Py_ssize_t c1 = c0 + HF_CHUNK < K ? c0 + HF_CHUNK : K;
+        double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+        for (Py_ssize_t k = c0; k < c1; k++)
+            for (int a = 0; a < 3; a++) {
+                lo[a] = hf_min(lo[a], centers[k * 3 + a] - ext[k * 3 + a]);
+                hi[a] = hf_max(hi[a], centers[k * 3 + a] + ext[k * 3 + a]);
+            }
+        for (int a = 0; a < 3; a++) {
+            box[c * 6 + a] = lo[a] - HF_CHUNK_SLACK;
+            box[c * 6 + 3 + a] = hi[a] + HF_CHUNK_SLACK;
+        }
+    }
+}
+
 /* env_bounds: (n, nb) lower bounds on body-obstacle distance, branch and bound over the
  * obstacles in index order (an obstacle whose bounding-box gap is not below the best
- * bound so far is skipped), exactly as the numba kernel.
+ * bound so far is skipped), exactly as the numba kernel; with ``box``
+ * (hf_chunk_boxes of the obstacles; only with per_config 0) whole chunks are skipped
+ * the same way, with the same results.
  *   P0, P1 (n, nb, 3); cap (nb,); kinds (K,); centers (n if per_config else 1, K, 3);
  *   rot (K, 3, 3); size (K, 3); ext (K, 3); out (n, nb). */
 static void hf_env_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const double *P0,
                           const double *P1, const double *cap, const int64_t *kinds,
                           const double *centers, int per_config, const double *rot,
                           const double *size, const double *ext, double influence,
-                          double *out)
+                          const double *box, double *out)
 {
     double alpha[6], beta[6], a0[3], a1[3], c[3];
     for (Py_ssize_t i = 0; i < n; i++) {
@@ -250,37 +289,48 @@ static void hf_env_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const doubl
             double hiy = hf_max(p[1], q[1]) + r;
             double hiz = hf_max(p[2], q[2]) + r;
             double best = influence;
-            for (Py_ssize_t k = 0; k < K; k++) {
-                const double *ek = ext + k * 3;
-                double cx = cen[k * 3 + 0];
-                double cy = cen[k * 3 + 1];
-                double cz = cen[k * 3 + 2];
-                double gx = hf_max(hf_max(cx - ek[0] - hix, lox - cx - ek[0]), 0.0);
-                double gy = hf_max(hf_max(cy - ek[1] - hiy, loy - cy - ek[1]), 0.0);
-                double gz = hf_max(hf_max(cz - ek[2] - hiz, loz - cz - ek[2]), 0.0);
-                if (best <= 0.0 || gx * gx + gy * gy + gz * gz >= best * best)
-                    continue;
-                c[0] = cx;
-                c[1] = cy;
-                c[2] = cz;
-                const double *Rk = rot + k * 9;
-                const double *sk = size + k * 3;
-                int64_t kind = kinds[k];
-                double d;
-                if (kind == HF_BOX) {
-                    d = hf_seg_box(p, q, c, Rk, sk, alpha, beta);
-                } else if (kind == HF_SPHERE) {
-                    d = hf_point_seg(c, p, q) - sk[0];
-                } else { /* cylinder: its axis segment (as numba: any other kind too) */
-                    for (int a = 0; a < 3; a++) {
-                        a0[a] = c[a] - Rk[a * 3 + 2] * sk[1];
-                        a1[a] = c[a] + Rk[a * 3 + 2] * sk[1];
-                    }
-                    d = hf_seg_seg(p, q, a0, a1) - sk[0];
+            for (Py_ssize_t c0 = 0; c0 < K; c0 += HF_CHUNK) {
+                Py_ssize_t c1 = c0 + HF_CHUNK < K ? c0 + HF_CHUNK : K;
+                if (box) {
+                    const double *bx = box + (c0 / HF_CHUNK) * 6;
+                    double gx = hf_max(hf_max(bx[0] - hix, lox - bx[3]), 0.0);
+                    double gy = hf_max(hf_max(bx[1] - hiy, loy - bx[4]), 0.0);
+                    double gz = hf_max(hf_max(bx[2] - hiz, loz - bx[5]), 0.0);
+                    if (best <= 0.0 || gx * gx + gy * gy + gz * gz >= best * best)
+                        continue;
                 }
-                d = d - r - 1e-9;
-                if (d < best)
-                    best = d;
+                for (Py_ssize_t k = c0; k < c1; k++) {
+                    const double *ek = ext + k * 3;
+                    double cx = cen[k * 3 + 0];
+                    double cy = cen[k * 3 + 1];
+                    double cz = cen[k * 3 + 2];
+                    double gx = hf_max(hf_max(cx - ek[0] - hix, lox - cx - ek[0]), 0.0);
+                    double gy = hf_max(hf_max(cy - ek[1] - hiy, loy - cy - ek[1]), 0.0);
+                    double gz = hf_max(hf_max(cz - ek[2] - hiz, loz - cz - ek[2]), 0.0);
+                    if (best <= 0.0 || gx * gx + gy * gy + gz * gz >= best * best)
+                        continue;
+                    c[0] = cx;
+                    c[1] = cy;
+                    c[2] = cz;
+                    const double *Rk = rot + k * 9;
+                    const double *sk = size + k * 3;
+                    int64_t kind = kinds[k];
+                    double d;
+                    if (kind == HF_BOX) {
+                        d = hf_seg_box(p, q, c, Rk, sk, alpha, beta);
+                    } else if (kind == HF_SPHERE) {
+                        d = hf_point_seg(c, p, q) - sk[0];
+                    } else { /* cylinder: its axis segment (as numba: any other kind too) */
+                        for (int a = 0; a < 3; a++) {
+                            a0[a] = c[a] - Rk[a * 3 + 2] * sk[1];
+                            a1[a] = c[a] + Rk[a * 3 + 2] * sk[1];
+                        }
+                        d = hf_seg_seg(p, q, a0, a1) - sk[0];
+                    }
+                    d = d - r - 1e-9;
+                    if (d < best)
+                        best = d;
+                }
             }
             out[i * nb + b] = best;
         }
@@ -719,6 +769,7 @@ typedef struct {
     const double *cap;
     const int64_t *kinds;
     const double *centers, *rot, *size, *ext;
+    const double *chunks; /* hf_chunk_boxes of the static obstacles */
     const int64_t *mkinds;
     const double *mrot, *msize, *mext;
     const int64_t *pairs;
@@ -867,11 +918,11 @@ static int hf_probe(const HfEdgePass *X, Py_ssize_t i, Py_ssize_t k)
                         X->dh_joint, P0, P1);
     double *env = X->env + k * nb, *mov = X->moving + k * M * nb, *sb = X->self_ + k * P;
     hf_env_bounds(1, nb, X->K, P0, P1, X->cap, X->kinds, X->centers, 0, X->rot, X->size,
-                  X->ext, X->influence, env);
+                  X->ext, X->influence, X->chunks, env);
     for (Py_ssize_t m = 0; m < M; m++)
         hf_env_bounds(1, nb, 1, P0, P1, X->cap, X->mkinds + m, X->pos + (i * M + m) * 3, 0,
                       X->mrot + m * 9, X->msize + m * 3, X->mext + m * 3, X->influence,
-                      mov + m * nb);
+                      NULL, mov + m * nb);
     hf_self_bounds(1, nb, P, P0, P1, X->cap, X->pairs, X->influence, sb);
     /* _proved_free: every bound above the margin */
     int ok = 1;
@@ -1235,15 +1286,15 @@ fail:
 static PyObject *py_env_bounds(PyObject *self, PyObject *args)
 {
     PyObject *o[10];
-    int per_config;
+    int per_config, chunked = 1;
     double influence;
     Bufs B;
     B.fn = "env_bounds";
     B.n = 0;
     double *P0, *P1, *cap, *centers, *rot, *size, *ext, *out;
     int64_t *kinds;
-    if (!PyArg_ParseTuple(args, "OOOOOpOOOdO:env_bounds", &o[0], &o[1], &o[2], &o[3], &o[4],
-                          &per_config, &o[5], &o[6], &o[7], &influence, &o[8]))
+    if (!PyArg_ParseTuple(args, "OOOOOpOOOdO|p:env_bounds", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &per_config, &o[5], &o[6], &o[7], &influence, &o[8], &chunked))
         return NULL;
     TAKE(P0, o[0], "P0", 'd', 3, 0);
     TAKE(P1, o[1], "P1", 'd', 3, 0);
@@ -1263,8 +1314,18 @@ static PyObject *py_env_bounds(PyObject *self, PyObject *args)
         || SHAPE(5, "rot", "(K, 3, 3)", K, 3, 3) || SHAPE(6, "size", "(K, 3)", K, 3)
         || SHAPE(7, "ext", "(K, 3)", K, 3) || SHAPE(8, "out", "(n, nb)", n, nb))
         goto fail;
+    double *box = NULL;
+    if (chunked && !per_config && K > HF_CHUNK) {
+        box = PyMem_Malloc((size_t)hf_num_chunks(K) * 6 * sizeof(double));
+        if (!box) {
+            PyErr_NoMemory();
+            goto fail;
+        }
+        hf_chunk_boxes(K, centers, ext, box);
+    }
     hf_env_bounds(n, nb, K, P0, P1, cap, kinds, centers, per_config, rot, size, ext,
-                  influence, out);
+                  influence, box, out);
+    PyMem_Free(box);
     bufs_release(&B);
     Py_RETURN_NONE;
 fail:
@@ -1790,7 +1851,8 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     }
     /* pos (m, M, 3), cD (m, nb), cDS (m, P), cRXY (m,), cDM (m, M, nb) */
     size_t per_point = (size_t)(M * 3 + nb + P + 1 + M * nb);
-    double *big = PyMem_Malloc(((size_t)m * per_point + 1) * sizeof(double));
+    size_t nchunk = (size_t)hf_num_chunks(K) * 6;
+    double *big = PyMem_Malloc(((size_t)m * per_point + nchunk + 1) * sizeof(double));
     und = PyMem_Malloc(((size_t)m + 1) * sizeof(int64_t));
     if (!big || !und) {
         PyMem_Free(big);
@@ -1816,6 +1878,8 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     X.cDS = X.cD + (size_t)m * nb;
     X.cRXY = X.cDS + (size_t)m * P;
     X.cDM = X.cRXY + m;
+    hf_chunk_boxes(K, centers, ext, X.cDM + (size_t)m * M * nb);
+    X.chunks = X.cDM + (size_t)m * M * nb;
     X.und = und;
     X.R = R.G ? &R : NULL;
     X.rstride = (int64_t)rstride;
@@ -1916,7 +1980,8 @@ static PyMethodDef methods[] = {
     {"_seg_box", py_seg_box, METH_VARARGS,
      "_seg_box(p, q, c, R, h, alpha, beta) -> bound; alpha, beta (6,) scratch, written"},
     {"env_bounds", py_env_bounds, METH_VARARGS,
-     "env_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, influence, out)"},
+     "env_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, influence, out, "
+     "chunked=True)"},
     {"self_bounds", py_self_bounds, METH_VARARGS,
      "self_bounds(P0, P1, cap, pairs, influence, out)"},
     {"cert_slack", py_cert_slack, METH_VARARGS,
