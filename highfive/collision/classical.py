@@ -124,6 +124,12 @@ class ClassicalChecker:
             implicit_context_parallelism=Parallelism(self.threads))
         self.is_static = not self.model.moving
         self._query_context = self.model.diagram.CreateDefaultContext()
+        # its plant and SceneGraph handles, looked up once (pybind calls of microseconds
+        # each, at every witness query)
+        plant, sg = self.model.plant, self.model.diagram.scene_graph()
+        self._query_handles = (plant, plant.GetMyMutableContextFromRoot(self._query_context),
+                               sg.get_query_output_port(),
+                               sg.GetMyContextFromRoot(self._query_context))
         # the checker's collision filters apply to this context too
         self._fallback_context = self.checker.MakeStandaloneModelContext()
         self._pairs = None
@@ -309,12 +315,9 @@ class ClassicalChecker:
     # --- richer queries ----------------------------------------------------------------
 
     def _set_query_positions(self, q, t):
-        plant = self.model.plant
-        plant_context = plant.GetMyMutableContextFromRoot(self._query_context)
+        plant, plant_context, port, sg_context = self._query_handles
         plant.SetPositions(plant_context, self.model.full_positions(q, t)[0])
-        sg = self.model.diagram.scene_graph()
-        sg_context = sg.GetMyContextFromRoot(self._query_context)
-        return sg.get_query_output_port().Eval(sg_context)
+        return port.Eval(sg_context)
 
     def witnesses(self, q, t: float = 0.0) -> list[Witness]:
         """Every robot contact at q (robot-obstacle and self), deepest first."""

@@ -8,6 +8,7 @@ its position lives in the plant's generalised positions and can be set for any t
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from pydrake.geometry import Box, Cylinder, Sphere
@@ -61,11 +62,13 @@ class SceneModel:
     geometry_names: dict = field(default_factory=dict)  # GeometryId -> primitive name
     robot_body_indices: dict = field(default_factory=dict)  # BodyIndex -> body name
 
-    @property
+    # looked up once: each pybind call costs microseconds, and full_positions runs at
+    # every exact check (the diagram is built and finalized before the model exists)
+    @cached_property
     def plant(self):
         return self.diagram.plant()
 
-    @property
+    @cached_property
     def num_positions(self) -> int:
         return self.plant.num_positions()
 
