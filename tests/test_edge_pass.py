@@ -124,6 +124,23 @@ def compare(checker, scene, A, B, t_a, t_b, stats):
         rows = cert_rows(cache, ids[ids >= 0])
         for k in rows:
             identical(rows[k], ref_rows[k], f"certificate column {k}")
+        # the compiled append (CSpaceCache.append_proved_probes) writes the same rows,
+        # born and the clock included, or declines (then the cap may evict)
+        appended = snapshot(cache)
+        restore(cache, snap)
+        k = cache.append_proved_probes(got.points, got.times, got.probe, got.proved, got.env,
+                                       got.moving, got.self_)
+        if k is None:
+            assert snap[1] + len(got.probe) > cache.max_certificates
+            stats["declined"] += 1
+        else:
+            assert k == int(got.proved[got.probe].sum())
+            assert (cache.certs.n, cache._clock) == (appended[1], appended[3])
+            for name, col in appended[0].items():
+                identical(cache.certs.cols[name][:cache.certs.n], col[:appended[1]],
+                          f"compiled append, column {name}")
+            stats["compiled_appends"] += k
+        restore(cache, appended)
         # today's inner test against the appended ids, from edge_pass's probes
         und = np.flatnonzero(~want["end_free"])
         cert = np.full(got.points.shape[0], -1, dtype=np.int64)
@@ -226,11 +243,13 @@ def test_edge_pass_equals_todays_path(scenarios, name):
     warm(checker, rng, moving)
     assert checker.cache.num_certificates > 0
     scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
-    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free"], 0)
+    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free",
+                           "declined", "compiled_appends"], 0)
     for A, B, t_a, t_b in batches(checker.space, rng, moving, 36):
         compare(checker, scene, A, B, t_a, t_b, stats)
-    # the comparison exercised every kind of verdict
+    # the comparison exercised every kind of verdict, and the compiled append
     assert stats["end_free"] > 0 and stats["proved"] > 0 and stats["inner_free"] > 0, stats
+    assert stats["compiled_appends"] > 0, stats
     assert stats["probes"] > stats["proved"], stats  # some probes not proved
 
 
@@ -263,13 +282,15 @@ def test_edge_pass_two_moving_obstacles_and_round_shapes():
     warm(checker, rng, True, 6)
     scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
     assert scene.wp_n.tolist() == [3, 2]
-    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free"], 0)
+    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free",
+                           "declined", "compiled_appends"], 0)
     for A, B, t_a, t_b in batches(checker.space, rng, True, 24):
         if np.ndim(t_a):
             t_a = t_a * 0.4  # the movers' trajectories span 0..8 s
             t_b = t_b * 0.4
         compare(checker, scene, A, B, t_a, t_b, stats)
     assert stats["proved"] > 0 and stats["inner_free"] > 0, stats
+    assert stats["compiled_appends"] > 0, stats  # with two moving obstacles' positions
 
 
 def test_edge_pass_no_edges(box_scenario):
@@ -287,11 +308,13 @@ def test_edge_pass_with_eviction(box_scenario):
     rng = np.random.default_rng(3)
     warm(checker, rng, False, 4)
     scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
-    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free"], 0)
+    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free",
+                           "declined", "compiled_appends"], 0)
     before = checker.cache.evicted_certificates
     for A, B, t_a, t_b in batches(checker.space, rng, False, 24):
         compare(checker, scene, A, B, t_a, t_b, stats)
     assert checker.cache.evicted_certificates > before
+    assert stats["declined"] > 0, stats  # near the cap the path that evicts
 
 
 @pytest.mark.parametrize("stride", [0, 1, 2, 7])
@@ -301,7 +324,8 @@ def test_edge_pass_strides(box_scenario, stride):
     rng = np.random.default_rng(11 + stride)
     warm(checker, rng, False, 3)
     scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
-    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free"], 0)
+    stats = dict.fromkeys(["points", "end_free", "probes", "proved", "inner_free",
+                           "declined", "compiled_appends"], 0)
     for A, B, t_a, t_b in batches(checker.space, rng, False, 12):
         compare(checker, scene, A, B, t_a, t_b, stats)
     assert (stats["probes"] == 0) == (stride == 0)
@@ -479,3 +503,24 @@ if __name__ == "__main__":
     for scenario in ("rooms", "missions"):
         for near in (False, True):
             timing(scenario, near=near)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_compiled_certificate_appends_give_the_same_store(scenarios, name):
+    """``CachedChecker.C_APPEND``: the edge pass's proved probes and the end certificates
+    appended in C (``CSpaceCache.append_proved_probes``) leave the certificate store
+    exactly as ``_add_certificates`` does (every column, the ids, the clock), and the
+    verdicts are the same, over a run of RRT-like batches (moving obstacles on missions)."""
+    checkers = []
+    for compiled in (False, True):
+        checker = CachedChecker(scenarios[name], free_space=True)
+        checker.C_APPEND = compiled
+        checkers.append(checker)
+    rng = np.random.default_rng(21)
+    for A, B, t_a, t_b in batches(checkers[0].space, rng, not checkers[0].is_static, 30):
+        free = [c.are_edges_free(A, B, t_a, t_b) for c in checkers]
+        identical(free[1], free[0], "edge verdicts")
+    old, new = (c.cache for c in checkers)
+    assert new.certs.n == old.certs.n > 0 and new._clock == old._clock
+    for col in old.certs.cols:
+        identical(new.certs[col], old.certs[col], f"certificate column {col}")

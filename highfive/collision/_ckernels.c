@@ -1968,6 +1968,129 @@ fail:
     return NULL;
 }
 
+/* append_certificates(S, D, DS, RXY, DM, REF, T0, HITS, BORN, n, limit, clock, points,
+ * times, probe, proved, env, moving, self_, ref, margin) -> appended (-1: none, over the
+ * limit): the proved probes of an edge pass become certificates, appended in probe order
+ * at rows n, n + 1, ... of the certificate store's columns (CSpaceCache.certs, cap rows),
+ * with the values CSpaceCache.add_certificates gives them: s the point, d = env - margin,
+ * d_moving = moving - margin (inf without moving obstacles), d_self = self_ - margin,
+ * r_xy the smallest of d and d_moving, ref the moving obstacles' positions at the point's
+ * time (ref (P, M, 3); 0 without moving obstacles), t0 the point's time, hits 0, born
+ * clock + 1, clock + 2, ... Nothing is written when n + (proved probes) exceeds limit or
+ * the store's rows (the caller then takes the path that evicts first).
+ *   S (cap, 7); D (cap, nb); DS (cap, P); RXY, T0 (cap,); DM (cap, Mm, nb); REF (cap, Mm,
+ *   3) with Mm = max(1, M); HITS, BORN (cap,) int64; points (m, 7); times (m,); probe (k,)
+ *   int64 in [0, m); proved (m,) bool; env (k, nb); moving (k, M, nb); self_ (k, P);
+ *   ref (k, M, 3). */
+enum { AC_S, AC_D, AC_DS, AC_RXY, AC_DM, AC_REF, AC_T0, AC_HITS, AC_BORN, AC_POINTS,
+       AC_TIMES, AC_PROBE, AC_PROVED, AC_ENV, AC_MOVING, AC_SELF, AC_REFIN, AC_NBUF };
+
+static PyObject *py_append_certificates(PyObject *self, PyObject *args)
+{
+    PyObject *o[AC_NBUF];
+    Py_ssize_t n, limit;
+    long long clock;
+    double margin;
+    Bufs B;
+    B.fn = "append_certificates";
+    B.n = 0;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOnnLOOOOOOOOd:append_certificates", &o[AC_S],
+                          &o[AC_D], &o[AC_DS], &o[AC_RXY], &o[AC_DM], &o[AC_REF], &o[AC_T0],
+                          &o[AC_HITS], &o[AC_BORN], &n, &limit, &clock, &o[AC_POINTS],
+                          &o[AC_TIMES], &o[AC_PROBE], &o[AC_PROVED], &o[AC_ENV], &o[AC_MOVING],
+                          &o[AC_SELF], &o[AC_REFIN], &margin))
+        return NULL;
+    double *S, *D, *DS, *RXY, *DM, *REF, *T0, *points, *times, *env, *moving, *self_, *ref;
+    int64_t *hits, *born, *probe;
+    unsigned char *proved;
+    TAKE(S, o[AC_S], "S", 'd', 2, 1);
+    TAKE(D, o[AC_D], "D", 'd', 2, 1);
+    TAKE(DS, o[AC_DS], "DS", 'd', 2, 1);
+    TAKE(RXY, o[AC_RXY], "RXY", 'd', 1, 1);
+    TAKE(DM, o[AC_DM], "DM", 'd', 3, 1);
+    TAKE(REF, o[AC_REF], "REF", 'd', 3, 1);
+    TAKE(T0, o[AC_T0], "T0", 'd', 1, 1);
+    TAKE(hits, o[AC_HITS], "HITS", 'q', 1, 1);
+    TAKE(born, o[AC_BORN], "BORN", 'q', 1, 1);
+    TAKE(points, o[AC_POINTS], "points", 'd', 2, 0);
+    TAKE(times, o[AC_TIMES], "times", 'd', 1, 0);
+    TAKE(probe, o[AC_PROBE], "probe", 'q', 1, 0);
+    TAKE(proved, o[AC_PROVED], "proved", '?', 1, 0);
+    TAKE(env, o[AC_ENV], "env", 'd', 2, 0);
+    TAKE(moving, o[AC_MOVING], "moving", 'd', 3, 0);
+    TAKE(self_, o[AC_SELF], "self_", 'd', 2, 0);
+    TAKE(ref, o[AC_REFIN], "ref", 'd', 3, 0);
+    Py_ssize_t cap = dim(&B, AC_S, 0), nb = dim(&B, AC_D, 1), P = dim(&B, AC_DS, 1);
+    Py_ssize_t Mm = dim(&B, AC_DM, 1), m = dim(&B, AC_POINTS, 0), k = dim(&B, AC_PROBE, 0);
+    Py_ssize_t M = dim(&B, AC_MOVING, 1);
+    if (SHAPE(AC_S, "S", "(cap, 7)", cap, 7) || SHAPE(AC_D, "D", "(cap, nb)", cap, nb)
+        || SHAPE(AC_DS, "DS", "(cap, P)", cap, P) || SHAPE(AC_RXY, "RXY", "(cap,)", cap)
+        || SHAPE(AC_DM, "DM", "(cap, Mm, nb)", cap, Mm, nb)
+        || SHAPE(AC_REF, "REF", "(cap, Mm, 3)", cap, Mm, 3)
+        || SHAPE(AC_T0, "T0", "(cap,)", cap) || SHAPE(AC_HITS, "HITS", "(cap,)", cap)
+        || SHAPE(AC_BORN, "BORN", "(cap,)", cap)
+        || SHAPE(AC_POINTS, "points", "(m, 7)", m, 7) || SHAPE(AC_TIMES, "times", "(m,)", m)
+        || SHAPE(AC_PROVED, "proved", "(m,)", m)
+        || SHAPE(AC_ENV, "env", "(k, nb)", k, nb)
+        || SHAPE(AC_MOVING, "moving", "(k, M, nb) with M = 0 or Mm", k, M, nb)
+        || SHAPE(AC_SELF, "self_", "(k, P)", k, P)
+        || SHAPE(AC_REFIN, "ref", "(k, M, 3)", k, M, 3))
+        goto fail;
+    if (M != 0 && M != Mm) {
+        PyErr_Format(PyExc_ValueError, "append_certificates(): moving has %zd obstacles, "
+                     "the store %zd", M, Mm);
+        goto fail;
+    }
+    if (n < 0 || n > cap) {
+        PyErr_Format(PyExc_ValueError, "append_certificates(): n = %zd is not in [0, %zd]",
+                     n, cap);
+        goto fail;
+    }
+    if (indices_ok(&B, probe, k, 1, 0, m, "probe", "a point of the pass"))
+        goto fail;
+    Py_ssize_t count = 0;
+    for (Py_ssize_t j = 0; j < k; j++)
+        count += proved[probe[j]] != 0;
+    if (n + count > limit || n + count > cap) {
+        bufs_release(&B);
+        return PyLong_FromSsize_t(-1);
+    }
+    Py_ssize_t row = n;
+    for (Py_ssize_t j = 0; j < k; j++) {
+        Py_ssize_t i = probe[j];
+        if (!proved[i])
+            continue;
+        memcpy(S + row * 7, points + i * 7, 7 * sizeof(double));
+        double r = INFINITY;
+        for (Py_ssize_t b = 0; b < nb; b++) {
+            D[row * nb + b] = env[j * nb + b] - margin;
+            r = hf_min(r, D[row * nb + b]);
+        }
+        for (Py_ssize_t mm = 0; mm < Mm; mm++)
+            for (Py_ssize_t b = 0; b < nb; b++) {
+                double v = M ? moving[(j * M + mm) * nb + b] - margin : INFINITY;
+                DM[(row * Mm + mm) * nb + b] = v;
+                if (M)
+                    r = hf_min(r, v);
+            }
+        for (Py_ssize_t a = 0; a < P; a++)
+            DS[row * P + a] = self_[j * P + a] - margin;
+        RXY[row] = r;
+        for (Py_ssize_t mm = 0; mm < Mm; mm++)
+            for (int a = 0; a < 3; a++)
+                REF[(row * Mm + mm) * 3 + a] = M ? ref[(j * M + mm) * 3 + a] : 0.0;
+        T0[row] = times[i];
+        hits[row] = 0;
+        born[row] = (int64_t)clock + 1 + (row - n);
+        row++;
+    }
+    bufs_release(&B);
+    return PyLong_FromSsize_t(count);
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"_point_seg_sq", py_point_seg_sq, METH_VARARGS,
      "_point_seg_sq(x, y, z, px, py, pz, dx, dy, dz) -> squared point-segment distance"},
@@ -2004,6 +2127,11 @@ static PyMethodDef methods[] = {
      "hit_point) "
      "-> (m, probes): the cached-free edge check up to Drake's step (see "
      "highfive/collision/ckernels.py)"},
+    {"append_certificates", py_append_certificates, METH_VARARGS,
+     "append_certificates(S, D, DS, RXY, DM, REF, T0, HITS, BORN, n, limit, clock, points, "
+     "times, probe, proved, env, moving, self_, ref, margin) -> appended (-1: over the "
+     "limit, nothing written): an edge pass's proved probes appended to the certificate "
+     "store"},
     {"region_hits", py_region_hits, METH_VARARGS,
      "region_hits(Q, pos, continuous, grid_f, grid_i, grid_moving, starts, start_offsets, "
      "entries, entry_offsets, region_s, region_tau, region_A, region_b, region_c, "

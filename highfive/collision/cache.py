@@ -873,6 +873,44 @@ class CSpaceCache:
         # indexed lazily, when certified_free needs the index (edges test known ids)
         return ids
 
+    def append_proved_probes(self, points, times, probe, proved, env, moving, self_
+                             ) -> int | None:
+        """The proved probes of an edge pass as certificates, appended in C.
+
+        The rows :meth:`add_certificates` appends for ``Q = points[probe]``, rows
+        ``proved[probe]``, ``D = env``, ``d_self = self_``, ``d_moving = moving`` (None
+        without moving obstacles) and ``t0 = times[probe]``, bit for bit
+        (``tests/test_edge_pass.py``), without numpy's per-call costs. Returns how many
+        were appended, or None, with nothing done, when they would not fit under
+        ``max_certificates``: the caller then calls :meth:`add_certificates`, which
+        evicts first.
+        """
+        from highfive.collision import _ckernels
+
+        C = self.certs
+        k = len(probe)
+        if C.n + k > self.max_certificates:
+            return None  # (possibly) over the cap: the path that evicts
+        while C.n + k > C.cap:
+            C._alloc(C.cap * 2)
+        M = moving.shape[1]
+        if M:
+            t0 = times[probe]
+            ref = np.zeros((k, M, 3))
+            for name, m in self._moving_index.items():
+                ref[:, m] = np.atleast_2d(self.position(name, t0))
+        else:
+            ref = np.zeros((k, 0, 3))
+        c = C.cols
+        added = _ckernels.append_certificates(
+            c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
+            c["hits"], c["born"], C.n, self.max_certificates, self._clock, points, times,
+            probe, proved, env, moving, self_, ref, CERT_MARGIN)
+        assert added >= 0  # C.n + k <= max_certificates and <= cap
+        C.n += added
+        self._clock += added
+        return added
+
     def _evict_certificates(self, target: int) -> None:
         """Keep the ``target`` certificates with the most hits (ties: the newest)."""
         keep = _keep_mask(self.certs["hits"], self.certs["born"], max(target, 0) / 0.9)

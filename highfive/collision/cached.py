@@ -377,8 +377,16 @@ class CachedChecker:
         start = time.perf_counter()
         env, moving, d_self = self.bound.compiled(Q, tt)
         free = self._proved_free(env, d_self, moving)
-        ids = self._add_certificates(Q, free, env, tt, d_self=d_self,
-                                     d_moving=moving if moving.shape[1] else None)
+        first = self.cache.certs.n
+        added = (self.cache.append_proved_probes(
+            np.ascontiguousarray(Q, dtype=float), np.ascontiguousarray(tt, dtype=float),
+            np.arange(len(Q)), free, env, moving, d_self) if self.C_APPEND else None)
+        if added is None:
+            ids = self._add_certificates(Q, free, env, tt, d_self=d_self,
+                                         d_moving=moving if moving.shape[1] else None)
+        else:  # the same rows, appended in C
+            ids = np.full(len(Q), -1, dtype=np.int64)
+            ids[free] = np.arange(first, first + added)
         self._bound_queries += len(Q)
         self._bound_time += time.perf_counter() - start
         return ids
@@ -567,9 +575,11 @@ class CachedChecker:
             np.add.at(self.cache.regions.cols["hits"], which, 1)
             np.add.at(self._hits_by_body, self.cache.regions["body"][which], 1)
         if len(r.probe):
-            self._add_certificates(r.points[r.probe], r.proved[r.probe], r.env,
-                                   r.times[r.probe], d_self=r.self_,
-                                   d_moving=r.moving if r.moving.shape[1] else None)
+            if (not self.C_APPEND or self.cache.append_proved_probes(
+                    r.points, r.times, r.probe, r.proved, r.env, r.moving, r.self_) is None):
+                self._add_certificates(r.points[r.probe], r.proved[r.probe], r.env,
+                                       r.times[r.probe], d_self=r.self_,
+                                       d_moving=r.moving if r.moving.shape[1] else None)
             self._bound_queries += len(r.probe)
         self._cache_time += time.perf_counter() - start
         self._queries += len(r.points)
@@ -765,6 +775,9 @@ class CachedChecker:
         return free
 
     TRACK_STRIDE = 6
+    # the edge pass's proved probes become certificates in one compiled call
+    # (CSpaceCache.append_proved_probes); False: through _add_certificates (the same rows)
+    C_APPEND = True
     # configuration batches below this size are not looked up in the certificate index
     # (_lookup)
     CERT_INDEX_MIN_BATCH = 64
