@@ -92,3 +92,16 @@ def test_edges_agree_with_dense_point_checks(arch_checker, seed):
     for i in range(len(A)):
         pts = sp.edge_points(A[i], B[i])
         assert verdict[i] == bool(arch_checker.are_configs_free(pts).all())
+
+
+def test_run_starts_and_ends_are_numpys():
+    from highfive.collision.classical import run_ends, run_starts
+
+    rng = np.random.default_rng(0)
+    for e in [np.zeros(0, np.int64), np.array([3]), np.array([1, 1]), np.array([1, 2]),
+              *(np.sort(rng.integers(0, k, n)) for k, n in ((2, 9), (5, 40), (40, 40)))]:
+        if len(e):
+            assert np.array_equal(run_starts(e), np.r_[True, e[1:] != e[:-1]])
+            assert np.array_equal(run_ends(e), np.r_[e[1:] != e[:-1], True])
+        else:
+            assert run_starts(e).shape == run_ends(e).shape == (0,)

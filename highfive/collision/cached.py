@@ -18,7 +18,7 @@ import numpy as np
 
 from highfive.collision.bounds import ClearanceBound
 from highfive.collision.cache import CERT_MARGIN, CSpaceCache, cache_key, per_row
-from highfive.collision.classical import ClassicalChecker, edge_samples
+from highfive.collision.classical import ClassicalChecker, edge_samples, run_starts
 from highfive.collision.protocol import CheckerStats
 from highfive.collision.regions import DEPTH_SHARE, build_regions, compiled_builder
 from highfive.robot.model import BODY_NAMES
@@ -738,9 +738,10 @@ class CachedChecker:
         """
         idx = np.flatnonzero(todo)
         e = edge_index[idx]
-        first = np.r_[True, e[1:] != e[:-1]]
-        group = np.flatnonzero(first)
-        counts = np.diff(np.r_[group, len(idx)])
+        group = np.flatnonzero(run_starts(e))
+        counts = np.empty(len(group), dtype=np.int64)  # np.diff(np.r_[group, len(idx)])
+        counts[:-1] = group[1:] - group[:-1]
+        counts[-1:] = len(idx) - group[-1:]
         rank = np.arange(len(idx)) - np.repeat(group, counts)
         size = np.repeat(counts, counts)
         pending = np.ones(len(idx), dtype=bool)

@@ -292,7 +292,7 @@ class ClassicalChecker:
         if len(points):
             starts = np.searchsorted(edge_index, np.arange(num_edges))
             local = np.arange(len(points)) - starts[edge_index]
-            last = np.r_[edge_index[1:] != edge_index[:-1], True]
+            last = run_ends(edge_index)
             todo = np.ones(len(points), dtype=bool) if skip is None else ~skip
             # a Drake call has a fixed cost: few points go in one round
             rounds = _ROUNDS if todo.sum() > SINGLE_ROUND_POINTS else (1,)
@@ -486,6 +486,26 @@ class ClassicalChecker:
                 dist.append(d)
         return (robots, np.array(others, dtype=np.int64), np.array(is_self, dtype=bool),
                 np.array(dist, dtype=float))
+
+
+def run_starts(e: np.ndarray) -> np.ndarray:
+    """(n,) bool: where a run of equal values of e (n,) starts (``np.r_[True, e[1:] !=
+    e[:-1]]`` without np.r_'s microseconds; empty for an empty e)."""
+    out = np.empty(len(e), dtype=bool)
+    if len(e):
+        out[0] = True
+        np.not_equal(e[1:], e[:-1], out=out[1:])
+    return out
+
+
+def run_ends(e: np.ndarray) -> np.ndarray:
+    """(n,) bool: where a run of equal values of e (n,) ends (``np.r_[e[1:] != e[:-1],
+    True]``)."""
+    out = np.empty(len(e), dtype=bool)
+    if len(e):
+        out[-1] = True
+        np.not_equal(e[1:], e[:-1], out=out[:-1])
+    return out
 
 
 def edge_samples(space: ConfigurationSpace, A, B, t_a=0.0, t_b=None):
