@@ -524,3 +524,24 @@ def test_compiled_certificate_appends_give_the_same_store(scenarios, name):
     assert new.certs.n == old.certs.n > 0 and new._clock == old._clock
     for col in old.certs.cols:
         identical(new.certs[col], old.certs[col], f"certificate column {col}")
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_certify_bounds_equal_the_clearance_bound(scenarios, name):
+    """``ckernels.certify_bounds`` (the end certificates' bounds in one call) gives
+    ``ClearanceBound.compiled``'s bounds and ``_proved_free``'s verdicts bit for bit, at
+    random configurations and at times inside and outside the moving obstacles'
+    trajectories (missions)."""
+    checker = CachedChecker(scenarios[name], free_space=True)
+    rng = np.random.default_rng(4)
+    Q = checker.space.sample(rng, 3000)
+    Q[::7, 2] += 2 * math.pi  # unwrapped yaw
+    t = rng.uniform(-1.0, 40.0, len(Q))
+    env, moving, self_, proved = ckernels.certify_bounds(checker._pass_scene(), Q, t)
+    want = checker.bound.compiled(Q, t)
+    for got, ref, what in zip((env, moving, self_), want, ("env", "moving", "self"),
+                              strict=True):
+        identical(got, ref, what)
+    identical(proved, checker._proved_free(want[0], want[2], want[1]), "proved")
+    assert proved.any() and not proved.all()
+    assert (moving.shape[1] > 0) == (name == "missions")

@@ -1968,6 +1968,143 @@ fail:
     return NULL;
 }
 
+/* certify_bounds(Q, times, l0, dh_d, dh_off, dh_r, dh_alpha, dh_joint, cap, kinds,
+ * centers, rot, size, ext, mkinds, mrot, msize, mext, wp_t, wp_x, wp_n, pairs, influence,
+ * margin, env, moving, self_, proved) -> proved count: the bounds of edge_pass's probes
+ * (hf_probe: the capsules, the static bound with its chunks, each moving obstacle at
+ * its position at the configuration's time interpolated as the pass does, the robot
+ * pairs) at configurations Q (n, 7), and which are proved (every bound above margin).
+ * The values ClearanceBound.compiled and CachedChecker._proved_free give, bit for bit
+ * (tests/test_edge_pass.py).
+ *   env (n, nb), moving (n, M, nb), self_ (n, P), proved (n,) bool: written. */
+enum { CB_Q, CB_T, CB_DHD, CB_DHOFF, CB_DHR, CB_DHALPHA, CB_DHJOINT, CB_CAP, CB_KINDS,
+       CB_CENTERS, CB_ROT, CB_SIZE, CB_EXT, CB_MKINDS, CB_MROT, CB_MSIZE, CB_MEXT, CB_WPT,
+       CB_WPX, CB_WPN, CB_PAIRS, CB_ENV, CB_MOVING, CB_SELF, CB_PROVED, CB_NBUF };
+
+static PyObject *py_certify_bounds(PyObject *self, PyObject *args)
+{
+    PyObject *o[CB_NBUF];
+    double l0, influence, margin;
+    Bufs B;
+    B.fn = "certify_bounds";
+    B.n = 0;
+    double *big = NULL;
+    if (!PyArg_ParseTuple(args, "OOdOOOOOOOOOOOOOOOOOOOddOOOO:certify_bounds", &o[CB_Q],
+                          &o[CB_T], &l0, &o[CB_DHD], &o[CB_DHOFF], &o[CB_DHR], &o[CB_DHALPHA],
+                          &o[CB_DHJOINT], &o[CB_CAP], &o[CB_KINDS], &o[CB_CENTERS], &o[CB_ROT],
+                          &o[CB_SIZE], &o[CB_EXT], &o[CB_MKINDS], &o[CB_MROT], &o[CB_MSIZE],
+                          &o[CB_MEXT], &o[CB_WPT], &o[CB_WPX], &o[CB_WPN], &o[CB_PAIRS],
+                          &influence, &margin, &o[CB_ENV], &o[CB_MOVING], &o[CB_SELF],
+                          &o[CB_PROVED]))
+        return NULL;
+    double *Q, *T, *dh_d, *dh_off, *dh_r, *dh_alpha, *cap, *centers, *rot, *size, *ext;
+    double *mrot, *msize, *mext, *wp_t, *wp_x, *env, *moving, *self_;
+    int64_t *dh_joint, *kinds, *mkinds, *wp_n, *pairs;
+    unsigned char *proved;
+    TAKE(Q, o[CB_Q], "Q", 'd', 2, 0);
+    TAKE(T, o[CB_T], "times", 'd', 1, 0);
+    TAKE(dh_d, o[CB_DHD], "dh_d", 'd', 1, 0);
+    TAKE(dh_off, o[CB_DHOFF], "dh_off", 'd', 1, 0);
+    TAKE(dh_r, o[CB_DHR], "dh_r", 'd', 1, 0);
+    TAKE(dh_alpha, o[CB_DHALPHA], "dh_alpha", 'd', 1, 0);
+    TAKE(dh_joint, o[CB_DHJOINT], "dh_joint", 'q', 1, 0);
+    TAKE(cap, o[CB_CAP], "cap", 'd', 1, 0);
+    TAKE(kinds, o[CB_KINDS], "kinds", 'q', 1, 0);
+    TAKE(centers, o[CB_CENTERS], "centers", 'd', 3, 0);
+    TAKE(rot, o[CB_ROT], "rot", 'd', 3, 0);
+    TAKE(size, o[CB_SIZE], "size", 'd', 2, 0);
+    TAKE(ext, o[CB_EXT], "ext", 'd', 2, 0);
+    TAKE(mkinds, o[CB_MKINDS], "mkinds", 'q', 1, 0);
+    TAKE(mrot, o[CB_MROT], "mrot", 'd', 3, 0);
+    TAKE(msize, o[CB_MSIZE], "msize", 'd', 2, 0);
+    TAKE(mext, o[CB_MEXT], "mext", 'd', 2, 0);
+    TAKE(wp_t, o[CB_WPT], "wp_t", 'd', 2, 0);
+    TAKE(wp_x, o[CB_WPX], "wp_x", 'd', 3, 0);
+    TAKE(wp_n, o[CB_WPN], "wp_n", 'q', 1, 0);
+    TAKE(pairs, o[CB_PAIRS], "pairs", 'q', 2, 0);
+    TAKE(env, o[CB_ENV], "env", 'd', 2, 1);
+    TAKE(moving, o[CB_MOVING], "moving", 'd', 3, 1);
+    TAKE(self_, o[CB_SELF], "self_", 'd', 2, 1);
+    TAKE(proved, o[CB_PROVED], "proved", '?', 1, 1);
+    Py_ssize_t n = dim(&B, CB_Q, 0), K = dim(&B, CB_KINDS, 0), M = dim(&B, CB_MKINDS, 0);
+    Py_ssize_t W = dim(&B, CB_WPT, 1), P = dim(&B, CB_PAIRS, 0), nb = dim(&B, CB_CAP, 0);
+    Py_ssize_t nd = dim(&B, CB_DHD, 0);
+    if (SHAPE(CB_Q, "Q", "(n, 7)", n, 7) || SHAPE(CB_T, "times", "(n,)", n)
+        || SHAPE(CB_DHOFF, "dh_off", "(rows,) as dh_d", nd)
+        || SHAPE(CB_DHR, "dh_r", "(rows,) as dh_d", nd)
+        || SHAPE(CB_DHALPHA, "dh_alpha", "(rows,) as dh_d", nd)
+        || SHAPE(CB_DHJOINT, "dh_joint", "(rows,) as dh_d", nd)
+        || SHAPE(CB_CAP, "cap", "(6,)", 6)
+        || SHAPE(CB_CENTERS, "centers", "(1, K, 3)", 1, K, 3)
+        || SHAPE(CB_ROT, "rot", "(K, 3, 3)", K, 3, 3) || SHAPE(CB_SIZE, "size", "(K, 3)", K, 3)
+        || SHAPE(CB_EXT, "ext", "(K, 3)", K, 3)
+        || SHAPE(CB_MROT, "mrot", "(M, 3, 3)", M, 3, 3)
+        || SHAPE(CB_MSIZE, "msize", "(M, 3)", M, 3) || SHAPE(CB_MEXT, "mext", "(M, 3)", M, 3)
+        || SHAPE(CB_WPT, "wp_t", "(M, W)", M, W) || SHAPE(CB_WPX, "wp_x", "(M, W, 3)", M, W, 3)
+        || SHAPE(CB_WPN, "wp_n", "(M,)", M) || SHAPE(CB_PAIRS, "pairs", "(P, 2)", P, 2)
+        || SHAPE(CB_ENV, "env", "(n, 6)", n, nb)
+        || SHAPE(CB_MOVING, "moving", "(n, M, 6)", n, M, nb)
+        || SHAPE(CB_SELF, "self_", "(n, P)", n, P) || SHAPE(CB_PROVED, "proved", "(n,)", n))
+        goto fail;
+    if (indices_ok(&B, dh_joint, nd, 1, -1, 7, "dh_joint", "a joint, or -1")
+        || indices_ok(&B, pairs, 2 * P, 1, 0, nb, "pairs", "a body"))
+        goto fail;
+    for (Py_ssize_t m = 0; m < M; m++)
+        if (wp_n[m] < 1 || wp_n[m] > W) {
+            PyErr_Format(PyExc_ValueError, "certify_bounds(): wp_n[%zd] = %lld is not in "
+                         "[1, %zd]", m, (long long)wp_n[m], W);
+            goto fail;
+        }
+    /* scratch: pos (n, M, 3), cD (n, nb), cDS (n, P), cRXY (n,), cDM (n, M, nb), chunks;
+     * is_probe, known_free (n,) bytes; probe (n,) int64 */
+    size_t per_row = (size_t)(M * 3 + nb + P + 1 + M * nb);
+    size_t nchunk = (size_t)hf_num_chunks(K) * 6;
+    size_t bytes = ((size_t)n * per_row + nchunk + 1) * sizeof(double)
+                   + ((size_t)n + 1) * sizeof(int64_t) + 2 * ((size_t)n + 1);
+    big = PyMem_Malloc(bytes);
+    if (!big) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    HfEdgePass X;
+    memset(&X, 0, sizeof X);
+    X.nb = nb, X.P = P, X.M = M, X.K = K, X.W = W;
+    X.points = Q;
+    X.l0 = l0, X.dh_d = dh_d, X.dh_off = dh_off, X.dh_r = dh_r, X.dh_alpha = dh_alpha;
+    X.dh_joint = dh_joint, X.cap = cap, X.kinds = kinds, X.centers = centers, X.rot = rot;
+    X.size = size, X.ext = ext, X.mkinds = mkinds, X.mrot = mrot, X.msize = msize;
+    X.mext = mext, X.pairs = pairs, X.influence = influence, X.margin = margin;
+    X.env = env, X.moving = moving, X.self_ = self_, X.proved = proved;
+    X.pos = big;
+    X.cD = X.pos + (size_t)n * M * 3;
+    X.cDS = X.cD + (size_t)n * nb;
+    X.cRXY = X.cDS + (size_t)n * P;
+    X.cDM = X.cRXY + n;
+    double *chunks = X.cDM + (size_t)n * M * nb;
+    hf_chunk_boxes(K, centers, ext, chunks);
+    X.chunks = chunks;
+    X.probe = (int64_t *)(chunks + nchunk + 1);
+    X.is_probe = (unsigned char *)(X.probe + n + 1);
+    X.known_free = X.is_probe + n + 1;
+    Py_ssize_t count = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double *pi = X.pos + i * M * 3;
+        for (Py_ssize_t m = 0; m < M; m++)
+            for (int c = 0; c < 3; c++)
+                pi[m * 3 + c] = hf_interp(T[i], wp_t + m * W, wp_x + m * W * 3 + c, 3,
+                                          (Py_ssize_t)wp_n[m]);
+        proved[i] = 0;
+        count += hf_probe(&X, i, i);
+    }
+    PyMem_Free(big);
+    bufs_release(&B);
+    return PyLong_FromSsize_t(count);
+fail:
+    PyMem_Free(big);
+    bufs_release(&B);
+    return NULL;
+}
+
 /* append_certificates(S, D, DS, RXY, DM, REF, T0, HITS, BORN, n, limit, clock, points,
  * times, probe, proved, env, moving, self_, ref, margin) -> appended (-1: none, over the
  * limit): the proved probes of an edge pass become certificates, appended in probe order
@@ -2127,6 +2264,11 @@ static PyMethodDef methods[] = {
      "hit_point) "
      "-> (m, probes): the cached-free edge check up to Drake's step (see "
      "highfive/collision/ckernels.py)"},
+    {"certify_bounds", py_certify_bounds, METH_VARARGS,
+     "certify_bounds(Q, times, l0, dh_d, dh_off, dh_r, dh_alpha, dh_joint, cap, kinds, "
+     "centers, rot, size, ext, mkinds, mrot, msize, mext, wp_t, wp_x, wp_n, pairs, "
+     "influence, margin, env, moving, self_, proved) -> proved count: edge_pass's probe "
+     "bounds at configurations"},
     {"append_certificates", py_append_certificates, METH_VARARGS,
      "append_certificates(S, D, DS, RXY, DM, REF, T0, HITS, BORN, n, limit, clock, points, "
      "times, probe, proved, env, moving, self_, ref, margin) -> appended (-1: over the "

@@ -375,8 +375,13 @@ class CachedChecker:
         Q = np.atleast_2d(Q)
         tt = per_row(t, len(Q))
         start = time.perf_counter()
-        env, moving, d_self = self.bound.compiled(Q, tt)
-        free = self._proved_free(env, d_self, moving)
+        if self.C_APPEND:  # the pass's probe bounds in one call (the same values)
+            from highfive.collision.ckernels import certify_bounds
+
+            env, moving, d_self, free = certify_bounds(self._pass_scene(), Q, tt)
+        else:
+            env, moving, d_self = self.bound.compiled(Q, tt)
+            free = self._proved_free(env, d_self, moving)
         first = self.cache.certs.n
         added = (self.cache.append_proved_probes(
             np.ascontiguousarray(Q, dtype=float), np.ascontiguousarray(tt, dtype=float),
@@ -531,6 +536,15 @@ class CachedChecker:
             ends = (ends[:n], ends[n:])
         return self._check_points(points, edge_index, times, len(A), ends)
 
+    def _pass_scene(self):
+        """The compiled edge pass's scene (:func:`ckernels.edge_pass_scene`), made once."""
+        if self._edge_scene is None:
+            from highfive.collision import ckernels
+
+            self._edge_scene = ckernels.edge_pass_scene(self.space, self.cache, self.bound,
+                                                        CERT_MARGIN)
+        return self._edge_scene
+
     def _edges_fused(self, A, B, t_a, t_b, *, obstacles_only: bool = False) -> np.ndarray:
         """The free-space edge check with its first half in one compiled call.
 
@@ -560,9 +574,7 @@ class CachedChecker:
         else:
             ends = self._end_certificates(np.concatenate([A, B]), np.concatenate([ta, tb]))
             stride, march = self.advance_stride, self.MARCH
-        if self._edge_scene is None:
-            self._edge_scene = ckernels.edge_pass_scene(self.space, self.cache, self.bound,
-                                                        CERT_MARGIN)
+        self._pass_scene()
         # its time (probe bounds included) counts as cache time, not bound time
         r = ckernels.edge_pass(self._edge_scene, A, B, ta, tb, ends[:n], ends[n:],
                                ckernels.cert_store(self.cache), stride,

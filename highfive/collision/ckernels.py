@@ -285,6 +285,24 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
                     env[:k], moving[:k], self_[:k], edge_hit, hit_point)
 
 
+def certify_bounds(scene: EdgePassScene, Q, times):
+    """The bounds of :func:`edge_pass`'s probes at configurations Q (n, 7) at ``times``
+    (n,), and which are proved: (env (n, 6), moving (n, M, 6), self_ (n, P), proved (n,)),
+    bit for bit ``ClearanceBound.compiled`` and ``CachedChecker._proved_free``."""
+    Q = np.ascontiguousarray(Q, dtype=float)
+    n = Q.shape[0]
+    times = _per_edge(times, n)
+    M, P = scene.wp_t.shape[0], scene.pairs.shape[0]
+    env = _empty((n, 6))
+    moving = _empty((n, M, 6))
+    self_ = _empty((n, P))
+    proved = _empty(n, _BOOL)
+    _c.certify_bounds(Q, times, scene.l0, *scene.dh, scene.cap, *scene.static, *scene.moving,
+                      scene.wp_t, scene.wp_x, scene.wp_n, scene.pairs, scene.influence,
+                      scene.margin, env, moving, self_, proved)
+    return env, moving, self_, proved
+
+
 def region_hits(Q, pos, continuous, tables, which) -> int:
     """The region each configuration lies in, as :meth:`CSpaceCache.contains` finds it
     (the region scan of :func:`edge_pass`): ``which`` (n,) int64, written (-1: none);
