@@ -673,3 +673,40 @@ def test_extension_is_built_from_this_source():
     assert sha == _ckernels.SOURCE_SHA256, \
         "highfive/collision/_ckernels.c changed since the extension was built: " \
         "rebuild it with `pip install -e .`"
+
+
+def test_chunked_env_bounds_outside_the_chunk_range_equal_the_loop():
+    """Where the chunk argument does not hold (coordinates beyond 1e5 m, where a few ulps
+    exceed the 1e-9 m slack, or non-finite obstacles, whose NaN min and max would drop),
+    chunks are never skipped: the bounds stay the loop's. The first case is a review's
+    counterexample: a box face 0.346 m from a capsule at x = 5.9e7 m, with the influence
+    between the obstacle's gap and the chunk's."""
+    cx, ex, lox = 58720724.03121964, 1.671192387671331, 58720726.048162326
+    K, r = 9, 0.05
+    P0 = np.zeros((1, 6, 3))
+    P0[0, :] = [lox + r, 0.0, 0.0]
+    P1 = P0 + [0.3, 0.0, 0.0]
+    cap = np.full(6, r)
+    kinds = np.zeros(K, np.int64)
+    size = np.full((K, 3), 1.0)
+    size[0] = [ex, 5.0, 5.0]
+    ext = size.copy()
+    centers = np.zeros((1, K, 3))
+    centers[0, :, 0] = cx - 100.0
+    centers[0, 0, 0] = cx
+    rot = np.tile(np.eye(3), (K, 1, 1))
+    cases = [(P0, P1, centers, 0.3457503008688194)]
+    rng = np.random.default_rng(3)
+    for _ in range(50):  # a NaN centre among ordinary boxes near the capsules
+        Q0 = rng.uniform(-1, 1, (20, 6, 3))
+        Q1 = Q0 + rng.normal(size=Q0.shape) * 0.2
+        cen = rng.uniform(-2, 2, (1, K, 3))
+        cen[0, rng.integers(K), rng.integers(3)] = np.nan
+        cases.append((Q0, Q1, cen, 1.0))
+    for A0, A1, cen, influence in cases:
+        args = (A0, A1, cap, kinds, np.ascontiguousarray(cen), False, rot, size, ext,
+                influence)
+        chunked = ckernels.env_bounds(*args)
+        out = np.empty_like(chunked)
+        _ckernels.env_bounds(*args, out, False)
+        identical(chunked, out, "outside the chunk range")

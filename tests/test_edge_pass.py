@@ -130,12 +130,16 @@ def compare(checker, scene, A, B, t_a, t_b, stats):
         restore(cache, snap)
         k = cache.append_proved_probes(got.points, got.times, got.probe, got.proved, got.env,
                                        got.moving, got.self_)
-        if k is None:
-            assert snap[1] + len(got.probe) > cache.max_certificates
+        proved = int(got.proved[got.probe].sum())
+        if k is None:  # exactly when the numpy path evicts
+            assert snap[1] + proved > cache.max_certificates
+            assert appended[5] > snap[5] or proved == 0
             stats["declined"] += 1
         else:
-            assert k == int(got.proved[got.probe].sum())
-            assert (cache.certs.n, cache._clock) == (appended[1], appended[3])
+            assert snap[1] + proved <= cache.max_certificates
+            assert k == proved
+            # the same rows, clock and capacity (the store grows as extend grows it)
+            assert (cache.certs.n, cache.certs.cap, cache._clock) == appended[1:4]
             for name, col in appended[0].items():
                 identical(cache.certs.cols[name][:cache.certs.n], col[:appended[1]],
                           f"compiled append, column {name}")
@@ -522,6 +526,7 @@ def test_compiled_certificate_appends_give_the_same_store(scenarios, name):
         identical(free[1], free[0], "edge verdicts")
     old, new = (c.cache for c in checkers)
     assert new.certs.n == old.certs.n > 0 and new._clock == old._clock
+    assert new.certs.cap == old.certs.cap and new.nbytes() == old.nbytes()
     for col in old.certs.cols:
         identical(new.certs[col], old.certs[col], f"certificate column {col}")
 

@@ -234,11 +234,15 @@ static inline double hf_seg_box(const double *p, const double *q, const double *
  * lo_body - (hi + SLACK), where lo is the smallest of the obstacles' c - e exactly as
  * their own test computes it, and rounding is monotone, so the first is <= the
  * obstacle's c - e - hi_body; the second differs from the obstacle's lo_body - c - e by
- * the SLACK less at most a few ulps of coordinates of at most ~1e5 m (~1e-11 m), so it
- * is smaller too; max(., 0), squares and sums keep the order. tests/test_ckernels.py
- * checks the bounds against the unchunked loop. */
+ * the SLACK less at most a few ulps of coordinates of at most HF_CHUNK_RANGE = 1e5 m
+ * (~1e-11 m), so it is smaller too; max(., 0), squares and sums keep the order. Outside
+ * that range the argument does not hold, so a chunk with an obstacle coordinate c +- e
+ * beyond it (or not finite: min and max would drop a NaN) gets an infinite box, which is
+ * never skipped, and a body whose capsule box reaches beyond it skips no chunk.
+ * tests/test_ckernels.py checks the bounds against the unchunked loop. */
 #define HF_CHUNK 8
 #define HF_CHUNK_SLACK 1e-9
+#define HF_CHUNK_RANGE 1e5
 
 static Py_ssize_t hf_num_chunks(Py_ssize_t K) { return (K + HF_CHUNK - 1) / HF_CHUNK; }
 
@@ -250,14 +254,18 @@ static void hf_chunk_boxes(Py_ssize_t K, const double *centers, const double *ex
     for (Py_ssize_t c0 = 0, c = 0; c0 < K; c0 += HF_CHUNK, c++) {
         Py_ssize_t c1 = c0 + HF_CHUNK < K ? c0 + HF_CHUNK : K;
         double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+        int in_range = 1;
         for (Py_ssize_t k = c0; k < c1; k++)
             for (int a = 0; a < 3; a++) {
-                lo[a] = hf_min(lo[a], centers[k * 3 + a] - ext[k * 3 + a]);
-                hi[a] = hf_max(hi[a], centers[k * 3 + a] + ext[k * 3 + a]);
+                double l = centers[k * 3 + a] - ext[k * 3 + a];
+                double h = centers[k * 3 + a] + ext[k * 3 + a];
+                in_range &= fabs(l) <= HF_CHUNK_RANGE && fabs(h) <= HF_CHUNK_RANGE;
+                lo[a] = hf_min(lo[a], l);
+                hi[a] = hf_max(hi[a], h);
             }
         for (int a = 0; a < 3; a++) {
-            box[c * 6 + a] = lo[a] - HF_CHUNK_SLACK;
-            box[c * 6 + 3 + a] = hi[a] + HF_CHUNK_SLACK;
+            box[c * 6 + a] = in_range ? lo[a] - HF_CHUNK_SLACK : -INFINITY;
+            box[c * 6 + 3 + a] = in_range ? hi[a] + HF_CHUNK_SLACK : INFINITY;
         }
     }
 }
@@ -289,9 +297,13 @@ static void hf_env_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const doubl
             double hiy = hf_max(p[1], q[1]) + r;
             double hiz = hf_max(p[2], q[2]) + r;
             double best = influence;
+            /* the chunks' argument holds only for bodies inside HF_CHUNK_RANGE */
+            const int chunked = box && fabs(lox) <= HF_CHUNK_RANGE && fabs(hix) <= HF_CHUNK_RANGE
+                                && fabs(loy) <= HF_CHUNK_RANGE && fabs(hiy) <= HF_CHUNK_RANGE
+                                && fabs(loz) <= HF_CHUNK_RANGE && fabs(hiz) <= HF_CHUNK_RANGE;
             for (Py_ssize_t c0 = 0; c0 < K; c0 += HF_CHUNK) {
                 Py_ssize_t c1 = c0 + HF_CHUNK < K ? c0 + HF_CHUNK : K;
-                if (box) {
+                if (chunked) {
                     const double *bx = box + (c0 / HF_CHUNK) * 6;
                     double gx = hf_max(hf_max(bx[0] - hix, lox - bx[3]), 0.0);
                     double gy = hf_max(hf_max(bx[1] - hiy, loy - bx[4]), 0.0);

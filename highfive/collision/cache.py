@@ -883,15 +883,16 @@ class CSpaceCache:
         (``tests/test_edge_pass.py``), without numpy's per-call costs. Returns how many
         were appended, or None, with nothing done, when they would not fit under
         ``max_certificates``: the caller then calls :meth:`add_certificates`, which
-        evicts first.
+        evicts first (its test is the same). The store grows as that method's would.
         """
         from highfive.collision import _ckernels
 
         C = self.certs
         k = len(probe)
-        if C.n + k > self.max_certificates:
-            return None  # (possibly) over the cap: the path that evicts
-        while C.n + k > C.cap:
+        count = int(np.count_nonzero(proved[probe])) if k else 0
+        if C.n + count > self.max_certificates:
+            return None  # over the cap: the path that evicts first (the same test)
+        while C.n + count > C.cap:  # the growth add_certificates' extend makes
             C._alloc(C.cap * 2)
         M = moving.shape[1]
         if M:
@@ -906,7 +907,8 @@ class CSpaceCache:
             c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
             c["hits"], c["born"], C.n, self.max_certificates, self._clock, points, times,
             probe, proved, env, moving, self_, ref, CERT_MARGIN)
-        assert added >= 0  # C.n + k <= max_certificates and <= cap
+        if added != count:  # C.n + count fits both the cap and the rows: cannot happen
+            raise RuntimeError(f"append_certificates appended {added} of {count} rows")
         C.n += added
         self._clock += added
         return added

@@ -27,7 +27,8 @@ moving out of the way and the iteration budget:
   displacement_m}`` (outcomes ``evaded``, ``none valid``, ``late``; see
   :class:`highfive.systems.closed_loop.EvasionRecord`).
 
-All of them depend only on the run (with ``--clock model``: only on the seed).
+All of them depend only on the run (with ``--clock model`` or ``instant``: only on the
+seed).
 """
 
 from __future__ import annotations

@@ -99,7 +99,8 @@ class Job:
         scene_file: the scene export of this trial, relative to ``out_dir``.
         improve_s: seconds of anytime improvement after the first solution (0: stop at
             the first solution, so wall time measures how fast a mission is solved).
-        clock: None for a planning job; ``measured`` or ``model`` for a closed-loop job
+        clock: None for a planning job; ``measured``, ``model`` or ``instant`` for a
+            closed-loop job
             (the replan latency's clock, :data:`highfive.systems.closed_loop.CLOCKS`).
         max_time_s: a closed-loop run's scene-time limit, seconds.
     """

@@ -13,7 +13,8 @@ At every tick t the planner:
    with the horizon); announced obstacles follow their known trajectories;
 2. marks a mission met when the trajectory it follows has reached the mission's goal;
 3. delivers the pending plan if its latency has elapsed: a plan started at t0 with
-   latency d is adopted at the first tick >= t0 + d, and only if it is still
+   latency d is adopted at the first tick >= t0 + d after t0 (with d = 0, the next one:
+   a tick delivers before it starts a plan), and only if it is still
    consistent with what the robot did meanwhile and valid under the latest prediction;
 4. checks the trajectory it follows over the next ``lookahead_s`` against the latest
    prediction (exact checker on the planning scenario): if it is no longer free, the
@@ -642,10 +643,11 @@ class ClosedLoopPlanner:
         first valid one is the choice among the ``max_full_checks`` best.
 
         Deterministic (no randomness; fixed candidate order). Like a plan it costs
-        time: its latency (wall time, or ``CostModel.evasion_s`` with the ``model``
-        clock) must not exceed ``delay_s``, so the robot's motion changes only after
-        the latency has passed (a longer one is ``late`` and not used); one evasion is
-        computed at a time (a reflex beside the planner, not queued behind a replan).
+        time: its latency (wall time, ``CostModel.evasion_s`` with the ``model``
+        clock, 0 with the ``instant`` clock) must not exceed ``delay_s``, so the
+        robot's motion changes only after the latency has passed (a longer one is
+        ``late`` and not used); one evasion is computed at a time (a reflex beside the
+        planner, not queued behind a replan).
         When no candidate is valid the robot holds, as without evasion, and the next
         tick tries again.
         """
