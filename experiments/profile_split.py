@@ -1,6 +1,7 @@
 """Where the learned checker's planning time goes: exclusive wall time per step.
 
     python experiments/profile_split.py [SCENARIO] [PLANS]   (default: rooms 10)
+    python experiments/profile_split.py --bounds [SCENARIO]  (the static bound alone)
 
 Plans mission 0 of SCENARIO (seed 0) PLANS times with ``cached-free`` (planner seeds
 0..PLANS-1, a fresh checker each, first solution), with wrappers that time the checker's
@@ -67,7 +68,34 @@ def _wrap(owner, name: str, label: str) -> None:
     setattr(owner, name, timed)
 
 
+def bound_timing(scenario: str, n: int = 20000, repeats: int = 5) -> None:
+    """The static clearance bound per configuration, with the obstacle chunks and with the
+    loop over every obstacle (``_ckernels.env_bounds``'s ``chunked``), interleaved, best
+    of ``repeats``, on n random configurations of the scenario's space (seed 0)."""
+    from highfive.collision import _ckernels
+    from highfive.collision.bounds import CAPSULE_RADIUS, compiled_segments
+
+    problem = load_problem(scenario, 0, "cached-free")
+    checker = problem.new_checker("cached-free")
+    kinds, centers, rot, size, ext = checker.bound._flat(checker.bound.static)
+    P0, P1 = compiled_segments(problem.space.sample(np.random.default_rng(0), n))
+    best = {True: np.inf, False: np.inf}
+    out = np.empty(P0.shape[:2])
+    for _ in range(repeats):
+        for chunked in (True, False):
+            start = time.perf_counter()
+            _ckernels.env_bounds(P0, P1, CAPSULE_RADIUS, kinds, centers, False, rot, size, ext,
+                                 checker.bound.influence, out, chunked)
+            best[chunked] = min(best[chunked], time.perf_counter() - start)
+    print(f"{scenario}: {len(kinds)} static obstacles, static bound per configuration "
+          f"{best[True] / n * 1e6:.2f} us with chunks, {best[False] / n * 1e6:.2f} us "
+          f"over every obstacle")
+
+
 def main(argv: list[str]) -> int:
+    if argv and argv[0] == "--bounds":
+        bound_timing(argv[1] if len(argv) > 1 else "rooms")
+        return 0
     scenario = argv[0] if argv else "rooms"
     plans = int(argv[1]) if len(argv) > 1 else 10
     for owner, name, label in STEPS:

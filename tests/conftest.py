@@ -79,6 +79,20 @@ def rng():
     return np.random.default_rng(1234)
 
 
+def assert_built_from(module, source_name: str, built_sha256: str) -> None:
+    """The C extension next to ``module`` was built from the source ``source_name`` on
+    disk (setup.py compiles the source's SHA-256 into it as SOURCE_SHA256)."""
+    import hashlib
+    from pathlib import Path
+
+    source = Path(module.__file__).with_name(source_name)
+    assert source.exists(), f"{source} is missing (the tests run on the source tree)"
+    sha = hashlib.sha256(source.read_bytes()).hexdigest()
+    assert sha == built_sha256, \
+        f"{source.relative_to(source.parents[2])} changed since the extension was built: " \
+        "rebuild it with `pip install -e .`"
+
+
 def identical(got, want, what="") -> None:
     """Bit-for-bit the same values (NaN where NaN, the same sign of zero)."""
     got, want = np.asarray(got), np.asarray(want)

@@ -6,15 +6,13 @@ and clear errors on bad input."""
 
 from __future__ import annotations
 
-import hashlib
 import math
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import identical
+from conftest import assert_built_from, identical
 
 from highfive.collision import _ckernels, bounds, ckernels, kernels
 from highfive.collision.bounds import CAPSULE_RADIUS, ClearanceBound, pair_weights
@@ -667,12 +665,7 @@ def test_import_does_not_load_numba():
 
 
 def test_extension_is_built_from_this_source():
-    source = Path(ckernels.__file__).with_name("_ckernels.c")
-    assert source.exists(), f"{source} is missing (the tests run on the source tree)"
-    sha = hashlib.sha256(source.read_bytes()).hexdigest()
-    assert sha == _ckernels.SOURCE_SHA256, \
-        "highfive/collision/_ckernels.c changed since the extension was built: " \
-        "rebuild it with `pip install -e .`"
+    assert_built_from(ckernels, "_ckernels.c", _ckernels.SOURCE_SHA256)
 
 
 def test_chunked_env_bounds_outside_the_chunk_range_equal_the_loop():

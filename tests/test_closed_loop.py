@@ -107,6 +107,7 @@ def test_evasion_is_deterministic_and_charged_on_the_model_clock():
     assert np.array_equal(runs[0][2][0], runs[1][2][0])
     assert np.array_equal(runs[0][2][1], runs[1][2][1])
     cost = ClosedLoopOptions().cost_model.evasion_s
+    assert runs[0][0].evasion_records  # (the check below is not vacuous)
     assert all(r.latency_s == cost for r in runs[0][0].evasion_records)
     # a latency over the evasion's budget makes it late: the robot holds and is struck
     slow = CostModel(evasion_s=0.2)

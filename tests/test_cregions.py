@@ -10,14 +10,13 @@ stale-build check works, and bad input is refused with a clear error.
 
 from __future__ import annotations
 
-import hashlib
 import sys
 import warnings
 from fractions import Fraction
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_built_from
 
 import highfive.collision
 from highfive.collision import _cregions, cregions, regions
@@ -307,13 +306,23 @@ def test_configurations_inside_compiled_regions_collide(scene):
 # --- dispatch, stale build, bad input --------------------------------------------------
 
 
-def test_build_regions_uses_the_compiled_builder(witnesses):
+def test_build_regions_uses_the_compiled_builder(witnesses, monkeypatch):
     assert regions.compiled_builder() is cregions.build_regions_compiled
-    k, p, s, position, mode = witnesses[3]
+    calls = []
+
+    def spy(*args, **kwargs):
+        calls.append(args)
+        return cregions.build_regions_compiled(*args, **kwargs)
+
+    monkeypatch.setattr(regions, "_COMPILED", [spy])
+    # a witness that has a region (so that the lengths below are not 0 == 0)
+    k, p, s, position, mode = next(
+        w for w in witnesses
+        if build_regions_python(w[0], BODY_NAMES[w[0]], w[1], w[2], mode=w[4], position=w[3]))
     got = build_regions(k, BODY_NAMES[k], p, s, mode=mode, position=position)
     want = cregions.build_regions_compiled(k, BODY_NAMES[k], p, s, mode=mode,
                                            position=position)
-    assert len(got) == len(want)
+    assert calls and len(got) == len(want) > 0
     from highfive.collision.cached import CachedChecker
 
     assert "build_regions" in CachedChecker.learn_collisions.__code__.co_names
@@ -345,12 +354,7 @@ def test_fallbacks(monkeypatch, tmp_path):
 
 
 def test_extension_is_built_from_this_source():
-    source = Path(cregions.__file__).with_name("_cregions.c")
-    assert source.exists(), f"{source} is missing (the tests run on the source tree)"
-    sha = hashlib.sha256(source.read_bytes()).hexdigest()
-    assert sha == _cregions.SOURCE_SHA256, \
-        "highfive/collision/_cregions.c changed since the extension was built: " \
-        "rebuild it with `pip install -e .`"
+    assert_built_from(cregions, "_cregions.c", _cregions.SOURCE_SHA256)
     assert not cregions.is_stale()
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -550,3 +550,22 @@ def test_certify_bounds_equal_the_clearance_bound(scenarios, name):
     identical(proved, checker._proved_free(want[0], want[2], want[1]), "proved")
     assert proved.any() and not proved.all()
     assert (moving.shape[1] > 0) == (name == "missions")
+
+
+def test_certify_bounds_checks_the_scene_as_edge_pass_does(box_scenario):
+    """certify_bounds takes the scene through edge_pass's checks (take_scene): a short DH
+    table (which the capsules would read past) and non-increasing waypoint times are
+    refused with an error, not read."""
+    checker = CachedChecker(box_scenario, free_space=True)
+    scene = checker._pass_scene()
+    Q, t = np.zeros((2, 7)), np.zeros(2)
+    ckernels.certify_bounds(scene, Q, t)
+    short = scene._replace(dh=tuple(a[:1] for a in scene.dh))
+    with pytest.raises(ValueError, match=r"certify_bounds\(\): dh_d must have shape \(6,\)"):
+        ckernels.certify_bounds(short, Q, t)
+    flat = scene._replace(wp_t=np.zeros((1, 2)), wp_x=np.zeros((1, 2, 3)),
+                          wp_n=np.array([2]), moving=(np.zeros(1, np.int64),
+                                                      np.zeros((1, 3, 3)), np.zeros((1, 3)),
+                                                      np.zeros((1, 3))))
+    with pytest.raises(ValueError, match=r"certify_bounds\(\): wp_t\[0\] must increase"):
+        ckernels.certify_bounds(flat, Q, t)

@@ -10,7 +10,6 @@ wrapped angles at and beyond +-pi, exact ties, empty ranges, NaN, buffers that g
 
 from __future__ import annotations
 
-import hashlib
 import os
 import subprocess
 import sys
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_built_from
 
 from highfive.planning import RRTStar, RRTStarOptions, cnear
 from highfive.planning import _cnear as _c
@@ -54,11 +54,7 @@ def adversarial_nodes(rng, n: int, capacity: int | None = None) -> np.ndarray:
 
 
 def test_source_matches_the_build():
-    source = Path(cnear.__file__).with_name("_cnear.c")
-    sha = hashlib.sha256(source.read_bytes()).hexdigest()
-    assert sha == _c.SOURCE_SHA256, \
-        "highfive/planning/_cnear.c changed since the extension was built: " \
-        "pip install -e . (or make venv)"
+    assert_built_from(cnear, "_cnear.c", _c.SOURCE_SHA256)
 
 
 def test_calibration_picks_at_most_one_order():

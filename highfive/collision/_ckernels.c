@@ -1592,6 +1592,85 @@ fail:
  * region row; every grid's moving obstacle is one of the M. Fills R (R->G = 0: none). */
 static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M, int base);
 
+/* The clearance-bound scene edge_pass and certify_bounds take (EdgePassScene's arrays):
+ * HF_SCENE_NBUF buffers in this order at the caller's next buffer positions (its enum
+ * lists them so), taken and their shapes checked by take_scene; scene_values_ok checks
+ * the values (after the caller's own shape checks, so a shape error is reported first). */
+typedef struct {
+    double *wp_t, *wp_x, *dh_d, *dh_off, *dh_r, *dh_alpha, *cap, *centers, *rot, *size, *ext;
+    double *mrot, *msize, *mext;
+    int64_t *wp_n, *dh_joint, *kinds, *mkinds, *pairs;
+    Py_ssize_t M, W, K, P;
+} HfScene;
+#define HF_SCENE_NBUF 19
+
+static int take_scene(Bufs *B, PyObject *const *o, HfScene *S)
+{
+    static const char *names[HF_SCENE_NBUF] = {
+        "wp_t", "wp_x", "wp_n", "dh_d", "dh_off", "dh_r", "dh_alpha", "dh_joint", "cap",
+        "kinds", "centers", "rot", "size", "ext", "mkinds", "mrot", "msize", "mext", "pairs"};
+    static const char kinds[HF_SCENE_NBUF + 1] = "ddqddddqdqddddqdddq";
+    static const int ndims[HF_SCENE_NBUF] = {2, 3, 1, 1, 1, 1, 1, 1, 1, 1, 3, 3, 2, 2, 1, 3,
+                                             2, 2, 2};
+    void *v[HF_SCENE_NBUF];
+    const int b = B->n;
+    for (int i = 0; i < HF_SCENE_NBUF; i++)
+        if (!(v[i] = take(B, o[i], names[i], kinds[i], ndims[i], 0)))
+            return -1;
+    S->wp_t = v[0], S->wp_x = v[1], S->wp_n = v[2], S->dh_d = v[3], S->dh_off = v[4];
+    S->dh_r = v[5], S->dh_alpha = v[6], S->dh_joint = v[7], S->cap = v[8], S->kinds = v[9];
+    S->centers = v[10], S->rot = v[11], S->size = v[12], S->ext = v[13], S->mkinds = v[14];
+    S->mrot = v[15], S->msize = v[16], S->mext = v[17], S->pairs = v[18];
+    const Py_ssize_t M = dim(B, b, 0), W = dim(B, b, 1), K = dim(B, b + 9, 0);
+    const Py_ssize_t P = dim(B, b + 18, 0);
+    S->M = M, S->W = W, S->K = K, S->P = P;
+#define SCENE_SHAPE(i, desc, ...)                                                         \
+    shape_is(B, b + (i), names[i], (desc),                                                \
+             (int)(sizeof((Py_ssize_t[]){__VA_ARGS__}) / sizeof(Py_ssize_t)),               \
+             (Py_ssize_t[]){__VA_ARGS__})
+    int bad = SCENE_SHAPE(1, "(M, W, 3)", M, W, 3) || SCENE_SHAPE(2, "(M,)", M)
+              || SCENE_SHAPE(3, "(6,)", 6) || SCENE_SHAPE(4, "(6,)", 6)
+              || SCENE_SHAPE(5, "(6,)", 6) || SCENE_SHAPE(6, "(6,)", 6)
+              || SCENE_SHAPE(7, "(6,)", 6) || SCENE_SHAPE(8, "(6,)", 6)
+              || SCENE_SHAPE(10, "(1, K, 3)", 1, K, 3) || SCENE_SHAPE(11, "(K, 3, 3)", K, 3, 3)
+              || SCENE_SHAPE(12, "(K, 3)", K, 3) || SCENE_SHAPE(13, "(K, 3)", K, 3)
+              || SCENE_SHAPE(14, "(M,)", M) || SCENE_SHAPE(15, "(M, 3, 3)", M, 3, 3)
+              || SCENE_SHAPE(16, "(M, 3)", M, 3) || SCENE_SHAPE(17, "(M, 3)", M, 3)
+              || SCENE_SHAPE(18, "(P, 2)", P, 2);
+#undef SCENE_SHAPE
+    return bad ? -1 : 0;
+}
+
+static int scene_values_ok(Bufs *B, const HfScene *S)
+{
+    if (indices_ok(B, S->wp_n, S->M, 1, 1, S->W + 1, "wp_n", "1 .. W waypoints")
+        || indices_ok(B, S->dh_joint, 6, 1, INT64_MIN, 7, "dh_joint", "a joint 0..6 or < 0")
+        || indices_ok(B, S->pairs, 2 * S->P, 1, 0, 6, "pairs.ravel()", "bodies are 0 .. 5"))
+        return 0;
+    for (Py_ssize_t m = 0; m < S->M; m++)
+        for (Py_ssize_t k = 1; k < S->wp_n[m]; k++)
+            if (!(S->wp_t[m * S->W + k] > S->wp_t[m * S->W + k - 1])) {
+                PyErr_Format(PyExc_ValueError,
+                             "%s(): wp_t[%zd] must increase strictly over its first "
+                             "wp_n[%zd] = %lld entries (entry %zd does not)", B->fn, m, m,
+                             (long long)S->wp_n[m], k);
+                return 0;
+            }
+    return 1;
+}
+
+/* The scene's fields of a pass (the bound's and the moving obstacles' arrays). */
+static void pass_scene(HfEdgePass *X, const HfScene *S, double l0, double influence)
+{
+    X->M = S->M, X->K = S->K, X->W = S->W, X->P = S->P;
+    X->wp_t = S->wp_t, X->wp_x = S->wp_x, X->wp_n = S->wp_n, X->l0 = l0;
+    X->dh_d = S->dh_d, X->dh_off = S->dh_off, X->dh_r = S->dh_r, X->dh_alpha = S->dh_alpha;
+    X->dh_joint = S->dh_joint, X->cap = S->cap, X->kinds = S->kinds, X->centers = S->centers;
+    X->rot = S->rot, X->size = S->size, X->ext = S->ext, X->mkinds = S->mkinds;
+    X->mrot = S->mrot, X->msize = S->msize, X->mext = S->mext, X->pairs = S->pairs;
+    X->influence = influence;
+}
+
 /* argument (and buffer) positions of edge_pass */
 enum {
     EP_A, EP_B, EP_TA, EP_TB, EP_W, EP_SCONT, EP_CA, EP_CB,
@@ -1711,10 +1790,10 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             &o[EP_RTHI], &o[EP_RREF], &rstride, &march, &o[EP_EHIT], &o[EP_HITPT]))
         return NULL;
     HfRegions R;
-    double *A, *Bq, *ta, *tb, *w, *S, *D, *DS, *RXY, *DM, *REF, *lever, *pair_w, *wp_t, *wp_x;
-    double *dh_d, *dh_off, *dh_r, *dh_alpha, *cap, *centers, *rot, *size, *ext, *mrot, *msize;
-    double *mext, *points, *times, *env, *moving, *self_;
-    int64_t *ca, *cb, *wp_n, *dh_joint, *kinds, *mkinds, *pairs, *edge_index, *probe;
+    double *A, *Bq, *ta, *tb, *w, *S, *D, *DS, *RXY, *DM, *REF, *lever, *pair_w;
+    double *points, *times, *env, *moving, *self_;
+    int64_t *ca, *cb, *edge_index, *probe;
+    HfScene sc;
     unsigned char *scont, *cont, *known_free, *is_probe, *proved;
     /* taken in enum order: buffer i is argument i */
     TAKE(A, o[EP_A], "A", 'd', 2, 0);
@@ -1734,25 +1813,8 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     TAKE(lever, o[EP_LEVER], "lever", 'd', 2, 0);
     TAKE(pair_w, o[EP_PAIRW], "pair_w", 'd', 2, 0);
     TAKE(cont, o[EP_CONT], "continuous", '?', 1, 0);
-    TAKE(wp_t, o[EP_WPT], "wp_t", 'd', 2, 0);
-    TAKE(wp_x, o[EP_WPX], "wp_x", 'd', 3, 0);
-    TAKE(wp_n, o[EP_WPN], "wp_n", 'q', 1, 0);
-    TAKE(dh_d, o[EP_DHD], "dh_d", 'd', 1, 0);
-    TAKE(dh_off, o[EP_DHOFF], "dh_off", 'd', 1, 0);
-    TAKE(dh_r, o[EP_DHR], "dh_r", 'd', 1, 0);
-    TAKE(dh_alpha, o[EP_DHALPHA], "dh_alpha", 'd', 1, 0);
-    TAKE(dh_joint, o[EP_DHJOINT], "dh_joint", 'q', 1, 0);
-    TAKE(cap, o[EP_CAP], "cap", 'd', 1, 0);
-    TAKE(kinds, o[EP_KINDS], "kinds", 'q', 1, 0);
-    TAKE(centers, o[EP_CENTERS], "centers", 'd', 3, 0);
-    TAKE(rot, o[EP_ROT], "rot", 'd', 3, 0);
-    TAKE(size, o[EP_SIZE], "size", 'd', 2, 0);
-    TAKE(ext, o[EP_EXT], "ext", 'd', 2, 0);
-    TAKE(mkinds, o[EP_MKINDS], "mkinds", 'q', 1, 0);
-    TAKE(mrot, o[EP_MROT], "mrot", 'd', 3, 0);
-    TAKE(msize, o[EP_MSIZE], "msize", 'd', 2, 0);
-    TAKE(mext, o[EP_MEXT], "mext", 'd', 2, 0);
-    TAKE(pairs, o[EP_PAIRS], "pairs", 'q', 2, 0);
+    if (take_scene(&B, &o[EP_WPT], &sc) < 0)
+        goto fail;
     TAKE(points, o[EP_POINTS], "points", 'd', 2, 1);
     TAKE(times, o[EP_TIMES], "times", 'd', 1, 1);
     TAKE(edge_index, o[EP_EDGE], "edge_index", 'q', 1, 1);
@@ -1783,7 +1845,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     TAKE(edge_hit, o[EP_EHIT], "edge_hit", 'q', 1, 1);
     TAKE(hit_point, o[EP_HITPT], "hit_point", 'q', 1, 1);
     Py_ssize_t E = dim(&B, EP_A, 0), nC = dim(&B, EP_S, 0), P = dim(&B, EP_PAIRW, 1);
-    Py_ssize_t M = dim(&B, EP_WPT, 0), W = dim(&B, EP_WPT, 1), K = dim(&B, EP_KINDS, 0);
+    const Py_ssize_t M = sc.M, K = sc.K;
     Py_ssize_t L = dim(&B, EP_POINTS, 0);
     const Py_ssize_t nb = 6; /* the capsule segments' six bodies */
     if (SHAPE(EP_A, "A", "(E, 7)", -1, 7) || SHAPE(EP_B, "B", "(E, 7) as A", E, 7)
@@ -1793,21 +1855,10 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
         || SHAPE(EP_S, "S", "(nC, 7)", -1, 7) || SHAPE(EP_D, "D", "(nC, 6)", nC, nb)
         || SHAPE(EP_PAIRW, "pair_w", "(7, P)", 7, -1) || SHAPE(EP_DS, "DS", "(nC, P)", nC, P)
         || SHAPE(EP_RXY, "RXY", "(nC,)", nC)
-        || SHAPE(EP_WPT, "wp_t", "(M, W)", -1, -1)
         || SHAPE(EP_DM, "DM", "(nC, M, 6)", nC, M, nb)
         || SHAPE(EP_REF, "REF", "(nC, M, 3)", nC, M, 3)
         || SHAPE(EP_LEVER, "lever", "(7, 6)", 7, nb)
         || SHAPE(EP_CONT, "continuous", "(7,)", 7)
-        || SHAPE(EP_WPX, "wp_x", "(M, W, 3)", M, W, 3) || SHAPE(EP_WPN, "wp_n", "(M,)", M)
-        || SHAPE(EP_DHD, "dh_d", "(6,)", 6) || SHAPE(EP_DHOFF, "dh_off", "(6,)", 6)
-        || SHAPE(EP_DHR, "dh_r", "(6,)", 6) || SHAPE(EP_DHALPHA, "dh_alpha", "(6,)", 6)
-        || SHAPE(EP_DHJOINT, "dh_joint", "(6,)", 6) || SHAPE(EP_CAP, "cap", "(6,)", nb)
-        || SHAPE(EP_KINDS, "kinds", "(K,)", -1)
-        || SHAPE(EP_CENTERS, "centers", "(1, K, 3)", 1, K, 3)
-        || SHAPE(EP_ROT, "rot", "(K, 3, 3)", K, 3, 3) || SHAPE(EP_SIZE, "size", "(K, 3)", K, 3)
-        || SHAPE(EP_EXT, "ext", "(K, 3)", K, 3) || SHAPE(EP_MKINDS, "mkinds", "(M,)", M)
-        || SHAPE(EP_MROT, "mrot", "(M, 3, 3)", M, 3, 3)
-        || SHAPE(EP_MSIZE, "msize", "(M, 3)", M, 3) || SHAPE(EP_MEXT, "mext", "(M, 3)", M, 3)
         || SHAPE(EP_PAIRS, "pairs", "(P, 2)", P, 2)
         || SHAPE(EP_POINTS, "points", "(L, 7)", -1, 7) || SHAPE(EP_TIMES, "times", "(L,)", L)
         || SHAPE(EP_EDGE, "edge_index", "(L,)", L) || SHAPE(EP_FREE, "known_free", "(L,)", L)
@@ -1829,19 +1880,8 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     }
     if (indices_ok(&B, ca, E, 1, INT64_MIN, nC, "cert_a", "a certificate row or < 0")
         || indices_ok(&B, cb, E, 1, INT64_MIN, nC, "cert_b", "a certificate row or < 0")
-        || indices_ok(&B, wp_n, M, 1, 1, W + 1, "wp_n", "1 .. W waypoints")
-        || indices_ok(&B, dh_joint, 6, 1, INT64_MIN, 7, "dh_joint", "a joint 0..6 or < 0")
-        || indices_ok(&B, pairs, 2 * P, 1, 0, nb, "pairs.ravel()", "bodies are 0 .. 5"))
+        || !scene_values_ok(&B, &sc))
         goto fail;
-    for (Py_ssize_t m = 0; m < M; m++)
-        for (Py_ssize_t k = 1; k < wp_n[m]; k++)
-            if (!(wp_t[m * W + k] > wp_t[m * W + k - 1])) {
-                PyErr_Format(PyExc_ValueError,
-                             "edge_pass(): wp_t[%zd] must increase strictly over its first "
-                             "wp_n[%zd] = %lld entries (entry %zd does not)", m, m,
-                             (long long)wp_n[m], k);
-                goto fail;
-            }
     if (stride < 0) {
         PyErr_Format(PyExc_ValueError, "edge_pass(): stride must be >= 0 (0: no probes), got %lld",
                      stride);
@@ -1871,15 +1911,12 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
         PyErr_NoMemory();
         goto fail;
     }
-    X.E = E, X.nb = nb, X.P = P, X.M = M, X.K = K, X.W = W, X.nC = nC;
+    pass_scene(&X, &sc, l0, influence);
+    X.E = E, X.nb = nb, X.nC = nC;
     X.A = A, X.B = Bq, X.ta = ta, X.tb = tb, X.weights = w, X.space_cont = scont;
     X.step = step, X.cert_a = ca, X.cert_b = cb;
     X.S = S, X.D = D, X.DS = DS, X.RXY = RXY, X.DM = DM, X.REF = REF, X.lever = lever;
-    X.pair_w = pair_w, X.cont = cont, X.wp_t = wp_t, X.wp_x = wp_x, X.wp_n = wp_n;
-    X.l0 = l0, X.dh_d = dh_d, X.dh_off = dh_off, X.dh_r = dh_r, X.dh_alpha = dh_alpha;
-    X.dh_joint = dh_joint, X.cap = cap, X.kinds = kinds, X.centers = centers, X.rot = rot;
-    X.size = size, X.ext = ext, X.mkinds = mkinds, X.mrot = mrot, X.msize = msize;
-    X.mext = mext, X.pairs = pairs, X.influence = influence, X.margin = margin;
+    X.pair_w = pair_w, X.cont = cont, X.margin = margin;
     X.stride = (int64_t)stride;
     X.points = points, X.times = times, X.edge_index = edge_index, X.known_free = known_free;
     X.is_probe = is_probe, X.proved = proved, X.probe = probe, X.env = env;
@@ -1890,7 +1927,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     X.cDS = X.cD + (size_t)m * nb;
     X.cRXY = X.cDS + (size_t)m * P;
     X.cDM = X.cRXY + m;
-    hf_chunk_boxes(K, centers, ext, X.cDM + (size_t)m * M * nb);
+    hf_chunk_boxes(K, sc.centers, sc.ext, X.cDM + (size_t)m * M * nb);
     X.chunks = X.cDM + (size_t)m * M * nb;
     X.und = und;
     X.R = R.G ? &R : NULL;
@@ -1980,18 +2017,17 @@ fail:
     return NULL;
 }
 
-/* certify_bounds(Q, times, l0, dh_d, dh_off, dh_r, dh_alpha, dh_joint, cap, kinds,
- * centers, rot, size, ext, mkinds, mrot, msize, mext, wp_t, wp_x, wp_n, pairs, influence,
+/* certify_bounds(Q, times, l0, wp_t, wp_x, wp_n, dh_d, dh_off, dh_r, dh_alpha, dh_joint,
+ * cap, kinds, centers, rot, size, ext, mkinds, mrot, msize, mext, pairs, influence,
  * margin, env, moving, self_, proved) -> proved count: the bounds of edge_pass's probes
  * (hf_probe: the capsules, the static bound with its chunks, each moving obstacle at
  * its position at the configuration's time interpolated as the pass does, the robot
  * pairs) at configurations Q (n, 7), and which are proved (every bound above margin).
  * The values ClearanceBound.compiled and CachedChecker._proved_free give, bit for bit
- * (tests/test_edge_pass.py).
- *   env (n, nb), moving (n, M, nb), self_ (n, P), proved (n,) bool: written. */
-enum { CB_Q, CB_T, CB_DHD, CB_DHOFF, CB_DHR, CB_DHALPHA, CB_DHJOINT, CB_CAP, CB_KINDS,
-       CB_CENTERS, CB_ROT, CB_SIZE, CB_EXT, CB_MKINDS, CB_MROT, CB_MSIZE, CB_MEXT, CB_WPT,
-       CB_WPX, CB_WPN, CB_PAIRS, CB_ENV, CB_MOVING, CB_SELF, CB_PROVED, CB_NBUF };
+ * (tests/test_edge_pass.py). The scene arguments are edge_pass's (take_scene).
+ *   env (n, 6), moving (n, M, 6), self_ (n, P), proved (n,) bool: written. */
+enum { CB_Q, CB_T, CB_SCENE, CB_ENV = CB_SCENE + HF_SCENE_NBUF, CB_MOVING, CB_SELF,
+       CB_PROVED, CB_NBUF };
 
 static PyObject *py_certify_bounds(PyObject *self, PyObject *args)
 {
@@ -2001,74 +2037,34 @@ static PyObject *py_certify_bounds(PyObject *self, PyObject *args)
     B.fn = "certify_bounds";
     B.n = 0;
     double *big = NULL;
+    PyObject **sc_o = o + CB_SCENE;
     if (!PyArg_ParseTuple(args, "OOdOOOOOOOOOOOOOOOOOOOddOOOO:certify_bounds", &o[CB_Q],
-                          &o[CB_T], &l0, &o[CB_DHD], &o[CB_DHOFF], &o[CB_DHR], &o[CB_DHALPHA],
-                          &o[CB_DHJOINT], &o[CB_CAP], &o[CB_KINDS], &o[CB_CENTERS], &o[CB_ROT],
-                          &o[CB_SIZE], &o[CB_EXT], &o[CB_MKINDS], &o[CB_MROT], &o[CB_MSIZE],
-                          &o[CB_MEXT], &o[CB_WPT], &o[CB_WPX], &o[CB_WPN], &o[CB_PAIRS],
-                          &influence, &margin, &o[CB_ENV], &o[CB_MOVING], &o[CB_SELF],
-                          &o[CB_PROVED]))
+                          &o[CB_T], &l0, &sc_o[0], &sc_o[1], &sc_o[2], &sc_o[3], &sc_o[4],
+                          &sc_o[5], &sc_o[6], &sc_o[7], &sc_o[8], &sc_o[9], &sc_o[10],
+                          &sc_o[11], &sc_o[12], &sc_o[13], &sc_o[14], &sc_o[15], &sc_o[16],
+                          &sc_o[17], &sc_o[18], &influence, &margin, &o[CB_ENV],
+                          &o[CB_MOVING], &o[CB_SELF], &o[CB_PROVED]))
         return NULL;
-    double *Q, *T, *dh_d, *dh_off, *dh_r, *dh_alpha, *cap, *centers, *rot, *size, *ext;
-    double *mrot, *msize, *mext, *wp_t, *wp_x, *env, *moving, *self_;
-    int64_t *dh_joint, *kinds, *mkinds, *wp_n, *pairs;
+    double *Q, *T, *env, *moving, *self_;
     unsigned char *proved;
+    HfScene sc;
     TAKE(Q, o[CB_Q], "Q", 'd', 2, 0);
     TAKE(T, o[CB_T], "times", 'd', 1, 0);
-    TAKE(dh_d, o[CB_DHD], "dh_d", 'd', 1, 0);
-    TAKE(dh_off, o[CB_DHOFF], "dh_off", 'd', 1, 0);
-    TAKE(dh_r, o[CB_DHR], "dh_r", 'd', 1, 0);
-    TAKE(dh_alpha, o[CB_DHALPHA], "dh_alpha", 'd', 1, 0);
-    TAKE(dh_joint, o[CB_DHJOINT], "dh_joint", 'q', 1, 0);
-    TAKE(cap, o[CB_CAP], "cap", 'd', 1, 0);
-    TAKE(kinds, o[CB_KINDS], "kinds", 'q', 1, 0);
-    TAKE(centers, o[CB_CENTERS], "centers", 'd', 3, 0);
-    TAKE(rot, o[CB_ROT], "rot", 'd', 3, 0);
-    TAKE(size, o[CB_SIZE], "size", 'd', 2, 0);
-    TAKE(ext, o[CB_EXT], "ext", 'd', 2, 0);
-    TAKE(mkinds, o[CB_MKINDS], "mkinds", 'q', 1, 0);
-    TAKE(mrot, o[CB_MROT], "mrot", 'd', 3, 0);
-    TAKE(msize, o[CB_MSIZE], "msize", 'd', 2, 0);
-    TAKE(mext, o[CB_MEXT], "mext", 'd', 2, 0);
-    TAKE(wp_t, o[CB_WPT], "wp_t", 'd', 2, 0);
-    TAKE(wp_x, o[CB_WPX], "wp_x", 'd', 3, 0);
-    TAKE(wp_n, o[CB_WPN], "wp_n", 'q', 1, 0);
-    TAKE(pairs, o[CB_PAIRS], "pairs", 'q', 2, 0);
+    if (take_scene(&B, sc_o, &sc) < 0)
+        goto fail;
     TAKE(env, o[CB_ENV], "env", 'd', 2, 1);
     TAKE(moving, o[CB_MOVING], "moving", 'd', 3, 1);
     TAKE(self_, o[CB_SELF], "self_", 'd', 2, 1);
     TAKE(proved, o[CB_PROVED], "proved", '?', 1, 1);
-    Py_ssize_t n = dim(&B, CB_Q, 0), K = dim(&B, CB_KINDS, 0), M = dim(&B, CB_MKINDS, 0);
-    Py_ssize_t W = dim(&B, CB_WPT, 1), P = dim(&B, CB_PAIRS, 0), nb = dim(&B, CB_CAP, 0);
-    Py_ssize_t nd = dim(&B, CB_DHD, 0);
+    const Py_ssize_t n = dim(&B, CB_Q, 0), M = sc.M, K = sc.K, P = sc.P, nb = 6;
     if (SHAPE(CB_Q, "Q", "(n, 7)", n, 7) || SHAPE(CB_T, "times", "(n,)", n)
-        || SHAPE(CB_DHOFF, "dh_off", "(rows,) as dh_d", nd)
-        || SHAPE(CB_DHR, "dh_r", "(rows,) as dh_d", nd)
-        || SHAPE(CB_DHALPHA, "dh_alpha", "(rows,) as dh_d", nd)
-        || SHAPE(CB_DHJOINT, "dh_joint", "(rows,) as dh_d", nd)
-        || SHAPE(CB_CAP, "cap", "(6,)", 6)
-        || SHAPE(CB_CENTERS, "centers", "(1, K, 3)", 1, K, 3)
-        || SHAPE(CB_ROT, "rot", "(K, 3, 3)", K, 3, 3) || SHAPE(CB_SIZE, "size", "(K, 3)", K, 3)
-        || SHAPE(CB_EXT, "ext", "(K, 3)", K, 3)
-        || SHAPE(CB_MROT, "mrot", "(M, 3, 3)", M, 3, 3)
-        || SHAPE(CB_MSIZE, "msize", "(M, 3)", M, 3) || SHAPE(CB_MEXT, "mext", "(M, 3)", M, 3)
-        || SHAPE(CB_WPT, "wp_t", "(M, W)", M, W) || SHAPE(CB_WPX, "wp_x", "(M, W, 3)", M, W, 3)
-        || SHAPE(CB_WPN, "wp_n", "(M,)", M) || SHAPE(CB_PAIRS, "pairs", "(P, 2)", P, 2)
         || SHAPE(CB_ENV, "env", "(n, 6)", n, nb)
         || SHAPE(CB_MOVING, "moving", "(n, M, 6)", n, M, nb)
-        || SHAPE(CB_SELF, "self_", "(n, P)", n, P) || SHAPE(CB_PROVED, "proved", "(n,)", n))
+        || SHAPE(CB_SELF, "self_", "(n, P)", n, P) || SHAPE(CB_PROVED, "proved", "(n,)", n)
+        || !scene_values_ok(&B, &sc))
         goto fail;
-    if (indices_ok(&B, dh_joint, nd, 1, -1, 7, "dh_joint", "a joint, or -1")
-        || indices_ok(&B, pairs, 2 * P, 1, 0, nb, "pairs", "a body"))
-        goto fail;
-    for (Py_ssize_t m = 0; m < M; m++)
-        if (wp_n[m] < 1 || wp_n[m] > W) {
-            PyErr_Format(PyExc_ValueError, "certify_bounds(): wp_n[%zd] = %lld is not in "
-                         "[1, %zd]", m, (long long)wp_n[m], W);
-            goto fail;
-        }
     /* scratch: pos (n, M, 3), cD (n, nb), cDS (n, P), cRXY (n,), cDM (n, M, nb), chunks;
-     * is_probe, known_free (n,) bytes; probe (n,) int64 */
+     * probe (n,) int64; is_probe, known_free (n,) bytes (hf_probe writes them all) */
     size_t per_row = (size_t)(M * 3 + nb + P + 1 + M * nb);
     size_t nchunk = (size_t)hf_num_chunks(K) * 6;
     size_t bytes = ((size_t)n * per_row + nchunk + 1) * sizeof(double)
@@ -2080,12 +2076,9 @@ static PyObject *py_certify_bounds(PyObject *self, PyObject *args)
     }
     HfEdgePass X;
     memset(&X, 0, sizeof X);
-    X.nb = nb, X.P = P, X.M = M, X.K = K, X.W = W;
+    pass_scene(&X, &sc, l0, influence);
+    X.nb = nb, X.margin = margin;
     X.points = Q;
-    X.l0 = l0, X.dh_d = dh_d, X.dh_off = dh_off, X.dh_r = dh_r, X.dh_alpha = dh_alpha;
-    X.dh_joint = dh_joint, X.cap = cap, X.kinds = kinds, X.centers = centers, X.rot = rot;
-    X.size = size, X.ext = ext, X.mkinds = mkinds, X.mrot = mrot, X.msize = msize;
-    X.mext = mext, X.pairs = pairs, X.influence = influence, X.margin = margin;
     X.env = env, X.moving = moving, X.self_ = self_, X.proved = proved;
     X.pos = big;
     X.cD = X.pos + (size_t)n * M * 3;
@@ -2093,7 +2086,7 @@ static PyObject *py_certify_bounds(PyObject *self, PyObject *args)
     X.cRXY = X.cDS + (size_t)n * P;
     X.cDM = X.cRXY + n;
     double *chunks = X.cDM + (size_t)n * M * nb;
-    hf_chunk_boxes(K, centers, ext, chunks);
+    hf_chunk_boxes(K, sc.centers, sc.ext, chunks);
     X.chunks = chunks;
     X.probe = (int64_t *)(chunks + nchunk + 1);
     X.is_probe = (unsigned char *)(X.probe + n + 1);
@@ -2103,8 +2096,8 @@ static PyObject *py_certify_bounds(PyObject *self, PyObject *args)
         double *pi = X.pos + i * M * 3;
         for (Py_ssize_t m = 0; m < M; m++)
             for (int c = 0; c < 3; c++)
-                pi[m * 3 + c] = hf_interp(T[i], wp_t + m * W, wp_x + m * W * 3 + c, 3,
-                                          (Py_ssize_t)wp_n[m]);
+                pi[m * 3 + c] = hf_interp(T[i], sc.wp_t + m * sc.W, sc.wp_x + m * sc.W * 3 + c,
+                                          3, (Py_ssize_t)sc.wp_n[m]);
         proved[i] = 0;
         count += hf_probe(&X, i, i);
     }
@@ -2277,8 +2270,8 @@ static PyMethodDef methods[] = {
      "-> (m, probes): the cached-free edge check up to Drake's step (see "
      "highfive/collision/ckernels.py)"},
     {"certify_bounds", py_certify_bounds, METH_VARARGS,
-     "certify_bounds(Q, times, l0, dh_d, dh_off, dh_r, dh_alpha, dh_joint, cap, kinds, "
-     "centers, rot, size, ext, mkinds, mrot, msize, mext, wp_t, wp_x, wp_n, pairs, "
+     "certify_bounds(Q, times, l0, wp_t, wp_x, wp_n, dh_d, dh_off, dh_r, dh_alpha, "
+     "dh_joint, cap, kinds, centers, rot, size, ext, mkinds, mrot, msize, mext, pairs, "
      "influence, margin, env, moving, self_, proved) -> proved count: edge_pass's probe "
      "bounds at configurations"},
     {"append_certificates", py_append_certificates, METH_VARARGS,

@@ -118,11 +118,15 @@ class _Store:
         self.n += 1
         return i
 
+    def reserve(self, k: int) -> None:
+        """Room for k more rows (the capacity doubles until they fit)."""
+        while self.n + k > self.cap:
+            self._alloc(self.cap * 2)
+
     def extend(self, k: int, **values) -> np.ndarray:
         """Append k rows given as arrays with a leading axis of length k (or values
         broadcast to every row); their ids."""
-        while self.n + k > self.cap:
-            self._alloc(self.cap * 2)
+        self.reserve(k)
         for name, v in values.items():
             self.cols[name][self.n:self.n + k] = v
         ids = np.arange(self.n, self.n + k)
@@ -845,7 +849,6 @@ class CSpaceCache:
         if self.certs.n + n > self.max_certificates:
             # evict a tenth of the cap at once (and room for the newcomers)
             self._evict_certificates(max(0, int(0.9 * self.max_certificates) - n))
-        M = max(1, len(self.moving))
         t0 = per_row(t0, n)
         first = self.certs.n
         # every body moves at least |dq1| + |dq2| with the base: the environment
@@ -861,13 +864,7 @@ class CSpaceCache:
         values = {"s": S, "d": D, "d_moving": dm, "d_self": ds, "t0": t0, "hits": 0,
                   "born": np.arange(self._clock + 1, self._clock + 1 + n), "r_xy": r_xy}
         self._clock += n
-        if self._moving_index:
-            ref = np.zeros((n, M, 3))
-            for name, m in self._moving_index.items():
-                ref[:, m] = np.atleast_2d(self.position(name, t0))
-            values["ref"] = ref
-        else:
-            values["ref"] = 0.0
+        values["ref"] = self._reference_positions(t0) if self._moving_index else 0.0
         ids = self.certs.extend(n, **values)
         assert ids[0] == first
         # indexed lazily, when certified_free needs the index (edges test known ids)
@@ -892,16 +889,9 @@ class CSpaceCache:
         count = int(np.count_nonzero(proved[probe])) if k else 0
         if C.n + count > self.max_certificates:
             return None  # over the cap: the path that evicts first (the same test)
-        while C.n + count > C.cap:  # the growth add_certificates' extend makes
-            C._alloc(C.cap * 2)
-        M = moving.shape[1]
-        if M:
-            t0 = times[probe]
-            ref = np.zeros((k, M, 3))
-            for name, m in self._moving_index.items():
-                ref[:, m] = np.atleast_2d(self.position(name, t0))
-        else:
-            ref = np.zeros((k, 0, 3))
+        C.reserve(count)  # the growth add_certificates' extend makes
+        ref = (self._reference_positions(times[probe]) if moving.shape[1]
+               else np.zeros((k, 0, 3)))
         c = C.cols
         added = _ckernels.append_certificates(
             c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
@@ -912,6 +902,14 @@ class CSpaceCache:
         C.n += added
         self._clock += added
         return added
+
+    def _reference_positions(self, t0) -> np.ndarray:
+        """(n, M, 3): each moving obstacle's position at the times t0 (n,), which a
+        certificate made then keeps (its ``ref``)."""
+        ref = np.zeros((len(t0), len(self.moving), 3))
+        for name, m in self._moving_index.items():
+            ref[:, m] = np.atleast_2d(self.position(name, t0))
+        return ref
 
     def _evict_certificates(self, target: int) -> None:
         """Keep the ``target`` certificates with the most hits (ties: the newest)."""

@@ -375,17 +375,19 @@ class CachedChecker:
         Q = np.atleast_2d(Q)
         tt = per_row(t, len(Q))
         start = time.perf_counter()
-        if self.C_APPEND:  # the pass's probe bounds in one call (the same values)
+        added = None
+        if self.C_APPEND:  # the pass's probe bounds and the append, compiled (same values)
             from highfive.collision.ckernels import certify_bounds
 
+            Q = np.ascontiguousarray(Q, dtype=float)
+            tt = np.ascontiguousarray(tt, dtype=float)
             env, moving, d_self, free = certify_bounds(self._pass_scene(), Q, tt)
+            first = self.cache.certs.n
+            added = self.cache.append_proved_probes(Q, tt, np.arange(len(Q)), free, env,
+                                                    moving, d_self)
         else:
             env, moving, d_self = self.bound.compiled(Q, tt)
             free = self._proved_free(env, d_self, moving)
-        first = self.cache.certs.n
-        added = (self.cache.append_proved_probes(
-            np.ascontiguousarray(Q, dtype=float), np.ascontiguousarray(tt, dtype=float),
-            np.arange(len(Q)), free, env, moving, d_self) if self.C_APPEND else None)
         if added is None:
             ids = self._add_certificates(Q, free, env, tt, d_self=d_self,
                                          d_moving=moving if moving.shape[1] else None)
@@ -574,9 +576,8 @@ class CachedChecker:
         else:
             ends = self._end_certificates(np.concatenate([A, B]), np.concatenate([ta, tb]))
             stride, march = self.advance_stride, self.MARCH
-        self._pass_scene()
         # its time (probe bounds included) counts as cache time, not bound time
-        r = ckernels.edge_pass(self._edge_scene, A, B, ta, tb, ends[:n], ends[n:],
+        r = ckernels.edge_pass(self._pass_scene(), A, B, ta, tb, ends[:n], ends[n:],
                                ckernels.cert_store(self.cache), stride,
                                self.cache.region_tables(), self.REGION_STRIDE, march)
         free = r.edge_hit < 0

@@ -297,8 +297,8 @@ def certify_bounds(scene: EdgePassScene, Q, times):
     moving = _empty((n, M, 6))
     self_ = _empty((n, P))
     proved = _empty(n, _BOOL)
-    _c.certify_bounds(Q, times, scene.l0, *scene.dh, scene.cap, *scene.static, *scene.moving,
-                      scene.wp_t, scene.wp_x, scene.wp_n, scene.pairs, scene.influence,
+    _c.certify_bounds(Q, times, scene.l0, scene.wp_t, scene.wp_x, scene.wp_n, *scene.dh,
+                      scene.cap, *scene.static, *scene.moving, scene.pairs, scene.influence,
                       scene.margin, env, moving, self_, proved)
     return env, moving, self_, proved
 

@@ -181,7 +181,7 @@ class ClosedLoopOptions:
             budget under every clock (the same search for every checker: a faster
             checker fails faster); ``time_limit_s`` is only a wall-clock guard far above
             it (``measured``), replaced by ``model_time_limit_s`` with the other
-            clock so that only the iterations (or the first solution) stop the planner.
+            clocks so that only the iterations (or the first solution) stop the planner.
         max_budget_doublings: while the robot stands still without a plan, each failed
             plan doubles the next one's budgets (guard and iterations), at most this
             many times; an adopted plan resets them. Default 0: on ``dynamic`` the
@@ -607,6 +607,13 @@ class ClosedLoopPlanner:
 
     # --- moving out of the way ------------------------------------------------------------
 
+    def _latency(self, wall: float, model) -> float:
+        """A plan's or an evasion's latency on the run's clock: its wall time
+        (``measured``), ``model()`` (the :class:`CostModel` of its work) or 0
+        (``instant``)."""
+        clock = self.options.clock
+        return wall if clock == "measured" else 0.0 if clock == "instant" else model()
+
     def _evade(self, t: float, t_impact: float) -> None:
         """Move out of the way of an obstacle predicted to hit the robot where it holds.
 
@@ -710,8 +717,7 @@ class ClosedLoopPlanner:
             if chosen is not None:
                 break
         wall = time.perf_counter() - wall0
-        latency = {"model": options.cost_model.evasion_s, "instant": 0.0}.get(options.clock,
-                                                                             wall)
+        latency = self._latency(wall, lambda: options.cost_model.evasion_s)
         self._evasion_busy_until = t + latency
         record = EvasionRecord(t, float(latency), "none valid", t_impact=float(t_impact),
                                candidates=candidates, full_checks=full_checks, wall_s=wall)
@@ -827,14 +833,9 @@ class ClosedLoopPlanner:
         exact_checks = int(stats.get("classical_checks", 0)) + int(
             problem.verifier.stats.get("classical_checks", 0))
         queries = int(stats.get("queries", 0))
-        if options.clock == "model":
-            latency = options.cost_model.latency(goals=new_goals, iterations=result.iterations,
-                                                 exact_checks=exact_checks,
-                                                 cache_queries=queries)
-        elif options.clock == "instant":
-            latency = 0.0
-        else:
-            latency = wall
+        latency = self._latency(wall, lambda: options.cost_model.latency(
+            goals=new_goals, iterations=result.iterations, exact_checks=exact_checks,
+            cache_queries=queries))
         record = ReplanRecord(t, float(latency), reason, mission=mission,
                               iterations=int(result.iterations), exact_checks=exact_checks,
                               cache_queries=queries, wall_s=wall,
