@@ -139,6 +139,33 @@ def test_self_bounds_is_identical():
                   kernels.self_bounds(e0, e0, cap, np.zeros((p, 2), np.int64), 1.0), "empty")
 
 
+def test_python_modulo_is_identical():
+    """hf_pymod (the S^1 wrap and the yaw bins) against Python's float %, on its fast
+    paths' borders (0, -0, y, 2 y, -y, one ulp either side), the angles the wrap sees
+    (x + pi for x near +-pi, 3 pi, -3 pi) and outside them (NaN, inf, far turns)."""
+
+    rng = np.random.default_rng(4)
+    ys = [TWO_PI, 1.0, 0.25, 3.0, -TWO_PI]
+    for y in ys:
+        base = [0.0, -0.0, y, 2 * y, -y, -2 * y, y / 2, -y / 2, 3 * y, math.pi + math.pi,
+                math.pi - math.pi, 1e-300, -1e-300, 5e-324, -5e-324, math.inf, -math.inf,
+                math.nan, 1e17, -1e17]
+        xs = list(base)
+        for v in base:
+            if math.isfinite(v):
+                xs += [math.nextafter(v, math.inf), math.nextafter(v, -math.inf)]
+        xs += list(rng.uniform(-3 * abs(y), 3 * abs(y), 2000))
+        xs += list(math.pi + rng.choice([-1, 1], 500) * math.pi
+                   + rng.normal(size=500) * 10.0 ** rng.uniform(-16, 0, 500))
+        for x in xs:
+            want = x % y
+            got = _ckernels._pymod(x, y)
+            if math.isnan(want):
+                assert math.isnan(got), (x, y)
+            else:
+                assert got == want and math.copysign(1, got) == math.copysign(1, want), (x, y)
+
+
 def test_point_segment_distance_is_identical():
     rng = np.random.default_rng(3)
     n = 3000

@@ -306,7 +306,7 @@ def reference_keys(grid: _MultiGrid, entries, xy_lo, xy_hi, q3_lo, q3_hi):
     flat = i * grid.ny[lv] + j
     keys = np.where(full[owner], grid.base[lv] + flat,
                     grid.base[lv] + grid.plain[lv] + flat * grid.nb + (b0[owner] + b) % grid.nb)
-    return keys.astype(np.int32), entries[owner].astype(np.int32)
+    return keys.astype(np.int64), entries[owner].astype(np.int64)
 
 
 def random_boxes(rng, n):
@@ -335,7 +335,7 @@ def test_insert_many_keys_equal_the_reference(cell, bins):
         grid._pend_keys, grid._pend_ents = [], []
         grid.insert_many(ids, lo, hi, q_lo, q_hi)
         got = (np.concatenate(grid._pend_keys), np.concatenate(grid._pend_ents))
-        assert got[0].dtype == np.int32 and got[1].dtype == np.int32
+        assert got[0].dtype == np.int64 and got[1].dtype == np.int64
         assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]), n
         total += len(want[0])
         if n == 1:  # insert() of one entry, 1-D arguments
@@ -356,3 +356,29 @@ def test_insert_many_small_batches_take_the_python_loop(monkeypatch):
         lo, hi, q_lo, q_hi = random_boxes(rng, n)
         grid.insert_many(np.arange(n), lo, hi, q_lo, q_hi)
     assert calls == [1, 4, cache_mod._MultiGrid.SMALL_INSERT]
+
+
+def test_csr_build_is_a_stable_sort_with_key_starts():
+    """_CSR.build's counting sort in C against np.argsort(stable) and bincount-cumsum,
+    with repeated keys (their entries keep their order), empty tables, the first and the
+    last key; keys outside [0, K) are refused."""
+    rng = np.random.default_rng(5)
+    for num_keys, n in [(1, 0), (1, 7), (5, 40), (11898, 0), (11898, 1), (11898, 2049),
+                        (300, 5000)]:
+        keys = rng.integers(0, num_keys, n)
+        if n:
+            keys[:2] = [0, num_keys - 1][: min(n, 2)]
+        entries = rng.integers(0, 10**6, n)
+        csr = cache_mod._CSR(num_keys)
+        csr.build(keys, entries)
+        order = np.argsort(keys, kind="stable")
+        assert np.array_equal(csr.keys, keys[order])
+        assert np.array_equal(csr.entries, entries[order])
+        want = np.zeros(num_keys + 1, np.int64)
+        np.cumsum(np.bincount(keys, minlength=num_keys), out=want[1:])
+        assert np.array_equal(csr.start, want)
+        assert csr.keys.dtype == csr.entries.dtype == csr.start.dtype == np.int64
+    csr = cache_mod._CSR(4)
+    for bad in ([4], [-1], [0, 1, 9]):
+        with pytest.raises(IndexError, match="keys"):
+            csr.build(np.array(bad), np.zeros(len(bad), np.int64))

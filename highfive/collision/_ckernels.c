@@ -73,6 +73,19 @@ static inline double hf_clip01(double x) { return hf_min(hf_max(x, 0.0), 1.0); }
 /* Python's float x % y (CPython float_divmod / numba real_divmod) */
 static inline double hf_pymod(double x, double y)
 {
+    /* fast paths for y > 0 and x in (-y, 2 y), no fmod: fmod(x, y) is x on (0, y),
+     * x - y on [y, 2 y) (exact, and so is the subtraction, by Sterbenz's lemma), x on
+     * (-y, 0), where Python then adds y; zeros, NaN and the rest take fmod */
+    if (y > 0.0) {
+        if (x > 0.0) {
+            if (x < y)
+                return x;
+            if (x < 2.0 * y)
+                return x - y;
+        } else if (x < 0.0 && x > -y) {
+            return x + y;
+        }
+    }
     double mod = fmod(x, y);
     if (mod != 0.0) { /* also true for NaN */
         if ((y < 0.0) != (mod < 0.0))
@@ -1180,6 +1193,14 @@ static PyObject *py_point_seg_sq(PyObject *self, PyObject *args)
     return PyFloat_FromDouble(hf_point_seg_sq(x, y, z, px, py, pz, dx, dy, dz));
 }
 
+static PyObject *py_pymod(PyObject *self, PyObject *args)
+{
+    double x, y;
+    if (!PyArg_ParseTuple(args, "dd:_pymod", &x, &y))
+        return NULL;
+    return PyFloat_FromDouble(hf_pymod(x, y));
+}
+
 static PyObject *py_seg_seg_xyz(PyObject *self, PyObject *args)
 {
     double v[12];
@@ -1465,6 +1486,57 @@ static PyObject *py_region_pairs(PyObject *self, PyObject *args)
         goto fail;
     hf_region_pairs(np_, rows, Q, qi, ri, shift, S, TAU, A, Bm, C, TLO, THI, continuous, hit,
                     which);
+    bufs_release(&B);
+    Py_RETURN_NONE;
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
+/* csr_build(keys, entries, start, keys_out, entries_out): the stable counting sort of
+ * (key, entry) pairs by key (_CSR.build): keys_out, entries_out (n,) the pairs in key
+ * order, equal keys in their input order (np.argsort(keys, kind="stable")); start
+ * (K + 1,) the number of keys below each key (K the number of keys). Every key in
+ * [0, K). All int64; outputs written. */
+static PyObject *py_csr_build(PyObject *self, PyObject *args)
+{
+    PyObject *o[5];
+    Bufs B;
+    B.fn = "csr_build";
+    B.n = 0;
+    int64_t *keys, *ents, *start, *keys_out, *ents_out;
+    if (!PyArg_ParseTuple(args, "OOOOO:csr_build", &o[0], &o[1], &o[2], &o[3], &o[4]))
+        return NULL;
+    TAKE(keys, o[0], "keys", 'q', 1, 0);
+    TAKE(ents, o[1], "entries", 'q', 1, 0);
+    TAKE(start, o[2], "start", 'q', 1, 1);
+    TAKE(keys_out, o[3], "keys_out", 'q', 1, 1);
+    TAKE(ents_out, o[4], "entries_out", 'q', 1, 1);
+    const Py_ssize_t n = dim(&B, 0, 0), K = dim(&B, 2, 0) - 1;
+    if (SHAPE(1, "entries", "(n,) as keys", n) || SHAPE(3, "keys_out", "(n,)", n)
+        || SHAPE(4, "entries_out", "(n,)", n))
+        goto fail;
+    if (K < 0) {
+        PyErr_SetString(PyExc_ValueError, "csr_build(): start must have K + 1 >= 1 entries");
+        goto fail;
+    }
+    if (indices_ok(&B, keys, n, 1, 0, K, "keys", "a key below K"))
+        goto fail;
+    memset(start, 0, (size_t)(K + 1) * sizeof(int64_t));
+    for (Py_ssize_t i = 0; i < n; i++)
+        start[keys[i] + 1]++;
+    for (Py_ssize_t k = 0; k < K; k++)
+        start[k + 1] += start[k];
+    /* start[k] is where key k's run begins: place the pairs, advancing start[k] to the
+     * run's end (the next key's beginning), then shift back by one key */
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const int64_t p = start[keys[i]]++;
+        keys_out[p] = keys[i];
+        ents_out[p] = ents[i];
+    }
+    for (Py_ssize_t k = K; k > 0; k--)
+        start[k] = start[k - 1];
+    start[0] = 0;
     bufs_release(&B);
     Py_RETURN_NONE;
 fail:
@@ -2236,6 +2308,7 @@ fail:
 static PyMethodDef methods[] = {
     {"_point_seg_sq", py_point_seg_sq, METH_VARARGS,
      "_point_seg_sq(x, y, z, px, py, pz, dx, dy, dz) -> squared point-segment distance"},
+    {"_pymod", py_pymod, METH_VARARGS, "_pymod(x, y) -> x % y as Python computes it"},
     {"_seg_seg_xyz", py_seg_seg_xyz, METH_VARARGS,
      "_seg_seg_xyz(p1x, p1y, p1z, q1x, q1y, q1z, p2x, p2y, p2z, q2x, q2y, q2z) -> distance"},
     {"_seg_seg", py_seg_seg, METH_VARARGS, "_seg_seg(p1, q1, p2, q2) -> distance (3-vectors)"},
@@ -2253,6 +2326,9 @@ static PyMethodDef methods[] = {
      "cert_slack(Q, ids, S, D, DS, RXY, DM, REF, pos, lever, pair_w, continuous, out)"},
     {"region_pairs", py_region_pairs, METH_VARARGS,
      "region_pairs(Q, qi, ri, shift, S, TAU, A, B, C, TLO, THI, continuous, hit, which)"},
+    {"csr_build", py_csr_build, METH_VARARGS,
+     "csr_build(keys, entries, start, keys_out, entries_out): the pairs sorted by key "
+     "(stable counting sort) and each key's start (int64, written)"},
     {"capsule_segments", py_capsule_segments, METH_VARARGS,
      "capsule_segments(Q, l0, d, off, r, alpha, joint, P0, P1)"},
     {"edge_point_counts", py_edge_point_counts, METH_VARARGS,

@@ -144,23 +144,32 @@ class _Store:
 
 
 class _CSR:
-    """Sorted (key, entry) pairs with a start index per key: candidate lookup in numpy."""
+    """Sorted (key, entry) pairs with a start index per key: candidate lookup in numpy.
+
+    Keys and entries are int64 (the compiled region scan reads the tables as they are)."""
 
     def __init__(self, num_keys: int):
         self.num_keys = num_keys
         self.clear()
 
     def clear(self):
-        self.keys = np.zeros(0, np.int32)
-        self.entries = np.zeros(0, np.int32)
+        self.keys = np.zeros(0, np.int64)
+        self.entries = np.zeros(0, np.int64)
         self.start = np.zeros(self.num_keys + 1, np.int64)
 
     def build(self, keys: np.ndarray, entries: np.ndarray):
-        order = np.argsort(keys, kind="stable")
-        self.keys, self.entries = keys[order], entries[order]
-        # start[k] = number of keys below k (what searchsorted(keys, arange) gives)
-        self.start = np.zeros(self.num_keys + 1, np.int64)
-        np.cumsum(np.bincount(self.keys, minlength=self.num_keys), out=self.start[1:])
+        """The pairs sorted by key, equal keys in their given order (a stable sort), and
+        start[k] = the number of keys below k: one counting sort in C (``csr_build``),
+        O(number of keys + pairs); what ``np.argsort(keys, kind="stable")`` and
+        ``np.cumsum(np.bincount(keys, minlength=num_keys))`` give
+        (``tests/test_learning.py``)."""
+        from highfive.collision import _ckernels
+
+        keys = np.ascontiguousarray(keys, dtype=np.int64)
+        entries = np.ascontiguousarray(entries, dtype=np.int64)
+        self.keys, self.entries = np.empty_like(keys), np.empty_like(entries)
+        self.start = np.empty(self.num_keys + 1, np.int64)
+        _ckernels.csr_build(keys, entries, self.start, self.keys, self.entries)
 
     def pairs(self, qkeys: np.ndarray):
         lo, hi = self.start[qkeys], self.start[qkeys + 1]
@@ -289,7 +298,7 @@ class _MultiGrid:
         keys = np.where(full[owner], self.base[lv] + flat,
                         self.base[lv] + self.plain[lv] + flat * self.nb
                         + (b0[owner] + b) % self.nb)
-        self._append_pending(keys.astype(np.int32), entries[owner].astype(np.int32))
+        self._append_pending(keys.astype(np.int64), entries[owner].astype(np.int64))
 
     def _keys_small(self, entries, level, ij, full, b0, nbins):
         """The keys and entries of :meth:`insert_many`'s numpy expansion, from a Python
@@ -320,8 +329,7 @@ class _MultiGrid:
                         at = binned + (i * ny + j) * nb
                         keys.extend([at + o for o in offs])
             ents.extend([e] * (len(keys) - before))
-        return (np.array(keys, dtype=np.int64).astype(np.int32),
-                np.array(ents, dtype=np.int64).astype(np.int32))
+        return np.array(keys, dtype=np.int64), np.array(ents, dtype=np.int64)
 
     def _append_pending(self, keys: np.ndarray, ents: np.ndarray) -> None:
         self._pend_keys.append(keys)
@@ -339,10 +347,9 @@ class _MultiGrid:
         keys = np.concatenate(self._pend_keys)
         ents = np.concatenate(self._pend_ents)
         if len(keys) > self.MERGE_KEYS:
-            # the main table is sorted: a stable sort of main + sorted pending merges runs
-            order = np.argsort(keys, kind="stable")
-            self.main.build(np.concatenate([self.main.keys, keys[order]]),
-                            np.concatenate([self.main.entries, ents[order]]))
+            # a stable sort of main + pending: equal keys keep main's order, then pending's
+            self.main.build(np.concatenate([self.main.keys, keys]),
+                            np.concatenate([self.main.entries, ents]))
             self._pend_keys, self._pend_ents = [], []
             self.pending.clear()
         else:
@@ -360,7 +367,7 @@ class _MultiGrid:
             f = np.concatenate([self.lo, self.sizes]).astype(float)
             i = np.concatenate([self.nx, self.ny, self.base, self.plain, [self.nb]]
                                ).astype(np.int64)
-            csr = [(c.start, c.entries.astype(np.int64)) for c in (self.main, self.pending)]
+            csr = [(c.start, c.entries) for c in (self.main, self.pending)]
             self._tables = (self.version, f, i, csr)
         return self._tables[1:]
 
