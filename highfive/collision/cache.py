@@ -74,6 +74,10 @@ FORMAT_VERSION = 1
 _WRAPPED = np.flatnonzero(CONTINUOUS)
 
 
+# the region columns CSpaceCache.region_tables hands the compiled scan, in its order
+_TABLE_COLUMNS = ("s", "tau", "A", "b", "c", "t_lo", "t_hi", "ref")
+
+
 def per_row(t, n: int) -> np.ndarray:
     """t (a scalar or (n,) values) as an (n,) float64 array: the values of
     ``np.broadcast_to(np.asarray(t, dtype=float), (n,))`` (read-only when it is a view),
@@ -765,9 +769,18 @@ class CSpaceCache:
             packed = (key, (gf, gi, gm, np.concatenate(starts), np.array(soff, np.int64),
                             np.concatenate(ents), np.array(eoff, np.int64)))
             self.__dict__["_packed"] = packed
+        # the regions' views, made again only when the tables, the count or a column's
+        # buffer (the store grew) changed: views of the same buffers see every in-place
+        # write, so the tuple equals a fresh one
         c = R.cols
-        return packed[1] + (c["s"][:n], c["tau"][:n], c["A"][:n], c["b"][:n], c["c"][:n],
-                            c["t_lo"][:n], c["t_hi"][:n], c["ref"][:n])
+        made = self.__dict__.get("_tables_out")
+        if (made is not None and made[0] is packed and made[1] == n
+                and all(c[k] is b for k, b in zip(_TABLE_COLUMNS, made[2], strict=True))):
+            return made[3]
+        bases = tuple(c[k] for k in _TABLE_COLUMNS)
+        out = packed[1] + tuple(b[:n] for b in bases)
+        self.__dict__["_tables_out"] = (packed, n, bases, out)
+        return out
 
     def candidates_per_query(self, Q, t=0.0) -> float:
         """Mean number of obstacle regions the index hands a query (static and moving)."""

@@ -26,6 +26,8 @@ from highfive.scene.geometry import export, resolve
 from highfive.scene.model import Scenario
 
 MODES = ("certified", "seed")
+# an edge end's key in _end_certificates: its 7 coordinates and its time, 64 raw bytes
+_KEY = np.dtype((np.void, 64))
 CERTIFICATE_SOURCES = ("bound", "padding", "clearance")
 
 
@@ -445,11 +447,10 @@ class CachedChecker:
         X = np.empty((len(E), 8))
         X[:, :7] = E
         X[:, 7] = tt
-        raw = X.tobytes()
-        keys = [raw[i:i + 64] for i in range(0, len(raw), 64)]
-        get = self._node_cert.get
-        if all(get(k) is not None for k in keys):
-            return np.array([get(k) for k in keys], dtype=np.int64)
+        keys = X.view(_KEY).ravel().tolist()  # each row's 64 bytes, as bytes
+        known = list(map(self._node_cert.get, keys))
+        if None not in known:
+            return np.array(known, dtype=np.int64)
         for _ in range(3):  # an eviction inside certify() invalidates the ids known so far
             missing = [i for i, k in enumerate(keys) if k not in self._node_cert]
             if not missing:
@@ -585,8 +586,17 @@ class CachedChecker:
             # one hit per edge decided by a region (the first found)
             which = r.edge_hit[~free]
             self._hits += len(which)
-            np.add.at(self.cache.regions.cols["hits"], which, 1)
-            np.add.at(self._hits_by_body, self.cache.regions["body"][which], 1)
+            cols = self.cache.regions.cols
+            if len(which) <= self.SMALL_HITS:
+                # np.add.at's counts from a loop (a few us less per call on a planner's
+                # batch)
+                hits, body, by_body = cols["hits"], cols["body"], self._hits_by_body
+                for w in which.tolist():
+                    hits[w] += 1
+                    by_body[body[w]] += 1
+            else:
+                np.add.at(cols["hits"], which, 1)
+                np.add.at(self._hits_by_body, cols["body"][which], 1)
         if len(r.probe):
             if (not self.C_APPEND or self.cache.append_proved_probes(
                     r.points, r.times, r.probe, r.proved, r.env, r.moving, r.self_) is None):
@@ -789,6 +799,8 @@ class CachedChecker:
         return free
 
     TRACK_STRIDE = 6
+    # region hits of at most this many edges are counted by a loop, not np.add.at
+    SMALL_HITS = 16
     # the edge pass's proved probes become certificates in one compiled call
     # (CSpaceCache.append_proved_probes); False: through _add_certificates (the same rows)
     C_APPEND = True
