@@ -433,3 +433,63 @@ def test_region_hits_refuses_corrupt_tables(rooms_scenario):
         ckernels.region_hits(Q, pos, CONTINUOUS, tuple(tables), which)
     with pytest.raises(ValueError, match="pos must have shape"):
         ckernels.region_hits(Q, np.zeros((3, 1, 3)), CONTINUOUS, tuple(tables), which)
+
+
+def _fresh_tables(cache):
+    """region_tables' index arrays made the old way: every table's start array and
+    entries concatenated anew (grid by grid, main then pending)."""
+    grids = [cache._grid] + list(cache._moving_grids.values())
+    tables = [t for g in grids for t in (g.main, g.pending)]
+    return (np.concatenate([t.start for t in tables]),
+            np.concatenate([t.entries for t in tables]))
+
+
+@pytest.mark.parametrize("name", ["rooms", "missions"])
+def test_region_tables_arena_stays_the_tables(request, name):
+    """The start arrays live in one arena the tables' builds write into in place
+    (CSpaceCache._starts_arena): after learning (pending builds and merges into main), a
+    moving obstacle's grid appearing, the index cleared by an eviction and a table whose
+    start array is no longer its view (as a copy's would be: attached again), the arena
+    holds every table's start array, and the scan finds what the numpy reference finds."""
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = learned(scenario, 7, 10)
+    cache = checker.cache
+    cache._grid.MERGE_KEYS = 64
+    rng = np.random.default_rng(8)
+    moving = not checker.is_static
+    t_choices = [0.0, 5.0, 12.5] if moving else [0.0]
+
+    def check(c):
+        tables = c.region_tables()
+        starts, entries = _fresh_tables(c)
+        identical(tables[3], starts, "arena starts")
+        identical(tables[5], entries, "entries")
+        Q = np.concatenate([near_regions(checker, rng, 300), checker.space.sample(rng, 100)])
+        t = float(rng.choice(t_choices))
+        before = c.regions.cols["hits"][:c.regions.n].copy()
+        _, want = c.contains_reference(Q, t, return_region=True)
+        c.regions.cols["hits"][:c.regions.n] = before
+        _, which = c.contains(Q, t, return_region=True)
+        identical(which, want, "which vs contains_reference")
+
+    merged = 0
+    for _ in range(25):
+        Q = checker.space.sample(rng, 64)
+        t = float(rng.choice(t_choices))
+        bad = ~checker.exact.are_configs_free(Q, t)
+        checker.learn_collisions(Q[bad][:6], t)
+        check(cache)
+        merged += bool(len(cache._grid.main.keys))
+    assert merged and cache.num_regions > 20
+    if moving:
+        assert cache._moving_grids, "a moving obstacle's grid"
+    cache.max_regions = cache.num_regions // 2  # an eviction clears and rebuilds the index
+    Q = checker.space.sample(rng, 256)
+    bad = ~checker.exact.are_configs_free(Q, 0.0)
+    checker.learn_collisions(Q[bad][:6], 0.0)
+    check(cache)
+    grid = cache._grid
+    grid.pending.start = grid.pending.start.copy()  # detached from the arena
+    grid._append_pending(np.array([3], np.int64), np.array([0], np.int64))
+    check(cache)
+    assert np.shares_memory(grid.pending.start, cache.region_tables()[3])

@@ -159,12 +159,22 @@ class _CSR:
     def clear(self):
         self.keys = np.zeros(0, np.int64)
         self.entries = np.zeros(0, np.int64)
-        self.start = np.zeros(self.num_keys + 1, np.int64)
+        if getattr(self, "start", None) is None:
+            self.start = np.zeros(self.num_keys + 1, np.int64)
+        else:
+            self.start.fill(0)  # in place: it may be a view of the region tables' arena
+
+    def attach(self, buffer: np.ndarray) -> None:
+        """Keep the start array in ``buffer`` ((num_keys + 1,) int64, a view of
+        :meth:`CSpaceCache.region_tables`' arena) from now on: builds write into it."""
+        buffer[:] = self.start
+        self.start = buffer
 
     def build(self, keys: np.ndarray, entries: np.ndarray):
         """The pairs sorted by key, equal keys in their given order (a stable sort), and
-        start[k] = the number of keys below k: one counting sort in C (``csr_build``),
-        O(number of keys + pairs); what ``np.argsort(keys, kind="stable")`` and
+        start[k] = the number of keys below k, written into the start array in place:
+        one counting sort in C (``csr_build``), O(number of keys + pairs); what
+        ``np.argsort(keys, kind="stable")`` and
         ``np.cumsum(np.bincount(keys, minlength=num_keys))`` give
         (``tests/test_learning.py``)."""
         from highfive.collision import _ckernels
@@ -172,7 +182,6 @@ class _CSR:
         keys = np.ascontiguousarray(keys, dtype=np.int64)
         entries = np.ascontiguousarray(entries, dtype=np.int64)
         self.keys, self.entries = np.empty_like(keys), np.empty_like(entries)
-        self.start = np.empty(self.num_keys + 1, np.int64)
         _ckernels.csr_build(keys, entries, self.start, self.keys, self.entries)
 
     def pairs(self, qkeys: np.ndarray):
@@ -752,22 +761,20 @@ class CSpaceCache:
         key = tuple((m, g.version) for m, g in grids)
         packed = self.__dict__.get("_packed")
         if packed is None or packed[0] != key:
+            starts, soff = self._starts_arena([g for _, g in grids])
             parts = [(m, *g.tables()) for m, g in grids]
             gf = np.stack([p[1] for p in parts])
             gi = np.stack([p[2] for p in parts])
             gm = np.array([p[0] for p in parts], dtype=np.int64)
-            starts, ents, soff, eoff = [], [], [], []
-            ns = ne = 0
+            ents, eoff = [], []
+            ne = 0
             for p in parts:
-                for st, en in p[3]:
-                    soff.append(ns)
+                for _, en in p[3]:
                     eoff.append(ne)
-                    starts.append(st)
                     ents.append(en)
-                    ns += len(st)
                     ne += len(en)
-            packed = (key, (gf, gi, gm, np.concatenate(starts), np.array(soff, np.int64),
-                            np.concatenate(ents), np.array(eoff, np.int64)))
+            packed = (key, (gf, gi, gm, starts, soff, np.concatenate(ents),
+                            np.array(eoff, np.int64)))
             self.__dict__["_packed"] = packed
         # the regions' views, made again only when the tables, the count or a column's
         # buffer (the store grew) changed: views of the same buffers see every in-place
@@ -781,6 +788,30 @@ class CSpaceCache:
         out = packed[1] + tuple(b[:n] for b in bases)
         self.__dict__["_tables_out"] = (packed, n, bases, out)
         return out
+
+    def _starts_arena(self, grids: list) -> tuple[np.ndarray, np.ndarray]:
+        """One buffer holding every grid's main and pending start arrays (grid by grid,
+        main then pending), and each table's offset in it: the tables' builds write into
+        it in place (:meth:`_CSR.attach`), so a change of the regions does not copy the
+        dense start arrays (hundreds of kilobytes with a moving obstacle's grid). Made
+        again, with the current values, when the grids are others."""
+        tables = [t for g in grids for t in (g.main, g.pending)]
+        arena = self.__dict__.get("_arena")
+        # the same tables, each still writing into its view (a copied cache's would not)
+        if (arena is None or len(arena[0]) != len(tables)
+                or any(a is not b or b.start is not v
+                       for a, b, v in zip(arena[0], tables, arena[3], strict=True))):
+            sizes = [t.num_keys + 1 for t in tables]
+            buffer = np.empty(sum(sizes), np.int64)
+            soff = np.empty(len(tables), np.int64)
+            at = 0
+            for k, (table, size) in enumerate(zip(tables, sizes, strict=True)):
+                soff[k] = at
+                table.attach(buffer[at:at + size])
+                at += size
+            arena = (tuple(tables), buffer, soff, tuple(t.start for t in tables))
+            self.__dict__["_arena"] = arena
+        return arena[1], arena[2]
 
     def candidates_per_query(self, Q, t=0.0) -> float:
         """Mean number of obstacle regions the index hands a query (static and moving)."""
