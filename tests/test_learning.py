@@ -345,17 +345,38 @@ def test_insert_many_keys_equal_the_reference(cell, bins):
     assert total > 10_000
 
 
-def test_insert_many_small_batches_take_the_python_loop(monkeypatch):
+def test_insert_many_takes_the_compiled_keys_and_numpy_for_inverted_boxes(monkeypatch):
+    """Batches go through _ckernels.grid_keys (one entry, many, and entries with more
+    keys than its first guess of room: large boxes at the top level, every q3 bin); a
+    batch with an inverted box (its cell range empty) takes the numpy expansion, which
+    gives such an entry no keys, as the reference does."""
     grid = _MultiGrid([-5.0, -4.0], [5.0, 4.0], 0.25, 8)
     calls = []
-    real = _MultiGrid._keys_small
-    monkeypatch.setattr(_MultiGrid, "_keys_small",
+    real = _MultiGrid._keys_numpy
+    monkeypatch.setattr(_MultiGrid, "_keys_numpy",
                         lambda self, *a: calls.append(len(a[0])) or real(self, *a))
     rng = np.random.default_rng(2)
-    for n in (1, 4, cache_mod._MultiGrid.SMALL_INSERT, cache_mod._MultiGrid.SMALL_INSERT + 1):
+    for n in (1, 1, 4, 300):
         lo, hi, q_lo, q_hi = random_boxes(rng, n)
+        big = n == 1 and not calls and grid._pend_keys == []
+        if big:  # one box over the whole grid at the top level, most q3 bins
+            lo, hi = np.array([[-60.0, -50.0]]), np.array([[60.0, 50.0]])
+            q_lo, q_hi = np.array([0.0]), np.array([5.0])
+        grid._pend_keys, grid._pend_ents = [], []
         grid.insert_many(np.arange(n), lo, hi, q_lo, q_hi)
-    assert calls == [1, 4, cache_mod._MultiGrid.SMALL_INSERT]
+        want = reference_keys(grid, np.arange(n), lo, hi, q_lo, q_hi)
+        assert np.array_equal(grid._pend_keys[0], want[0])
+        assert np.array_equal(grid._pend_ents[0], want[1])
+        if big:
+            assert len(want[0]) > 4 * grid.nb, "more keys than the first room"
+    assert calls == []
+    lo, hi, q_lo, q_hi = random_boxes(rng, 3)
+    lo[1], hi[1] = (1.26, 1.1), (1.2, 1.2)  # x inverted: an empty cell range (nx = 0)
+    grid._pend_keys, grid._pend_ents = [], []
+    grid.insert_many(np.arange(3), lo, hi, q_lo, q_hi)
+    assert calls == [3]
+    want = reference_keys(grid, np.arange(3), lo, hi, q_lo, q_hi)
+    assert np.array_equal(grid._pend_keys[0], want[0]) and 1 not in grid._pend_ents[0]
 
 
 def test_csr_build_is_a_stable_sort_with_key_starts():

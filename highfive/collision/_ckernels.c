@@ -1544,6 +1544,114 @@ fail:
     return NULL;
 }
 
+/* grid_keys(entries, level, xy_lo, xy_hi, q3_lo, q3_hi, lo, sizes, nx, ny, base, plain,
+ * nb, keys_out, entries_out) -> count: the keys _MultiGrid.insert_many registers entries
+ * (n,) under, each entry's box given by its level (n,) (insert_many's numpy prelude),
+ * corners xy_lo, xy_hi (n, 2) and q3 range [q3_lo, q3_hi] (n,); the grid by its lower
+ * corner lo (2,), cell sizes, nx, ny, base, plain (L,) per level and nb q3 bins. The
+ * same operations as insert_many's numpy expansion: cells floor((xy - lo) / size) cast
+ * and clipped to [0, nx - 1] x [0, ny - 1]; an entry whose q3 range reaches
+ * 2 pi - 2 pi / nb takes its cells' plain keys, another the binned keys of its bins
+ * b0 .. b1 (mod nb; _MultiGrid.yaw_bin), bins fastest, then j, then i. Returns the
+ * number of keys, and writes them (with their entries) only when keys_out and
+ * entries_out have room for all; -1 (nothing written) when a box is inverted (a cell
+ * range is empty: the numpy code's case). */
+static PyObject *py_grid_keys(PyObject *self, PyObject *args)
+{
+    PyObject *o[15];
+    Bufs B;
+    B.fn = "grid_keys";
+    B.n = 0;
+    int64_t *ents, *level, *nx, *ny, *base, *plain, *keys_out, *ents_out;
+    double *xy_lo, *xy_hi, *q3_lo, *q3_hi, *lo, *sizes;
+    long long nb;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOLOO:grid_keys", &o[0], &o[1], &o[2], &o[3],
+                          &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &nb,
+                          &o[13], &o[14]))
+        return NULL;
+    TAKE(ents, o[0], "entries", 'q', 1, 0);
+    TAKE(level, o[1], "level", 'q', 1, 0);
+    TAKE(xy_lo, o[2], "xy_lo", 'd', 2, 0);
+    TAKE(xy_hi, o[3], "xy_hi", 'd', 2, 0);
+    TAKE(q3_lo, o[4], "q3_lo", 'd', 1, 0);
+    TAKE(q3_hi, o[5], "q3_hi", 'd', 1, 0);
+    TAKE(lo, o[6], "lo", 'd', 1, 0);
+    TAKE(sizes, o[7], "sizes", 'd', 1, 0);
+    TAKE(nx, o[8], "nx", 'q', 1, 0);
+    TAKE(ny, o[9], "ny", 'q', 1, 0);
+    TAKE(base, o[10], "base", 'q', 1, 0);
+    TAKE(plain, o[11], "plain", 'q', 1, 0);
+    /* buffer 12 is nb (an int, not a buffer): the outputs are buffers 12 and 13 */
+    TAKE(keys_out, o[13], "keys_out", 'q', 1, 1);
+    TAKE(ents_out, o[14], "entries_out", 'q', 1, 1);
+    const Py_ssize_t n = dim(&B, 0, 0), L = dim(&B, 7, 0), room = dim(&B, 12, 0);
+    if (SHAPE(1, "level", "(n,)", n) || SHAPE(2, "xy_lo", "(n, 2)", n, 2)
+        || SHAPE(3, "xy_hi", "(n, 2)", n, 2) || SHAPE(4, "q3_lo", "(n,)", n)
+        || SHAPE(5, "q3_hi", "(n,)", n) || SHAPE(6, "lo", "(2,)", 2)
+        || SHAPE(8, "nx", "(L,)", L) || SHAPE(9, "ny", "(L,)", L)
+        || SHAPE(10, "base", "(L,)", L) || SHAPE(11, "plain", "(L,)", L)
+        || SHAPE(13, "entries_out", "(k,) as keys_out", room))
+        goto fail;
+    if (nb < 1) {
+        PyErr_Format(PyExc_ValueError, "grid_keys(): nb must be >= 1, got %lld", nb);
+        goto fail;
+    }
+    if (indices_ok(&B, level, n, 1, 0, L, "level", "a level 0 .. L - 1"))
+        goto fail;
+    const double whole = HF_TWO_PI - HF_TWO_PI / (double)nb;
+    for (int pass = 0; pass < 2; pass++) {
+        Py_ssize_t total = 0;
+        for (Py_ssize_t r = 0; r < n; r++) {
+            const int64_t lv = level[r];
+            const double size = sizes[lv];
+            const int64_t i0 = hf_cell(floor((xy_lo[2 * r] - lo[0]) / size), nx[lv] - 1);
+            const int64_t j0 = hf_cell(floor((xy_lo[2 * r + 1] - lo[1]) / size), ny[lv] - 1);
+            const int64_t i1 = hf_cell(floor((xy_hi[2 * r] - lo[0]) / size), nx[lv] - 1);
+            const int64_t j1 = hf_cell(floor((xy_hi[2 * r + 1] - lo[1]) / size), ny[lv] - 1);
+            if (i1 < i0 || j1 < j0) {
+                bufs_release(&B);
+                return PyLong_FromLong(-1);
+            }
+            const int full = (q3_hi[r] - q3_lo[r]) >= whole;
+            const int64_t b0 = hf_yaw_bin(q3_lo[r], nb);
+            int64_t count = 1;
+            if (!full) {
+                int64_t d = (hf_yaw_bin(q3_hi[r], nb) - b0) % nb;
+                count = (d < 0 ? d + nb : d) + 1;
+            }
+            const int64_t per = (i1 - i0 + 1) * (j1 - j0 + 1) * count;
+            if (pass == 1) {
+                int64_t *k = keys_out + total, *e = ents_out + total;
+                for (int64_t i = i0; i <= i1; i++)
+                    for (int64_t j = j0; j <= j1; j++) {
+                        const int64_t flat = i * ny[lv] + j;
+                        if (full) {
+                            *k++ = base[lv] + flat;
+                            *e++ = ents[r];
+                        } else {
+                            for (int64_t b = 0; b < count; b++) {
+                                *k++ = base[lv] + plain[lv] + flat * nb + (b0 + b) % nb;
+                                *e++ = ents[r];
+                            }
+                        }
+                    }
+            }
+            total += per;
+        }
+        if (pass == 0 && total > room) {
+            bufs_release(&B);
+            return PyLong_FromSsize_t(total);
+        }
+        if (pass == 1) {
+            bufs_release(&B);
+            return PyLong_FromSsize_t(total);
+        }
+    }
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
 static PyObject *py_capsule_segments(PyObject *self, PyObject *args)
 {
     PyObject *o[8];
@@ -2329,6 +2437,10 @@ static PyMethodDef methods[] = {
     {"csr_build", py_csr_build, METH_VARARGS,
      "csr_build(keys, entries, start, keys_out, entries_out): the pairs sorted by key "
      "(stable counting sort) and each key's start (int64, written)"},
+    {"grid_keys", py_grid_keys, METH_VARARGS,
+     "grid_keys(entries, level, xy_lo, xy_hi, q3_lo, q3_hi, lo, sizes, nx, ny, base, plain, "
+     "nb, keys_out, entries_out) -> count (-1: an inverted box): _MultiGrid.insert_many's "
+     "keys, written when the outputs have room for all"},
     {"capsule_segments", py_capsule_segments, METH_VARARGS,
      "capsule_segments(Q, l0, d, off, r, alpha, joint, P0, P1)"},
     {"edge_point_counts", py_edge_point_counts, METH_VARARGS,

@@ -257,19 +257,16 @@ class _MultiGrid:
         return (np.floor(((np.asarray(q3) + math.pi) % TWO_PI) / TWO_PI * self.nb)
                 .astype(np.int64) % self.nb)
 
-    # batches of at most this many entries get their keys from a Python loop (a few
-    # microseconds per entry) instead of some twenty numpy calls (the same keys)
-    SMALL_INSERT = 16
-
     def insert_many(self, entries, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
         """Register entries over the cells of their (q1, q2) boxes and q3 ranges.
 
         The keys of entry r, in order: its cells (i over [i0, i1], j over [j0, j1], j
         fastest), each with its q3 bins b0, b0 + 1, ... (mod nb) unless its q3 range
-        covers the circle. The cells and bins come from one vectorised prelude for the
-        whole batch (the same element-wise operations as :meth:`_level`, :meth:`_ij`
-        and :meth:`yaw_bin`); the keys of a small batch from a Python loop, of a large
-        one from numpy (``tests/test_learning.py`` holds both to the reference).
+        covers the circle. Each entry's level comes from numpy (:meth:`_level`'s
+        operations), its cells, bins and keys from one compiled call
+        (``_ckernels.grid_keys``: the element-wise operations of :meth:`_ij` and
+        :meth:`yaw_bin`); a batch with an inverted box takes the numpy expansion
+        (``tests/test_learning.py`` holds both to the reference).
         """
         entries = np.asarray(entries)
         n = len(entries)
@@ -279,8 +276,37 @@ class _MultiGrid:
         q3_lo, q3_hi = np.atleast_1d(q3_lo), np.atleast_1d(q3_hi)
         # _level: the finest level whose cells are as large as the box
         size = np.max(xy_hi - xy_lo, axis=-1)
-        level = np.ceil(np.log2(np.maximum(size / self.cell, 1.0))).astype(int)
+        level = np.ceil(np.log2(np.maximum(size / self.cell, 1.0))).astype(np.int64)
         level = np.minimum(np.maximum(level, 0), len(self.sizes) - 1)  # np.clip
+        got = self._keys_compiled(entries, level, xy_lo, xy_hi, q3_lo, q3_hi)
+        if got is not None:
+            self._append_pending(*got)
+            return
+        self._keys_numpy(entries, level, xy_lo, xy_hi, q3_lo, q3_hi)
+
+    def _keys_compiled(self, entries, level, xy_lo, xy_hi, q3_lo, q3_hi):
+        """(keys, entries) of :meth:`insert_many` from ``_ckernels.grid_keys``; None when
+        a box is inverted (the numpy code's case, kept there)."""
+        from highfive.collision import _ckernels
+
+        f = np.ascontiguousarray
+        args = (f(entries, dtype=np.int64), level, f(xy_lo, dtype=float),
+                f(xy_hi, dtype=float), f(q3_lo, dtype=float), f(q3_hi, dtype=float),
+                self.lo, self.sizes, self.nx, self.ny, self.base, self.plain, int(self.nb))
+        # room for 2 x 2 cells with every q3 bin per entry (the usual most); more: again
+        keys = np.empty(4 * self.nb * len(entries), np.int64)
+        ents = np.empty_like(keys)
+        count = _ckernels.grid_keys(*args, keys, ents)
+        if count < 0:
+            return None
+        if count > len(keys):  # more keys than the first guess: the exact room
+            keys, ents = np.empty(count, np.int64), np.empty(count, np.int64)
+            _ckernels.grid_keys(*args, keys, ents)
+        return keys[:count], ents[:count]
+
+    def _keys_numpy(self, entries, level, xy_lo, xy_hi, q3_lo, q3_hi) -> None:
+        """:meth:`insert_many`'s keys in numpy (the reference expansion)."""
+        n = len(entries)
         # _ij of both corners in one go: rows [0, n) the low corners, [n, 2n) the high
         sz = self.sizes[level]
         ij = np.floor((np.concatenate((xy_lo, xy_hi)) - self.lo)
@@ -291,11 +317,6 @@ class _MultiGrid:
         bins = self.yaw_bin(np.concatenate((q3_lo, q3_hi)))
         b0 = bins[:n]
         nbins = np.where(full, 1, (bins[n:] - b0) % self.nb + 1)
-        if n <= self.SMALL_INSERT:
-            got = self._keys_small(entries, level, ij, full, b0, nbins)
-            if got is not None:
-                self._append_pending(*got)
-                return
         i0, j0 = ij[:n, 0], ij[:n, 1]
         i1, j1 = ij[n:, 0], ij[n:, 1]
         nx, ny = i1 - i0 + 1, j1 - j0 + 1
@@ -312,37 +333,6 @@ class _MultiGrid:
                         self.base[lv] + self.plain[lv] + flat * self.nb
                         + (b0[owner] + b) % self.nb)
         self._append_pending(keys.astype(np.int64), entries[owner].astype(np.int64))
-
-    def _keys_small(self, entries, level, ij, full, b0, nbins):
-        """The keys and entries of :meth:`insert_many`'s numpy expansion, from a Python
-        loop; None when a box is empty or inverted (the numpy code's case, kept there)."""
-        n = len(entries)
-        rows = ij.tolist()
-        nb = self.nb
-        keys: list[int] = []
-        ents: list[int] = []
-        for r, e, lv, whole, first, count in zip(range(n), entries.tolist(), level.tolist(),
-                                                 full.tolist(), b0.tolist(), nbins.tolist(),
-                                                 strict=True):
-            i0, j0 = rows[r]
-            i1, j1 = rows[n + r]
-            if i1 < i0 or j1 < j0:
-                return None
-            base, plain, ny = self._py_levels[lv]
-            before = len(keys)
-            if whole:
-                for i in range(i0, i1 + 1):
-                    row = base + i * ny
-                    keys.extend(range(row + j0, row + j1 + 1))
-            else:
-                binned = base + plain
-                offs = [(first + b) % nb for b in range(count)]
-                for i in range(i0, i1 + 1):
-                    for j in range(j0, j1 + 1):
-                        at = binned + (i * ny + j) * nb
-                        keys.extend([at + o for o in offs])
-            ents.extend([e] * (len(keys) - before))
-        return np.array(keys, dtype=np.int64), np.array(ents, dtype=np.int64)
 
     def _append_pending(self, keys: np.ndarray, ents: np.ndarray) -> None:
         self._pend_keys.append(keys)
