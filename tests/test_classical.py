@@ -105,3 +105,25 @@ def test_run_starts_and_ends_are_numpys():
             assert np.array_equal(run_ends(e), np.r_[e[1:] != e[:-1], True])
         else:
             assert run_starts(e).shape == run_ends(e).shape == (0,)
+
+
+def test_witnesses_with_a_limit_are_the_first_of_the_full_list(rooms_scenario):
+    """witnesses(q, limit=k) is witnesses(q)[:k], element for element (the contacts
+    ordered by the same stable sort on depth), on colliding configurations with several
+    contacts, self-collisions among them."""
+    c = ClassicalChecker(rooms_scenario)
+    rng = np.random.default_rng(11)
+    Q = c.space.sample(rng, 600)
+    bad = Q[~c.are_configs_free(Q)]
+    several = 0
+    for q in bad[:150]:
+        full = c.witnesses(q)
+        several += len(full) > 1
+        for k in (1, 2, 5):
+            got = c.witnesses(q, limit=k)
+            assert len(got) == min(k, len(full))
+            for a, b in zip(got, full[:k], strict=True):
+                assert (a.body, a.obstacle, a.depth) == (b.body, b.obstacle, b.depth)
+                assert np.array_equal(a.p_W_robot, b.p_W_robot)
+                assert np.array_equal(a.p_W_obstacle, b.p_W_obstacle)
+    assert several > 20

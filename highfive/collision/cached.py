@@ -289,7 +289,7 @@ class CachedChecker:
             # the deepest contact(s) only: measured on rooms, regions from further
             # witnesses of the same configuration avoided no exact check but cost their
             # build time
-            for w in self.exact.witnesses(q, ti)[:self.WITNESSES_PER_COLLISION]:
+            for w in self.exact.witnesses(q, ti, limit=self.WITNESSES_PER_COLLISION):
                 self._witnesses += 1
                 if w.obstacle.startswith("self:") or (w.body, w.obstacle) in seen:
                     continue
@@ -779,8 +779,10 @@ class CachedChecker:
             if ok.all():
                 continue
             bad = pick[~ok]
-            # one witness per newly colliding edge (its first colliding point)
-            _, first_bad = np.unique(edge_index[bad], return_index=True)
+            # one witness per newly colliding edge (its first colliding point): the points
+            # are in edge order, so the first of each run (what np.unique's return_index
+            # gives on sorted values)
+            first_bad = np.flatnonzero(run_starts(edge_index[bad]))
             free[edge_index[bad]] = False
             added = self.learn_collisions(points[bad[first_bad]], times[bad[first_bad]])
             rest = pending & free[e]
@@ -789,8 +791,11 @@ class CachedChecker:
                 look = idx[rest]
                 hit, which = self.cache.contains(points[look], times[look], return_region=True)
                 if hit.any():
-                    # one hit decides its edge (the first found, as in the edge pass)
-                    edges, first_hit = np.unique(edge_index[look[hit]], return_index=True)
+                    # one hit decides its edge (the first found, as in the edge pass);
+                    # the points in edge order, as above
+                    hit_edges = edge_index[look[hit]]
+                    first_hit = np.flatnonzero(run_starts(hit_edges))
+                    edges = hit_edges[first_hit]
                     which = which[hit][first_hit]
                     free[edges] = False
                     self._hits += len(edges)  # (contains counted the regions' hits)

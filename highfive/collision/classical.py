@@ -319,15 +319,22 @@ class ClassicalChecker:
         plant.SetPositions(plant_context, self.model.full_positions(q, t)[0])
         return port.Eval(sg_context)
 
-    def witnesses(self, q, t: float = 0.0) -> list[Witness]:
-        """Every robot contact at q (robot-obstacle and self), deepest first."""
+    def witnesses(self, q, t: float = 0.0, limit: int | None = None) -> list[Witness]:
+        """Every robot contact at q (robot-obstacle and self), deepest first; with
+        ``limit``, only the first ``limit`` of that list (the same objects: the contacts
+        are ordered by depth first, by the same stable sort, and only those are made)."""
         query = self._set_query_positions(q, t)
         info = self._geometry_info
-        out = []
+        pairs = []
         for pen in drake_query(query.ComputePointPairPenetration):
             a, b = info(query, pen.id_A), info(query, pen.id_B)
-            if not (a[1] or b[1]):
-                continue
+            if a[1] or b[1]:
+                pairs.append((pen, a, b))
+        if limit is not None and len(pairs) > limit:
+            depth = [-float(pen.depth) for pen, _, _ in pairs]
+            pairs = [pairs[i] for i in sorted(range(len(pairs)), key=depth.__getitem__)[:limit]]
+        out = []
+        for pen, a, b in pairs:
             # p_WCa: point of A deepest in B; p_WCb: point of B deepest in A
             if a[1]:
                 (body, _, _), (other_body, other_robot, other_name) = a, b
