@@ -100,6 +100,20 @@ def test_with_evasion_the_robot_moves_out_of_the_way_and_the_exact_recheck_finds
     assert first.t_impact > first.t_start  # it was a predicted impact, not a contact
 
 
+def test_run_json_counts_the_evasions_it_records():
+    """The run record of a closed-loop run with evasions (the cart driving at the robot,
+    through the Drake diagram): ``evasions`` counts the evaded records, each serialised."""
+    from highfive.experiments.closed_loop_run import run_closed_loop
+
+    result = run_closed_loop(scenario_from_dict(DRIVE_AT), "cached-free", seed=0,
+                             clock="model", max_time_s=5.0)
+    run = result.run
+    assert run["evasions"] >= 1
+    assert run["evasions"] == sum(e["outcome"] == "evaded" for e in run["evasion_records"])
+    assert json.loads(json.dumps(run["evasion_records"])) == run["evasion_records"]
+    assert run["collisions"] == {"robot_at_fault": 0, "struck_while_stopped": 0}
+
+
 def test_evasion_is_deterministic_and_charged_on_the_model_clock():
     runs = [_run(DRIVE_AT) for _ in range(2)]
     records = [json.dumps([r.to_json() for r in logic.evasion_records]) for logic, _, _ in runs]
