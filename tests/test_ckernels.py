@@ -730,3 +730,48 @@ def test_chunked_env_bounds_outside_the_chunk_range_equal_the_loop():
         out = np.empty_like(chunked)
         _ckernels.env_bounds(*args, out, False)
         identical(chunked, out, "outside the chunk range")
+
+
+def test_node_map_is_a_dict_of_the_keys_bytes():
+    """_ckernels.node_map (CachedChecker._end_certificates' ids by key) against a dict of
+    each row's 64 bytes: lookups, the missing rows once each in order of first occurrence,
+    stores that overwrite, growth far past its first slots, clear; keys equal only bit
+    for bit (0.0 and -0.0 differ, NaN payloads count)."""
+    rng = np.random.default_rng(9)
+    pool = rng.normal(size=(3000, 8))
+    pool[:5] = 0.0
+    pool[1, 3] = -0.0
+    pool[2, 7] = math.nan
+    pool[3, 7] = np.frombuffer(np.uint64(0x7FF8000000000001).tobytes(), np.float64)[0]
+    m = _ckernels.node_map()
+    ref: dict[bytes, int] = {}
+    for step in range(300):
+        X = pool[rng.integers(0, 40 + 10 * step, rng.integers(1, 30))].copy()
+        ids = np.empty(len(X), np.int64)
+        first = np.empty(len(X), np.int64)
+        r = _ckernels.node_map_lookup(m, X, ids, first)
+        keys = [row.tobytes() for row in X]
+        want_first = []
+        for i, k in enumerate(keys):
+            if k not in ref and all(keys[j] != k for j in want_first):
+                want_first.append(i)
+        assert first[:r].tolist() == want_first
+        assert ids.tolist() == [ref.get(k, _ckernels.NODE_MISSING) for k in keys]
+        vals = rng.integers(-1, 10**6, r)
+        _ckernels.node_map_store(m, X, first[:r].copy(), vals)
+        for i, v in zip(first[:r], vals, strict=True):
+            ref[keys[i]] = int(v)
+        if step % 7 == 0 and len(X):  # overwrite one
+            _ckernels.node_map_store(m, X, np.array([0]), np.array([-1]))
+            ref[keys[0]] = -1
+        if step == 150:
+            _ckernels.node_map_clear(m)
+            ref.clear()
+        assert _ckernels.node_map_len(m) == len(ref)
+    assert len(ref) > 1000
+    with pytest.raises(TypeError, match="node_map"):
+        _ckernels.node_map_lookup(object(), X, ids, first)
+    with pytest.raises(ValueError, match="X must have shape"):
+        _ckernels.node_map_lookup(m, np.zeros((2, 7)), ids[:2], first[:2])
+    with pytest.raises(IndexError, match="rows"):
+        _ckernels.node_map_store(m, X[:2], np.array([2]), np.array([0]))

@@ -1652,6 +1652,231 @@ fail:
     return NULL;
 }
 
+/* ------------------------------------------------------------------------------------ */
+/* The edge ends' certificates by key (CachedChecker._end_certificates)                  */
+/* ------------------------------------------------------------------------------------ */
+/*
+ * A hash map from an end's key (its 7 coordinates and its time: 8 doubles compared bit
+ * for bit, as Python compares the 64 bytes) to its certificate id (-1: none), in a
+ * capsule. Open addressing with linear probing, at most half full, doubling. */
+#define HF_NODE_MAP "highfive.node_map"
+#define HF_NODE_MISSING INT64_MIN
+typedef struct {
+    int64_t cap, n;        /* slots (a power of two), entries */
+    uint64_t *keys;        /* (cap, 8) the keys' bits */
+    int64_t *vals;         /* (cap,) */
+    unsigned char *used;   /* (cap,) */
+} HfNodeMap;
+
+static void hf_node_map_free(PyObject *capsule)
+{
+    HfNodeMap *m = PyCapsule_GetPointer(capsule, HF_NODE_MAP);
+    if (!m)
+        return;
+    PyMem_Free(m->keys);
+    PyMem_Free(m->vals);
+    PyMem_Free(m->used);
+    PyMem_Free(m);
+}
+
+static inline uint64_t hf_key_hash(const uint64_t *k)
+{
+    uint64_t h = 0x9E3779B97F4A7C15ULL;
+    for (int i = 0; i < 8; i++) {
+        h ^= k[i] + 0x9E3779B97F4A7C15ULL + (h << 6) + (h >> 2);
+        h *= 0xBF58476D1CE4E5B9ULL;
+        h ^= h >> 31;
+    }
+    return h;
+}
+
+static int hf_node_map_alloc(HfNodeMap *m, int64_t cap)
+{
+    m->keys = PyMem_Calloc((size_t)cap * 8, sizeof(uint64_t));
+    m->vals = PyMem_Calloc((size_t)cap, sizeof(int64_t));
+    m->used = PyMem_Calloc((size_t)cap, 1);
+    m->cap = cap;
+    m->n = 0;
+    if (!m->keys || !m->vals || !m->used) {
+        PyMem_Free(m->keys);
+        PyMem_Free(m->vals);
+        PyMem_Free(m->used);
+        m->keys = NULL, m->vals = NULL, m->used = NULL, m->cap = 0;
+        PyErr_NoMemory();
+        return -1;
+    }
+    return 0;
+}
+
+/* The slot of key k: where it is, or the empty slot where it would go. */
+static inline int64_t hf_node_slot(const HfNodeMap *m, const uint64_t *k)
+{
+    int64_t s = (int64_t)(hf_key_hash(k) & (uint64_t)(m->cap - 1));
+    while (m->used[s] && memcmp(m->keys + s * 8, k, 64) != 0)
+        s = (s + 1) & (m->cap - 1);
+    return s;
+}
+
+static int hf_node_map_put(HfNodeMap *m, const uint64_t *k, int64_t v)
+{
+    if (2 * (m->n + 1) > m->cap) {
+        HfNodeMap old = *m;
+        if (hf_node_map_alloc(m, old.cap * 2) < 0) {
+            *m = old;
+            return -1;
+        }
+        for (int64_t s = 0; s < old.cap; s++)
+            if (old.used[s]) {
+                const int64_t t = hf_node_slot(m, old.keys + s * 8);
+                memcpy(m->keys + t * 8, old.keys + s * 8, 64);
+                m->vals[t] = old.vals[s];
+                m->used[t] = 1;
+                m->n++;
+            }
+        PyMem_Free(old.keys);
+        PyMem_Free(old.vals);
+        PyMem_Free(old.used);
+    }
+    const int64_t s = hf_node_slot(m, k);
+    if (!m->used[s]) {
+        memcpy(m->keys + s * 8, k, 64);
+        m->used[s] = 1;
+        m->n++;
+    }
+    m->vals[s] = v;
+    return 0;
+}
+
+static HfNodeMap *hf_node_map_of(PyObject *capsule, const char *fn)
+{
+    HfNodeMap *m = PyCapsule_GetPointer(capsule, HF_NODE_MAP);
+    if (!m)
+        PyErr_Format(PyExc_TypeError, "%s(): the map must be a node_map()", fn);
+    return m;
+}
+
+static PyObject *py_node_map(PyObject *self, PyObject *args)
+{
+    HfNodeMap *m = PyMem_Calloc(1, sizeof(HfNodeMap));
+    if (!m)
+        return PyErr_NoMemory();
+    if (hf_node_map_alloc(m, 64) < 0) {
+        PyMem_Free(m);
+        return NULL;
+    }
+    PyObject *capsule = PyCapsule_New(m, HF_NODE_MAP, hf_node_map_free);
+    if (!capsule) {
+        PyMem_Free(m->keys);
+        PyMem_Free(m->vals);
+        PyMem_Free(m->used);
+        PyMem_Free(m);
+    }
+    return capsule;
+}
+
+/* node_map_lookup(map, X, ids, first) -> r: ids[i] the value of row i of X (k, 8), or
+ * NODE_MISSING; first[:r] the rows of the missing keys, each key once, in order of
+ * first occurrence. */
+static PyObject *py_node_map_lookup(PyObject *self, PyObject *args)
+{
+    PyObject *cap, *o[3];
+    Bufs B;
+    B.fn = "node_map_lookup";
+    B.n = 0;
+    double *X;
+    int64_t *ids, *first;
+    if (!PyArg_ParseTuple(args, "OOOO:node_map_lookup", &cap, &o[0], &o[1], &o[2]))
+        return NULL;
+    HfNodeMap *m = hf_node_map_of(cap, B.fn);
+    if (!m)
+        return NULL;
+    TAKE(X, o[0], "X", 'd', 2, 0);
+    TAKE(ids, o[1], "ids", 'q', 1, 1);
+    TAKE(first, o[2], "first", 'q', 1, 1);
+    const Py_ssize_t k = dim(&B, 0, 0);
+    if (SHAPE(0, "X", "(k, 8)", -1, 8) || SHAPE(1, "ids", "(k,)", k)
+        || SHAPE(2, "first", "(k,)", k))
+        goto fail;
+    Py_ssize_t r = 0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        const uint64_t *key = (const uint64_t *)(X + i * 8);
+        const int64_t s = hf_node_slot(m, key);
+        if (m->used[s]) {
+            ids[i] = m->vals[s];
+            continue;
+        }
+        ids[i] = HF_NODE_MISSING;
+        int seen = 0;
+        for (Py_ssize_t j = 0; j < r && !seen; j++)
+            seen = memcmp(X + first[j] * 8, key, 64) == 0;
+        if (!seen)
+            first[r++] = i;
+    }
+    bufs_release(&B);
+    return PyLong_FromSsize_t(r);
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
+/* node_map_store(map, X, rows, vals): the keys of X[rows] (X (k, 8)) get vals. */
+static PyObject *py_node_map_store(PyObject *self, PyObject *args)
+{
+    PyObject *cap, *o[3];
+    Bufs B;
+    B.fn = "node_map_store";
+    B.n = 0;
+    double *X;
+    int64_t *rows, *vals;
+    if (!PyArg_ParseTuple(args, "OOOO:node_map_store", &cap, &o[0], &o[1], &o[2]))
+        return NULL;
+    HfNodeMap *m = hf_node_map_of(cap, B.fn);
+    if (!m)
+        return NULL;
+    TAKE(X, o[0], "X", 'd', 2, 0);
+    TAKE(rows, o[1], "rows", 'q', 1, 0);
+    TAKE(vals, o[2], "vals", 'q', 1, 0);
+    const Py_ssize_t k = dim(&B, 0, 0), r = dim(&B, 1, 0);
+    if (SHAPE(0, "X", "(k, 8)", -1, 8) || SHAPE(2, "vals", "(r,) as rows", r))
+        goto fail;
+    if (indices_ok(&B, rows, r, 1, 0, k, "rows", "a row of X"))
+        goto fail;
+    for (Py_ssize_t i = 0; i < r; i++)
+        if (hf_node_map_put(m, (const uint64_t *)(X + rows[i] * 8), vals[i]) < 0)
+            goto fail;
+    bufs_release(&B);
+    Py_RETURN_NONE;
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
+/* node_map_clear(map) -> None: every entry forgotten (the slots kept). */
+static PyObject *py_node_map_clear(PyObject *self, PyObject *args)
+{
+    PyObject *cap;
+    if (!PyArg_ParseTuple(args, "O:node_map_clear", &cap))
+        return NULL;
+    HfNodeMap *m = hf_node_map_of(cap, "node_map_clear");
+    if (!m)
+        return NULL;
+    memset(m->used, 0, (size_t)m->cap);
+    m->n = 0;
+    Py_RETURN_NONE;
+}
+
+/* node_map_len(map) -> entries */
+static PyObject *py_node_map_len(PyObject *self, PyObject *args)
+{
+    PyObject *cap;
+    if (!PyArg_ParseTuple(args, "O:node_map_len", &cap))
+        return NULL;
+    HfNodeMap *m = hf_node_map_of(cap, "node_map_len");
+    if (!m)
+        return NULL;
+    return PyLong_FromLongLong(m->n);
+}
+
 static PyObject *py_capsule_segments(PyObject *self, PyObject *args)
 {
     PyObject *o[8];
@@ -2441,6 +2666,16 @@ static PyMethodDef methods[] = {
      "grid_keys(entries, level, xy_lo, xy_hi, q3_lo, q3_hi, lo, sizes, nx, ny, base, plain, "
      "nb, keys_out, entries_out) -> count (-1: an inverted box): _MultiGrid.insert_many's "
      "keys, written when the outputs have room for all"},
+    {"node_map", py_node_map, METH_NOARGS,
+     "node_map() -> an empty map from an edge end's key (8 float64: q, t; bit for bit) "
+     "to its certificate id"},
+    {"node_map_lookup", py_node_map_lookup, METH_VARARGS,
+     "node_map_lookup(map, X, ids, first) -> r: ids (k,) the values of X's rows (k, 8), "
+     "NODE_MISSING where absent; first[:r] the absent keys' rows, once each, in order"},
+    {"node_map_store", py_node_map_store, METH_VARARGS,
+     "node_map_store(map, X, rows, vals): the keys X[rows] get vals"},
+    {"node_map_clear", py_node_map_clear, METH_VARARGS, "node_map_clear(map): empty it"},
+    {"node_map_len", py_node_map_len, METH_VARARGS, "node_map_len(map) -> entries"},
     {"capsule_segments", py_capsule_segments, METH_VARARGS,
      "capsule_segments(Q, l0, d, off, r, alpha, joint, P0, P1)"},
     {"edge_point_counts", py_edge_point_counts, METH_VARARGS,
@@ -2490,7 +2725,8 @@ PyMODINIT_FUNC PyInit__ckernels(void)
     if (PyModule_AddStringConstant(m, "SOURCE_SHA256", HF_SOURCE_SHA256) < 0
         || PyModule_AddIntConstant(m, "BOX", HF_BOX) < 0
         || PyModule_AddIntConstant(m, "SPHERE", HF_SPHERE) < 0
-        || PyModule_AddIntConstant(m, "CYLINDER", HF_CYLINDER) < 0) {
+        || PyModule_AddIntConstant(m, "CYLINDER", HF_CYLINDER) < 0
+        || PyModule_AddObject(m, "NODE_MISSING", PyLong_FromLongLong(HF_NODE_MISSING)) < 0) {
         Py_DECREF(m);
         return NULL;
     }

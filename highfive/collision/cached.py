@@ -26,8 +26,6 @@ from highfive.scene.geometry import export, resolve
 from highfive.scene.model import Scenario
 
 MODES = ("certified", "seed")
-# an edge end's key in _end_certificates: its 7 coordinates and its time, 64 raw bytes
-_KEY = np.dtype((np.void, 64))
 CERTIFICATE_SOURCES = ("bound", "padding", "clearance")
 
 
@@ -168,7 +166,7 @@ class CachedChecker:
                              certificate_source=options.certificate_source,
                              edge_step=self.space.edge_step, influence=options.influence,
                              bound_influence=options.bound_influence, padding=options.padding)
-        self._node_cert: dict[bytes, int] = {}
+        self._node_cert = None  # _ckernels.node_map of the edge ends' ids, made on first use
         self._node_epoch = 0
         self._edge_scene = None  # the fused edge pass's constant arrays, built on first use
         self.reset_stats()
@@ -202,7 +200,7 @@ class CachedChecker:
                 raise ValueError(f"adopt_cache: the cache has {what} {a}, this checker {b}")
         cache.position = self._obstacle_position
         self.cache = cache
-        self._node_cert.clear()
+        self._node_cert = None
         self._node_epoch = cache.cert_epoch
         self._edge_scene = None
 
@@ -438,36 +436,43 @@ class CachedChecker:
                 "clearance": self._certify_clearance}[self.certificate_source](Q, t)
 
     def _end_certificates(self, E, t) -> np.ndarray:
-        """Certificate id of each edge end (a tree node or the new sample), made once."""
+        """Certificate id of each edge end (a tree node or the new sample), made once.
+
+        The ids are kept by key (the end's 7 coordinates and its time, bit for bit) in a
+        compiled map (``_ckernels.node_map``), emptied whenever the certificates' ids
+        change (an eviction); the ends not in it are certified once each, in order of
+        first appearance."""
+        from highfive.collision import _ckernels as ck
+
+        if self._node_cert is None:
+            self._node_cert = ck.node_map()
+        node_map = self._node_cert
         if self.cache.cert_epoch != self._node_epoch:
-            self._node_cert.clear()
+            ck.node_map_clear(node_map)
             self._node_epoch = self.cache.cert_epoch
-        tt = per_row(t, len(E))
-        # a key per end: its 7 coordinates and its time, as bytes (one conversion)
-        X = np.empty((len(E), 8))
+        k = len(E)
+        X = np.empty((k, 8))
         X[:, :7] = E
-        X[:, 7] = tt
-        keys = X.view(_KEY).ravel().tolist()  # each row's 64 bytes, as bytes
-        known = list(map(self._node_cert.get, keys))
-        if None not in known:
-            return np.array(known, dtype=np.int64)
+        X[:, 7] = t
+        ids = np.empty(k, dtype=np.int64)
+        first = np.empty(k, dtype=np.int64)
+        missing = ck.node_map_lookup(node_map, X, ids, first)
+        if not missing:
+            return ids
+        tt = per_row(t, k)
         for _ in range(3):  # an eviction inside certify() invalidates the ids known so far
-            missing = [i for i, k in enumerate(keys) if k not in self._node_cert]
+            rows = first[:missing].copy()
+            epoch = self.cache.cert_epoch
+            new_ids = np.ascontiguousarray(self.certify(E[rows], tt[rows]), dtype=np.int64)
+            if self.cache.cert_epoch != epoch:
+                ck.node_map_clear(node_map)
+                self._node_epoch = self.cache.cert_epoch
+            ck.node_map_store(node_map, X, rows, new_ids)
+            missing = ck.node_map_lookup(node_map, X, ids, first)
             if not missing:
                 break
-            first: dict[bytes, int] = {}
-            for i in missing:
-                first.setdefault(keys[i], i)
-            rows = np.array(list(first.values()))
-            epoch = self.cache.cert_epoch
-            new_ids = self.certify(E[rows], tt[rows])
-            if self.cache.cert_epoch != epoch:
-                self._node_cert.clear()
-                self._node_epoch = self.cache.cert_epoch
-            for r, cid in zip(rows, new_ids, strict=True):
-                self._node_cert[keys[r]] = int(cid)
         # ends still unknown after repeated evictions get no certificate (never a stale id)
-        ids = np.array([self._node_cert.get(k, -1) for k in keys], dtype=np.int64)
+        ids[ids == ck.NODE_MISSING] = -1
         return ids
 
     # --- the checker protocol ----------------------------------------------------------
