@@ -513,11 +513,12 @@ class CachedChecker:
             self._free_hits += int(proved.sum())
             rest = rest[~proved]
         if len(rest):
-            tt = per_row(t, n)[rest]
-            ok = self.exact.are_configs_free(Q[rest], tt)
+            # a scalar time stays a scalar (the exact checker broadcasts it)
+            tt = t if np.ndim(t) == 0 else per_row(t, n)[rest]
+            ok = self.exact.are_configs_free(Q[rest] if len(rest) < n else Q, tt)
             out[rest] = ok
-            if self.learn and (~ok).any():
-                self.learn_collisions(Q[rest[~ok]], tt[~ok])
+            if self.learn and not ok.all():
+                self.learn_collisions(Q[rest[~ok]], tt if np.ndim(tt) == 0 else tt[~ok])
         return out
 
     def is_config_free(self, q, t: float = 0.0) -> bool:
