@@ -107,9 +107,11 @@ class _Store:
 
     def _alloc(self, cap):
         for name, (shape, dtype, fill) in self.spec.items():
-            new = np.full((cap, *shape), fill, dtype=dtype)
-            if name in self.cols:
-                new[: self.n] = self.cols[name][: self.n]
+            new = np.empty((cap, *shape), dtype=dtype)
+            kept = self.n if name in self.cols else 0
+            if kept:
+                new[:kept] = self.cols[name][:kept]
+            new[kept:] = fill  # every row past the kept ones holds the fill, as np.full's
             self.cols[name] = new
         self.cap = cap
 
