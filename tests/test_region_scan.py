@@ -204,6 +204,11 @@ def test_edge_region_stage_equals_its_reference(request, name, region_stride):
         identical(got.env, full.env[keep], "env")
         identical(got.moving, full.moving[keep], "moving")
         identical(got.self_, full.self_[keep], "self")
+        # the pass's counts for the exact step: the points of the edges no region decided
+        on_free = got.edge_hit[got.edge_index] < 0
+        assert got.free_known == int((got.known_free & on_free).sum())
+        assert got.residue == int((~got.known_free & on_free).sum())
+        counts["residue"] = counts.get("residue", 0) + got.residue
         counts["coarse"] += int(((edge_hit >= 0) & ~np.isin(np.arange(n),
                                                            got.edge_index[got.probe])).sum())
         counts["fine"] += int(((edge_hit >= 0) & np.isin(np.arange(n),
@@ -212,7 +217,7 @@ def test_edge_region_stage_equals_its_reference(request, name, region_stride):
         counts["probes"] += len(got.probe)
     # both scans decided edges (with stride 1 the coarse scan tests every point) and some
     # edges stayed undecided by regions
-    assert counts["coarse"] > 0 and counts["free_edges"] > 0, counts
+    assert counts["coarse"] > 0 and counts["free_edges"] > 0 and counts["residue"] > 0, counts
     assert (counts["fine"] > 0) == (region_stride > 1), counts
 
 

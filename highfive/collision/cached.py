@@ -612,6 +612,9 @@ class CachedChecker:
             self._bound_queries += len(r.probe)
         self._cache_time += time.perf_counter() - start
         self._queries += len(r.points)
+        if r.residue == 0:  # _exact_step's counts from the pass: nothing left for Drake
+            self._free_hits += r.free_known
+            return free
         return self._exact_step(r.points, r.edge_index, r.times, free, r.known_free)
 
     def _check_points(self, points, edge_index, times, num_edges, ends=None) -> np.ndarray:

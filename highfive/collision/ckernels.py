@@ -201,6 +201,8 @@ class EdgePass(NamedTuple):
     self_: np.ndarray  # (P, npairs) per robot pair
     edge_hit: np.ndarray  # (E,) int64 the region that decided the edge colliding (-1: none)
     hit_point: np.ndarray  # (E,) int64 the point found in it (-1: none)
+    free_known: int  # points known free on the edges no region decided
+    residue: int  # the other points of those edges (what Drake's step checks)
 
 
 # the region arguments of edge_pass without regions (G = 0 grids)
@@ -274,7 +276,8 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     self_ = _empty((m, P))
     edge_hit = _empty(E, _INT)
     hit_point = _empty(E, _INT)
-    _, k = _c.edge_pass(A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step,
+    _, k, free_known, residue = _c.edge_pass(
+                        A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step,
                         cert_a, cert_b, *certs, scene.lever, scene.pair_w, scene.continuous,
                         scene.wp_t, scene.wp_x, scene.wp_n, scene.l0, *scene.dh, scene.cap,
                         *scene.static, *scene.moving, scene.pairs, scene.influence, int(stride),
@@ -282,7 +285,7 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
                         probe, env, moving, self_, *(_NO_REGIONS if regions is None else regions),
                         int(region_stride), bool(march), edge_hit, hit_point)
     return EdgePass(points, times, edge_index, known_free, is_probe, proved, probe[:k],
-                    env[:k], moving[:k], self_[:k], edge_hit, hit_point)
+                    env[:k], moving[:k], self_[:k], edge_hit, hit_point, free_known, residue)
 
 
 def certify_bounds(scene: EdgePassScene, Q, times):
