@@ -769,6 +769,20 @@ def test_node_map_is_a_dict_of_the_keys_bytes():
             ref.clear()
         assert _ckernels.node_map_len(m) == len(ref)
     assert len(ref) > 1000
+    # a large batch (the missing keys past the first few are found through a table):
+    # repeats of known and new keys, in order of first occurrence
+    X = np.concatenate([pool[rng.integers(0, 3000, 700)], rng.normal(size=(300, 8))])
+    X = X[rng.permutation(len(X))][np.r_[np.arange(1000), rng.integers(0, 1000, 500)]]
+    ids, first = np.empty(len(X), np.int64), np.empty(len(X), np.int64)
+    r = _ckernels.node_map_lookup(m, X, ids, first)
+    keys = [row.tobytes() for row in X]
+    want, seen = [], set()
+    for i, k in enumerate(keys):
+        if k not in ref and k not in seen:
+            seen.add(k)
+            want.append(i)
+    assert r > 100 and first[:r].tolist() == want
+    assert ids.tolist() == [ref.get(k, _ckernels.NODE_MISSING) for k in keys]
     with pytest.raises(TypeError, match="node_map"):
         _ckernels.node_map_lookup(object(), X, ids, first)
     with pytest.raises(ValueError, match="X must have shape"):

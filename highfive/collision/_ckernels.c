@@ -1661,6 +1661,7 @@ fail:
  * capsule. Open addressing with linear probing, at most half full, doubling. */
 #define HF_NODE_MAP "highfive.node_map"
 #define HF_NODE_MISSING INT64_MIN
+#define HF_SEEN_SCAN 16 /* node_map_lookup: missing keys compared one by one up to this many */
 typedef struct {
     int64_t cap, n;        /* slots (a power of two), entries */
     uint64_t *keys;        /* (cap, 8) the keys' bits */
@@ -1784,7 +1785,7 @@ static PyObject *py_node_map_lookup(PyObject *self, PyObject *args)
     B.fn = "node_map_lookup";
     B.n = 0;
     double *X;
-    int64_t *ids, *first;
+    int64_t *ids, *first, *seen_at = NULL, seen_cap = 0;
     if (!PyArg_ParseTuple(args, "OOOO:node_map_lookup", &cap, &o[0], &o[1], &o[2]))
         return NULL;
     HfNodeMap *m = hf_node_map_of(cap, B.fn);
@@ -1797,6 +1798,8 @@ static PyObject *py_node_map_lookup(PyObject *self, PyObject *args)
     if (SHAPE(0, "X", "(k, 8)", -1, 8) || SHAPE(1, "ids", "(k,)", k)
         || SHAPE(2, "first", "(k,)", k))
         goto fail;
+    /* the missing keys seen so far, by row: a scan of them while few, a hash table of
+     * rows (at most half full) past HF_SEEN_SCAN, so that a large batch stays linear */
     Py_ssize_t r = 0;
     for (Py_ssize_t i = 0; i < k; i++) {
         const uint64_t *key = (const uint64_t *)(X + i * 8);
@@ -1807,14 +1810,46 @@ static PyObject *py_node_map_lookup(PyObject *self, PyObject *args)
         }
         ids[i] = HF_NODE_MISSING;
         int seen = 0;
-        for (Py_ssize_t j = 0; j < r && !seen; j++)
-            seen = memcmp(X + first[j] * 8, key, 64) == 0;
+        if (r < HF_SEEN_SCAN) {
+            for (Py_ssize_t j = 0; j < r && !seen; j++)
+                seen = memcmp(X + first[j] * 8, key, 64) == 0;
+        } else {
+            if (!seen_at) { /* the table, with the first HF_SEEN_SCAN missing rows in it */
+                seen_cap = 1;
+                while (seen_cap < 2 * k)
+                    seen_cap *= 2;
+                seen_at = PyMem_Malloc((size_t)seen_cap * sizeof(int64_t));
+                if (!seen_at) {
+                    PyErr_NoMemory();
+                    goto fail;
+                }
+                for (int64_t t = 0; t < seen_cap; t++)
+                    seen_at[t] = -1;
+                for (Py_ssize_t j = 0; j < r; j++) {
+                    int64_t t = (int64_t)(hf_key_hash((const uint64_t *)(X + first[j] * 8))
+                                          & (uint64_t)(seen_cap - 1));
+                    while (seen_at[t] >= 0)
+                        t = (t + 1) & (seen_cap - 1);
+                    seen_at[t] = first[j];
+                }
+            }
+            int64_t t = (int64_t)(hf_key_hash(key) & (uint64_t)(seen_cap - 1));
+            while (seen_at[t] >= 0 && !seen) {
+                seen = memcmp(X + seen_at[t] * 8, key, 64) == 0;
+                if (!seen)
+                    t = (t + 1) & (seen_cap - 1);
+            }
+            if (!seen)
+                seen_at[t] = i;
+        }
         if (!seen)
             first[r++] = i;
     }
+    PyMem_Free(seen_at);
     bufs_release(&B);
     return PyLong_FromSsize_t(r);
 fail:
+    PyMem_Free(seen_at);
     bufs_release(&B);
     return NULL;
 }
