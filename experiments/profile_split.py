@@ -32,7 +32,7 @@ _STACK: list[float] = []
 STEPS = [  # (owner, attribute, label)
     (cached.CachedChecker, "are_edges_free", "edge check glue"),
     (ckernels, "edge_pass", "C edge pass (with its wrapper)"),
-    (cached.CachedChecker, "_end_certificates", "end certificates: keys"),
+    (cached.CachedChecker, "_end_ids", "end certificates: keys"),
     (cached.CachedChecker, "certify", "end certificates: certify"),
     (cached.CachedChecker, "_add_certificates", "appending certificates"),
     (cache_module.CSpaceCache, "region_tables", "region tables"),

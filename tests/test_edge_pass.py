@@ -93,8 +93,14 @@ def compare(checker, scene, A, B, t_a, t_b, stats):
     ends = end_certificates(checker, A, B, t_a, t_b)
     ta = np.broadcast_to(np.asarray(t_a, dtype=float), (n,))
     tb = ta if t_b is None else np.broadcast_to(np.asarray(t_b, dtype=float), (n,))
-    got = ckernels.edge_pass(scene, A, B, ta, tb, ends[0], ends[1],
-                             ckernels.cert_store(cache), checker.advance_stride)
+    certs = ckernels.cert_store(cache)
+    # the store's views are made again only when the count or a buffer changed: the same
+    # arrays as views made now (after appends, evictions, growth)
+    cache.__dict__.pop("_cert_store", None)
+    for a, b in zip(certs, ckernels.cert_store(cache), strict=True):
+        identical(a, b, "cert_store views")
+    got = ckernels.edge_pass(scene, A, B, ta, tb, ends[0], ends[1], certs,
+                             checker.advance_stride)
     snap = snapshot(cache)
     want = reference(checker, A, B, t_a, t_b, ends)
     identical(got.points, want["points"], "points")
@@ -129,8 +135,9 @@ def compare(checker, scene, A, B, t_a, t_b, stats):
         appended = snapshot(cache)
         restore(cache, snap)
         k = cache.append_proved_probes(got.points, got.times, got.probe, got.proved, got.env,
-                                       got.moving, got.self_)
+                                       got.moving, got.self_, got.proved_count)
         proved = int(got.proved[got.probe].sum())
+        assert got.proved_count == proved
         if k is None:  # exactly when the numpy path evicts
             assert snap[1] + proved > cache.max_certificates
             assert appended[5] > snap[5] or proved == 0

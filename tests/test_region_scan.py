@@ -208,6 +208,7 @@ def test_edge_region_stage_equals_its_reference(request, name, region_stride):
         on_free = got.edge_hit[got.edge_index] < 0
         assert got.free_known == int((got.known_free & on_free).sum())
         assert got.residue == int((~got.known_free & on_free).sum())
+        assert got.proved_count == int(got.proved[got.probe].sum())
         counts["residue"] = counts.get("residue", 0) + got.residue
         counts["coarse"] += int(((edge_hit >= 0) & ~np.isin(np.arange(n),
                                                            got.edge_index[got.probe])).sum())

@@ -2376,12 +2376,14 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     X.edge_hit = edge_hit, X.hit_point = hit_point;
     Py_ssize_t nprobes = hf_edge_pass(&X);
     /* the points of the edges no region decided: known free, and the residue (the rest) */
-    Py_ssize_t free_known = 0, residue = 0;
+    Py_ssize_t free_known = 0, residue = 0, nproved = 0;
     for (Py_ssize_t i = 0; i < m; i++)
         if (edge_hit[edge_index[i]] < 0) {
             free_known += known_free[i] != 0;
             residue += known_free[i] == 0;
         }
+    for (Py_ssize_t j = 0; j < nprobes; j++) /* the proved probes (what the append adds) */
+        nproved += proved[probe[j]] != 0;
     PyMem_Free(big);
     PyMem_Free(und);
     PyMem_Free(scratch);
@@ -2392,7 +2394,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
                         "region row (the outputs are not valid)");
         return NULL;
     }
-    return Py_BuildValue("nnnn", m, nprobes, free_known, residue);
+    return Py_BuildValue("nnnnn", m, nprobes, free_known, residue, nproved);
 fail:
     PyMem_Free(und);
     PyMem_Free(scratch);
@@ -2732,7 +2734,8 @@ static PyMethodDef methods[] = {
      "start_offsets, entries, entry_offsets, region_s, region_tau, region_A, region_b, "
      "region_c, region_t_lo, region_t_hi, region_ref, region_stride, march, edge_hit, "
      "hit_point) "
-     "-> (m, probes, free_known, residue): the cached-free edge check up to Drake's step (see "
+     "-> (m, probes, free_known, residue, proved): the cached-free edge check up to "
+     "Drake's step (see "
      "highfive/collision/ckernels.py)"},
     {"certify_bounds", py_certify_bounds, METH_VARARGS,
      "certify_bounds(Q, times, l0, wp_t, wp_x, wp_n, dh_d, dh_off, dh_r, dh_alpha, "

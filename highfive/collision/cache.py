@@ -913,8 +913,8 @@ class CSpaceCache:
         # indexed lazily, when certified_free needs the index (edges test known ids)
         return ids
 
-    def append_proved_probes(self, points, times, probe, proved, env, moving, self_
-                             ) -> int | None:
+    def append_proved_probes(self, points, times, probe, proved, env, moving, self_,
+                             count: int | None = None) -> int | None:
         """The proved probes of an edge pass as certificates, appended in C.
 
         The rows :meth:`add_certificates` appends for ``Q = points[probe]``, rows
@@ -924,15 +924,19 @@ class CSpaceCache:
         were appended, or None, with nothing done, when they would not fit under
         ``max_certificates``: the caller then calls :meth:`add_certificates`, which
         evicts first (its test is the same). The store grows as that method's would.
+        ``count``: the number of proved probes when the caller knows it (the edge pass
+        counts them); the C call checks it (a wrong count raises).
         """
         from highfive.collision import _ckernels
 
         C = self.certs
         k = len(probe)
-        count = int(np.count_nonzero(proved[probe])) if k else 0
+        if count is None:
+            count = int(np.count_nonzero(proved[probe])) if k else 0
         if C.n + count > self.max_certificates:
             return None  # over the cap: the path that evicts first (the same test)
-        C.reserve(count)  # the growth add_certificates' extend makes
+        if C.n + count > C.cap:
+            C.reserve(count)  # the growth add_certificates' extend makes
         ref = (self._reference_positions(times[probe]) if moving.shape[1]
                else np.zeros((k, 0, 3)))
         c = C.cols

@@ -442,6 +442,14 @@ class CachedChecker:
         compiled map (``_ckernels.node_map``), emptied whenever the certificates' ids
         change (an eviction); the ends not in it are certified once each, in order of
         first appearance."""
+        X = np.empty((len(E), 8))
+        X[:, :7] = E
+        X[:, 7] = t
+        return self._end_ids(X)
+
+    def _end_ids(self, X) -> np.ndarray:
+        """:meth:`_end_certificates` of the ends ``X`` (k, 8): each row an end's 7
+        coordinates and its time."""
         from highfive.collision import _ckernels as ck
 
         if self._node_cert is None:
@@ -450,20 +458,17 @@ class CachedChecker:
         if self.cache.cert_epoch != self._node_epoch:
             ck.node_map_clear(node_map)
             self._node_epoch = self.cache.cert_epoch
-        k = len(E)
-        X = np.empty((k, 8))
-        X[:, :7] = E
-        X[:, 7] = t
+        k = len(X)
         ids = np.empty(k, dtype=np.int64)
         first = np.empty(k, dtype=np.int64)
         missing = ck.node_map_lookup(node_map, X, ids, first)
         if not missing:
             return ids
-        tt = per_row(t, k)
         for _ in range(3):  # an eviction inside certify() invalidates the ids known so far
             rows = first[:missing].copy()
             epoch = self.cache.cert_epoch
-            new_ids = np.ascontiguousarray(self.certify(E[rows], tt[rows]), dtype=np.int64)
+            new_ids = np.ascontiguousarray(self.certify(X[rows, :7], X[rows, 7]),
+                                           dtype=np.int64)
             if self.cache.cert_epoch != epoch:
                 ck.node_map_clear(node_map)
                 self._node_epoch = self.cache.cert_epoch
@@ -525,8 +530,10 @@ class CachedChecker:
         return bool(self.are_configs_free(np.asarray(q, float)[None], t)[0])
 
     def are_edges_free(self, A, B, t_a=0.0, t_b=None) -> np.ndarray:
-        A = np.atleast_2d(np.asarray(A, dtype=float))
-        B = np.atleast_2d(np.asarray(B, dtype=float))
+        if not (type(A) is np.ndarray and A.ndim == 2 and A.dtype == np.float64):
+            A = np.atleast_2d(np.asarray(A, dtype=float))
+        if not (type(B) is np.ndarray and B.ndim == 2 and B.dtype == np.float64):
+            B = np.atleast_2d(np.asarray(B, dtype=float))
         if (self.free_space and self.learn and self.edge_certificates
                 and not self.track_index and self.certificate_source == "bound"):
             return self._edges_fused(A, B, t_a, t_b)
@@ -581,7 +588,12 @@ class CachedChecker:
             ends = np.full(2 * n, -1, dtype=np.int64)
             stride, march = 0, False
         else:
-            ends = self._end_certificates(np.concatenate([A, B]), np.concatenate([ta, tb]))
+            X = np.empty((2 * n, 8))  # the ends' keys: A's then B's, each with its time
+            X[:n, :7] = A
+            X[n:, :7] = B
+            X[:n, 7] = ta
+            X[n:, 7] = tb
+            ends = self._end_ids(X)
             stride, march = self.advance_stride, self.MARCH
         # its time (probe bounds included) counts as cache time, not bound time
         r = ckernels.edge_pass(self._pass_scene(), A, B, ta, tb, ends[:n], ends[n:],
@@ -605,7 +617,8 @@ class CachedChecker:
                 np.add.at(self._hits_by_body, cols["body"][which], 1)
         if len(r.probe):
             if (not self.C_APPEND or self.cache.append_proved_probes(
-                    r.points, r.times, r.probe, r.proved, r.env, r.moving, r.self_) is None):
+                    r.points, r.times, r.probe, r.proved, r.env, r.moving, r.self_,
+                    r.proved_count) is None):
                 self._add_certificates(r.points[r.probe], r.proved[r.probe], r.env,
                                        r.times[r.probe], d_self=r.self_,
                                        d_moving=r.moving if r.moving.shape[1] else None)

@@ -173,16 +173,27 @@ def edge_pass_scene(space, cache, bound, margin) -> EdgePassScene:
 def cert_store(cache) -> tuple:
     """(S, D, DS, RXY, DM, REF) of a ``CSpaceCache``'s certificates: the arrays
     :meth:`~highfive.collision.cache.CSpaceCache.in_certificate` hands to
-    :func:`cert_slack` (views, valid until the next append or eviction)."""
+    :func:`cert_slack` (views, valid until the next append or eviction). Made again only
+    when the count or a column's buffer changed (views of the same buffers see every
+    in-place write, so the tuple equals a fresh one)."""
     C = cache.certs
     n = C.n
+    cols = C.cols
+    made = cache.__dict__.get("_cert_store")
+    if (made is not None and made[0] == n and made[1] is cols["s"] and made[2] is cols["d"]
+            and made[3] is cols["d_self"] and made[4] is cols["r_xy"]
+            and made[5] is cols["d_moving"] and made[6] is cols["ref"]):
+        return made[7]
     M = len(cache.moving)
-    NB = C.cols["d"].shape[1]
-    DM = C.cols["d_moving"][:n, :M] if M else np.zeros((n, 0, NB))
-    REF = C.cols["ref"][:n, :M] if M else np.zeros((n, 0, 3))
-    DS = C.cols["d_self"][:n] if cache.robot_pairs else np.zeros((n, 0))
+    NB = cols["d"].shape[1]
+    DM = cols["d_moving"][:n, :M] if M else np.zeros((n, 0, NB))
+    REF = cols["ref"][:n, :M] if M else np.zeros((n, 0, 3))
+    DS = cols["d_self"][:n] if cache.robot_pairs else np.zeros((n, 0))
     c = np.ascontiguousarray
-    return (C.cols["s"][:n], C.cols["d"][:n], c(DS), C.cols["r_xy"][:n], c(DM), c(REF))
+    out = (cols["s"][:n], cols["d"][:n], c(DS), cols["r_xy"][:n], c(DM), c(REF))
+    cache.__dict__["_cert_store"] = (n, cols["s"], cols["d"], cols["d_self"], cols["r_xy"],
+                                     cols["d_moving"], cols["ref"], out)
+    return out
 
 
 class EdgePass(NamedTuple):
@@ -203,6 +214,7 @@ class EdgePass(NamedTuple):
     hit_point: np.ndarray  # (E,) int64 the point found in it (-1: none)
     free_known: int  # points known free on the edges no region decided
     residue: int  # the other points of those edges (what Drake's step checks)
+    proved_count: int  # the proved probes (the certificates the append adds)
 
 
 # the region arguments of edge_pass without regions (G = 0 grids)
@@ -276,7 +288,7 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     self_ = _empty((m, P))
     edge_hit = _empty(E, _INT)
     hit_point = _empty(E, _INT)
-    _, k, free_known, residue = _c.edge_pass(
+    _, k, free_known, residue, nproved = _c.edge_pass(
                         A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step,
                         cert_a, cert_b, *certs, scene.lever, scene.pair_w, scene.continuous,
                         scene.wp_t, scene.wp_x, scene.wp_n, scene.l0, *scene.dh, scene.cap,
@@ -285,7 +297,8 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
                         probe, env, moving, self_, *(_NO_REGIONS if regions is None else regions),
                         int(region_stride), bool(march), edge_hit, hit_point)
     return EdgePass(points, times, edge_index, known_free, is_probe, proved, probe[:k],
-                    env[:k], moving[:k], self_[:k], edge_hit, hit_point, free_known, residue)
+                    env[:k], moving[:k], self_[:k], edge_hit, hit_point, free_known, residue,
+                    nproved)
 
 
 def certify_bounds(scene: EdgePassScene, Q, times):
