@@ -127,3 +127,28 @@ def test_witnesses_with_a_limit_are_the_first_of_the_full_list(rooms_scenario):
                 assert np.array_equal(a.p_W_robot, b.p_W_robot)
                 assert np.array_equal(a.p_W_obstacle, b.p_W_obstacle)
     assert several > 20
+
+
+def test_witnesses_with_a_limit_keep_the_order_of_equal_depths(box_checker, monkeypatch):
+    """Contacts of equal depth keep Drake's order under a limit: witnesses(q, limit=k) is
+    the first k of the full list (the same stable sort on depth), on a query whose
+    penetration pairs are given (equal depths do not come out of real geometry reliably)."""
+    from types import SimpleNamespace
+
+    c = box_checker
+    bodies = {10: ("base", True, "base"), 11: ("forearm", True, "forearm"),
+              20: ("world", False, "crate"), 21: ("world", False, "wall")}
+    monkeypatch.setattr(c, "_geometry_cache", {**c._geometry_cache, **bodies})
+    pens = [SimpleNamespace(id_A=a, id_B=b, depth=d, p_WCa=np.full(3, i),
+                            p_WCb=np.full(3, -i))
+            for i, (a, b, d) in enumerate([(20, 21, 0.9), (10, 20, 0.02), (21, 11, 0.05),
+                                           (10, 21, 0.05), (11, 20, 0.02), (20, 10, 0.05)])]
+    query = SimpleNamespace(ComputePointPairPenetration=lambda: pens)
+    monkeypatch.setattr(c, "_set_query_positions", lambda q, t: query)
+    full = c.witnesses(np.zeros(7))
+    assert [w.depth for w in full] == [0.05, 0.05, 0.05, 0.02, 0.02]  # no obstacle pair
+    assert [w.obstacle for w in full[:3]] == ["wall", "wall", "crate"]
+    for k in (1, 2, 3, 4, 5, 9):
+        got = c.witnesses(np.zeros(7), limit=k)
+        assert [(w.body, w.obstacle, w.depth, w.p_W_robot[0]) for w in got] == [
+            (w.body, w.obstacle, w.depth, w.p_W_robot[0]) for w in full[:k]]

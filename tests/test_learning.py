@@ -369,6 +369,16 @@ def test_insert_many_takes_the_compiled_keys_and_numpy_for_inverted_boxes(monkey
         assert np.array_equal(grid._pend_ents[0], want[1])
         if big:
             assert len(want[0]) > 4 * grid.nb, "more keys than the first room"
+    # cell indices near the int64 limits: the cast as numpy's (exact below 2^63, out of
+    # range beyond: clipped to the grid's last cell or to 0)
+    far = np.array([2.302e18, 2.3058e18, 2.4e18, -2.302e18, -2.3058e18, 1e300])
+    lo = np.stack([far, np.zeros(len(far))], axis=1)
+    q_lo = np.zeros(len(far))
+    grid._pend_keys, grid._pend_ents = [], []
+    grid.insert_many(np.arange(len(far)), lo, lo.copy(), q_lo, q_lo + 0.1)
+    with np.errstate(invalid="ignore"):  # numpy's cast of the out-of-range ones warns
+        want = reference_keys(grid, np.arange(len(far)), lo, lo.copy(), q_lo, q_lo + 0.1)
+    assert np.array_equal(grid._pend_keys[0], want[0])
     assert calls == []
     lo, hi, q_lo, q_hi = random_boxes(rng, 3)
     lo[1], hi[1] = (1.26, 1.1), (1.2, 1.2)  # x inverted: an empty cell range (nx = 0)

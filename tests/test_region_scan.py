@@ -442,21 +442,27 @@ def test_region_hits_refuses_corrupt_tables(rooms_scenario):
 
 
 def _fresh_tables(cache):
-    """region_tables' index arrays made the old way: every table's start array and
-    entries concatenated anew (grid by grid, main then pending)."""
+    """region_tables' index arrays made anew from each table's sorted keys (grid by grid,
+    main then pending): the start arrays as numpy counts them, the entries concatenated."""
     grids = [cache._grid] + list(cache._moving_grids.values())
     tables = [t for g in grids for t in (g.main, g.pending)]
-    return (np.concatenate([t.start for t in tables]),
-            np.concatenate([t.entries for t in tables]))
+    starts = []
+    for t in tables:
+        start = np.zeros(t.num_keys + 1, np.int64)
+        np.cumsum(np.bincount(t.keys, minlength=t.num_keys), out=start[1:])
+        starts.append(start)
+    return np.concatenate(starts), np.concatenate([t.entries for t in tables])
 
 
 @pytest.mark.parametrize("name", ["rooms", "missions"])
 def test_region_tables_arena_stays_the_tables(request, name):
     """The start arrays live in one arena the tables' builds write into in place
     (CSpaceCache._starts_arena): after learning (pending builds and merges into main), a
-    moving obstacle's grid appearing, the index cleared by an eviction and a table whose
-    start array is no longer its view (as a copy's would be: attached again), the arena
-    holds every table's start array, and the scan finds what the numpy reference finds."""
+    moving obstacle's grid appearing, the index cleared by an eviction, a table whose
+    start array is no longer its view and a deep copy of the cache (whose tables own
+    their arrays: attached again), the arena holds every table's start array as numpy
+    counts it from the table's keys, and the scan finds what the numpy reference finds."""
+    import copy
     scenario = request.getfixturevalue(f"{name}_scenario")
     checker = learned(scenario, 7, 10)
     cache = checker.cache
@@ -499,3 +505,21 @@ def test_region_tables_arena_stays_the_tables(request, name):
     grid._append_pending(np.array([3], np.int64), np.array([0], np.int64))
     check(cache)
     assert np.shares_memory(grid.pending.start, cache.region_tables()[3])
+    # a deep copy (the obstacles' position function holds Drake objects: set aside), then
+    # more learning in the copy
+    position, cache.position = cache.position, None
+    try:
+        twin = copy.deepcopy(cache)
+    finally:
+        cache.position = position
+    twin.position = position
+    Q = checker.space.sample(rng, 256)
+    bad = ~checker.exact.are_configs_free(Q, 0.0)
+    original = checker.cache
+    checker.cache = twin
+    try:
+        checker.learn_collisions(Q[bad][:6], 0.0)
+        check(twin)
+    finally:
+        checker.cache = original
+    check(cache)

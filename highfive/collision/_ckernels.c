@@ -546,11 +546,17 @@ typedef struct {
     int64_t tables_avail[HF_MAX_TABLES];
 } HfRegions;
 
-/* numpy's float64 -> int64 cast on x86-64 (cvttsd2si): NaN and out of range give
- * INT64_MIN; then np.clip(., 0, hi) */
+/* numpy's float64 -> int64 cast on x86-64 (cvttsd2si): exact on [-2^63, 2^63), NaN and
+ * everything else INT64_MIN */
+static inline int64_t hf_to_int64(double v)
+{
+    return (v >= -0x1p63 && v < 0x1p63) ? (int64_t)v : INT64_MIN;
+}
+
+/* that cast, then np.clip(., 0, hi) */
 static inline int64_t hf_cell(double v, int64_t hi)
 {
-    int64_t i = (v > -9.2e18 && v < 9.2e18) ? (int64_t)v : INT64_MIN;
+    int64_t i = hf_to_int64(v);
     return i < 0 ? 0 : (i > hi ? hi : i);
 }
 
@@ -558,7 +564,7 @@ static inline int64_t hf_cell(double v, int64_t hi)
 static inline int64_t hf_yaw_bin(double q3, int64_t nb)
 {
     double v = floor(hf_pymod(q3 + HF_PI, HF_TWO_PI) / HF_TWO_PI * (double)nb);
-    int64_t i = (v > -9.2e18 && v < 9.2e18) ? (int64_t)v : INT64_MIN;
+    int64_t i = hf_to_int64(v);
     int64_t r = i % nb;
     return r < 0 ? r + nb : r;
 }

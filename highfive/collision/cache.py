@@ -789,10 +789,11 @@ class CSpaceCache:
         again, with the current values, when the grids are others."""
         tables = [t for g in grids for t in (g.main, g.pending)]
         arena = self.__dict__.get("_arena")
-        # the same tables, each still writing into its view (a copied cache's would not)
+        # the same tables, each still writing into a view of this buffer (in a copy of the
+        # cache, the tables' start arrays are arrays of their own)
         if (arena is None or len(arena[0]) != len(tables)
-                or any(a is not b or b.start is not v
-                       for a, b, v in zip(arena[0], tables, arena[3], strict=True))):
+                or any(a is not b or b.start.base is not arena[1]
+                       for a, b in zip(arena[0], tables, strict=True))):
             sizes = [t.num_keys + 1 for t in tables]
             buffer = np.empty(sum(sizes), np.int64)
             soff = np.empty(len(tables), np.int64)
@@ -801,7 +802,7 @@ class CSpaceCache:
                 soff[k] = at
                 table.attach(buffer[at:at + size])
                 at += size
-            arena = (tuple(tables), buffer, soff, tuple(t.start for t in tables))
+            arena = (tuple(tables), buffer, soff)
             self.__dict__["_arena"] = arena
         return arena[1], arena[2]
 
