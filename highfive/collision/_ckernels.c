@@ -2776,8 +2776,14 @@ PyMODINIT_FUNC PyInit__ckernels(void)
     if (PyModule_AddStringConstant(m, "SOURCE_SHA256", HF_SOURCE_SHA256) < 0
         || PyModule_AddIntConstant(m, "BOX", HF_BOX) < 0
         || PyModule_AddIntConstant(m, "SPHERE", HF_SPHERE) < 0
-        || PyModule_AddIntConstant(m, "CYLINDER", HF_CYLINDER) < 0
-        || PyModule_AddObject(m, "NODE_MISSING", PyLong_FromLongLong(HF_NODE_MISSING)) < 0) {
+        || PyModule_AddIntConstant(m, "CYLINDER", HF_CYLINDER) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    PyObject *missing = PyLong_FromLongLong(HF_NODE_MISSING);
+    int added = missing ? PyModule_AddObjectRef(m, "NODE_MISSING", missing) : -1;
+    Py_XDECREF(missing);
+    if (added < 0) {
         Py_DECREF(m);
         return NULL;
     }
