@@ -2,6 +2,7 @@
 
     python experiments/profile_split.py [SCENARIO] [PLANS]   (default: rooms 10)
     python experiments/profile_split.py --bounds [SCENARIO]  (the static bound alone)
+    python experiments/profile_split.py --learning [SCENARIO] [EDGES]  (default: rooms 500)
 
 Plans mission 0 of SCENARIO (seed 0) PLANS times with ``cached-free`` (planner seeds
 0..PLANS-1, a fresh checker each, first solution), with wrappers that time the checker's
@@ -10,6 +11,13 @@ prints each step's share of the planning time. "Drake configs" counts every exac
 configuration check: the residue's and the final verification's ("verification" is only
 the verifier's own glue around them). The wrappers add about 1-2 us per call. A
 developer's tool for the README's profile table, not part of the package.
+
+``--learning``: the same split for the learning phase of ``python -m highfive.bench
+checkers --free-space`` (seed 0): a fresh ``cached-free`` checker warmed as the benchmark
+warms it (20 000 configurations, 500 RRT-like edges, batches of 100 and 20), then EDGES
+fresh RRT-like edges between free training configurations in batches of 20, learning on,
+each batch after the exact checker's check of the same batch (the benchmark's
+interleaving; the exact checker's time is not in the table). Per edge.
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ from highfive.problem import load_problem
 TIME: Counter = Counter()
 CALLS: Counter = Counter()
 _STACK: list[float] = []
+_ON = [True]  # the wrappers time only while on
 
 STEPS = [  # (owner, attribute, label)
     (cached.CachedChecker, "are_edges_free", "edge check glue"),
@@ -53,6 +62,8 @@ def _wrap(owner, name: str, label: str) -> None:
     inner_fn = getattr(owner, name)
 
     def timed(*args, **kwargs):
+        if not _ON[0]:
+            return inner_fn(*args, **kwargs)
         start = time.perf_counter()
         _STACK.append(0.0)
         try:
@@ -92,9 +103,54 @@ def bound_timing(scenario: str, n: int = 20000, repeats: int = 5) -> None:
           f"over every obstacle")
 
 
+def learning_split(scenario: str, edges: int = 500) -> None:
+    """The step split of ``--learning`` (see the module docstring)."""
+    from highfive.bench.common import batches, rrt_like_edges, time_batches
+    from highfive.planning.rrt_star import default_steering_range
+
+    problem = load_problem(scenario, 0, "classical")
+    exact, space = problem.exact, problem.space
+    rng = np.random.default_rng(0)
+    train = space.sample(rng, 20000)
+    pool = train[exact.are_configs_free(train)]
+    edge_range = default_steering_range(space)
+    WA, WB = rrt_like_edges(space, rng, pool, 500, edge_range)
+    A, B = rrt_like_edges(space, rng, pool, edges, edge_range)
+    checker = problem.new_checker("cached-free")
+    _ON[0] = False  # the warm-up as the benchmark's, untimed
+    time_batches(checker.are_configs_free, train, 100)
+    for sl in batches(len(WA), 20):
+        checker.are_edges_free(WA[sl], WB[sl])
+    TIME.clear()
+    CALLS.clear()
+    total = 0.0
+    for sl in batches(edges, 20):
+        _ON[0] = False
+        exact.are_edges_free(A[sl], B[sl])
+        _ON[0] = True
+        start = time.perf_counter()
+        checker.are_edges_free(A[sl], B[sl])
+        total += time.perf_counter() - start
+    steps = sum(TIME.values())
+    print(f"{scenario}: {edges} fresh edges with learning, {total / edges * 1e6:.1f} us "
+          f"per edge")
+    print(f"| step | share | us per edge | calls |\n|---|---|---|---|\n"
+          f"| the rest (checker glue) | {100 * (total - steps) / total:.1f} % "
+          f"| {(total - steps) / edges * 1e6:.1f} | |")
+    for label, t in TIME.most_common():
+        print(f"| {label} | {100 * t / total:.1f} % | {t / edges * 1e6:.1f} "
+              f"| {CALLS[label]} |")
+
+
 def main(argv: list[str]) -> int:
     if argv and argv[0] == "--bounds":
         bound_timing(argv[1] if len(argv) > 1 else "rooms")
+        return 0
+    if argv and argv[0] == "--learning":
+        for owner, name, label in STEPS:
+            _wrap(owner, name, label)
+        learning_split(argv[1] if len(argv) > 1 else "rooms",
+                       int(argv[2]) if len(argv) > 2 else 500)
         return 0
     scenario = argv[0] if argv else "rooms"
     plans = int(argv[1]) if len(argv) > 1 else 10
