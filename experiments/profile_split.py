@@ -2,7 +2,8 @@
 
     python experiments/profile_split.py [SCENARIO] [PLANS]   (default: rooms 10)
     python experiments/profile_split.py --bounds [SCENARIO]  (the static bound alone)
-    python experiments/profile_split.py --learning [SCENARIO] [EDGES]  (default: rooms 500)
+    python experiments/profile_split.py --learning [SCENARIO] [EDGES] [alone]
+                                                         (default: rooms 500, interleaved)
 
 Plans mission 0 of SCENARIO (seed 0) PLANS times with ``cached-free`` (planner seeds
 0..PLANS-1, a fresh checker each, first solution), with wrappers that time the checker's
@@ -17,7 +18,8 @@ checkers --free-space`` (seed 0): a fresh ``cached-free`` checker warmed as the 
 warms it (20 000 configurations, 500 RRT-like edges, batches of 100 and 20), then EDGES
 fresh RRT-like edges between free training configurations in batches of 20, learning on,
 each batch after the exact checker's check of the same batch (the benchmark's
-interleaving; the exact checker's time is not in the table). Per edge.
+interleaving; the exact checker's time is not in the table; ``alone``: without it). Per
+edge.
 """
 
 from __future__ import annotations
@@ -103,7 +105,7 @@ def bound_timing(scenario: str, n: int = 20000, repeats: int = 5) -> None:
           f"over every obstacle")
 
 
-def learning_split(scenario: str, edges: int = 500) -> None:
+def learning_split(scenario: str, edges: int = 500, alone: bool = False) -> None:
     """The step split of ``--learning`` (see the module docstring)."""
     from highfive.bench.common import batches, rrt_like_edges, time_batches
     from highfive.planning.rrt_star import default_steering_range
@@ -125,15 +127,17 @@ def learning_split(scenario: str, edges: int = 500) -> None:
     CALLS.clear()
     total = 0.0
     for sl in batches(edges, 20):
-        _ON[0] = False
-        exact.are_edges_free(A[sl], B[sl])
+        if not alone:
+            _ON[0] = False
+            exact.are_edges_free(A[sl], B[sl])
         _ON[0] = True
         start = time.perf_counter()
         checker.are_edges_free(A[sl], B[sl])
         total += time.perf_counter() - start
     steps = sum(TIME.values())
-    print(f"{scenario}: {edges} fresh edges with learning, {total / edges * 1e6:.1f} us "
-          f"per edge")
+    print(f"{scenario}: {edges} fresh edges with learning"
+          f"{' (alone)' if alone else ' (after the exact check of each batch)'}, "
+          f"{total / edges * 1e6:.1f} us per edge")
     print(f"| step | share | us per edge | calls |\n|---|---|---|---|\n"
           f"| the rest (checker glue) | {100 * (total - steps) / total:.1f} % "
           f"| {(total - steps) / edges * 1e6:.1f} | |")
@@ -150,7 +154,8 @@ def main(argv: list[str]) -> int:
         for owner, name, label in STEPS:
             _wrap(owner, name, label)
         learning_split(argv[1] if len(argv) > 1 else "rooms",
-                       int(argv[2]) if len(argv) > 2 else 500)
+                       int(argv[2]) if len(argv) > 2 else 500,
+                       len(argv) > 3 and argv[3] == "alone")
         return 0
     scenario = argv[0] if argv else "rooms"
     plans = int(argv[1]) if len(argv) > 1 else 10
