@@ -478,27 +478,25 @@ def test_region_tables_arena_stays_the_tables(request, name):
         identical(tables[5], entries, "entries")
         Q = np.concatenate([near_regions(checker, rng, 300), checker.space.sample(rng, 100)])
         t = float(rng.choice(t_choices))
-        before = c.regions.cols["hits"][:c.regions.n].copy()
-        _, want = c.contains_reference(Q, t, return_region=True)
-        c.regions.cols["hits"][:c.regions.n] = before
+        _, want = contains_first(c, Q, t)
         _, which = c.contains(Q, t, return_region=True)
         identical(which, want, "which vs contains_reference")
 
-    merged = 0
-    for _ in range(25):
-        Q = checker.space.sample(rng, 64)
-        t = float(rng.choice(t_choices))
+    def learn(n, t=0.0):
+        Q = checker.space.sample(rng, n)
         bad = ~checker.exact.are_configs_free(Q, t)
         checker.learn_collisions(Q[bad][:6], t)
+
+    merged = 0
+    for _ in range(25):
+        learn(64, float(rng.choice(t_choices)))
         check(cache)
         merged += bool(len(cache._grid.main.keys))
     assert merged and cache.num_regions > 20
     if moving:
         assert cache._moving_grids, "a moving obstacle's grid"
     cache.max_regions = cache.num_regions // 2  # an eviction clears and rebuilds the index
-    Q = checker.space.sample(rng, 256)
-    bad = ~checker.exact.are_configs_free(Q, 0.0)
-    checker.learn_collisions(Q[bad][:6], 0.0)
+    learn(256)
     check(cache)
     grid = cache._grid
     grid.pending.start = grid.pending.start.copy()  # detached from the arena
@@ -513,12 +511,10 @@ def test_region_tables_arena_stays_the_tables(request, name):
     finally:
         cache.position = position
     twin.position = position
-    Q = checker.space.sample(rng, 256)
-    bad = ~checker.exact.are_configs_free(Q, 0.0)
     original = checker.cache
     checker.cache = twin
     try:
-        checker.learn_collisions(Q[bad][:6], 0.0)
+        learn(256)
         check(twin)
     finally:
         checker.cache = original

@@ -1675,15 +1675,19 @@ typedef struct {
     unsigned char *used;   /* (cap,) */
 } HfNodeMap;
 
-static void hf_node_map_free(PyObject *capsule)
+static void hf_node_map_release(HfNodeMap *m)
 {
-    HfNodeMap *m = PyCapsule_GetPointer(capsule, HF_NODE_MAP);
-    if (!m)
-        return;
     PyMem_Free(m->keys);
     PyMem_Free(m->vals);
     PyMem_Free(m->used);
     PyMem_Free(m);
+}
+
+static void hf_node_map_free(PyObject *capsule)
+{
+    HfNodeMap *m = PyCapsule_GetPointer(capsule, HF_NODE_MAP);
+    if (m)
+        hf_node_map_release(m);
 }
 
 static inline uint64_t hf_key_hash(const uint64_t *k)
@@ -1772,13 +1776,20 @@ static PyObject *py_node_map(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *capsule = PyCapsule_New(m, HF_NODE_MAP, hf_node_map_free);
-    if (!capsule) {
-        PyMem_Free(m->keys);
-        PyMem_Free(m->vals);
-        PyMem_Free(m->used);
-        PyMem_Free(m);
-    }
+    if (!capsule)
+        hf_node_map_release(m);
     return capsule;
+}
+
+/* The slot of the row of X (rows of 8 doubles) whose key is k in the table seen_at of
+ * cap slots (rows, -1: empty), or the empty slot where it would go. */
+static inline int64_t hf_seen_slot(const int64_t *seen_at, int64_t cap, const double *X,
+                                   const uint64_t *k)
+{
+    int64_t t = (int64_t)(hf_key_hash(k) & (uint64_t)(cap - 1));
+    while (seen_at[t] >= 0 && memcmp(X + seen_at[t] * 8, k, 64) != 0)
+        t = (t + 1) & (cap - 1);
+    return t;
 }
 
 /* node_map_lookup(map, X, ids, first) -> r: ids[i] the value of row i of X (k, 8), or
@@ -1831,20 +1842,12 @@ static PyObject *py_node_map_lookup(PyObject *self, PyObject *args)
                 }
                 for (int64_t t = 0; t < seen_cap; t++)
                     seen_at[t] = -1;
-                for (Py_ssize_t j = 0; j < r; j++) {
-                    int64_t t = (int64_t)(hf_key_hash((const uint64_t *)(X + first[j] * 8))
-                                          & (uint64_t)(seen_cap - 1));
-                    while (seen_at[t] >= 0)
-                        t = (t + 1) & (seen_cap - 1);
-                    seen_at[t] = first[j];
-                }
+                for (Py_ssize_t j = 0; j < r; j++)
+                    seen_at[hf_seen_slot(seen_at, seen_cap, X,
+                                         (const uint64_t *)(X + first[j] * 8))] = first[j];
             }
-            int64_t t = (int64_t)(hf_key_hash(key) & (uint64_t)(seen_cap - 1));
-            while (seen_at[t] >= 0 && !seen) {
-                seen = memcmp(X + seen_at[t] * 8, key, 64) == 0;
-                if (!seen)
-                    t = (t + 1) & (seen_cap - 1);
-            }
+            const int64_t t = hf_seen_slot(seen_at, seen_cap, X, key);
+            seen = seen_at[t] >= 0;
             if (!seen)
                 seen_at[t] = i;
         }

@@ -95,17 +95,40 @@ def _wrap(d):
     return d
 
 
+_STORE_BUFFERS = itertools.count(1)
+
+
 class _Store:
-    """Growable column arrays."""
+    """Growable column arrays.
+
+    ``buffers``: a number (unique across stores) that changes whenever the columns are
+    new arrays (growth, or ``cols`` assigned); views ``cols[name][:n]`` made under the
+    same ``(n, buffers)`` are views of the same memory, so they see every later in-place
+    write."""
 
     def __init__(self, spec: dict[str, tuple[tuple, type, float]]):
         self.spec = spec
         self.n = 0
         self.cap = 0
-        self.cols: dict[str, np.ndarray] = {}
+        self.cols = {}
         self._alloc(64)
 
+    @property
+    def cols(self) -> dict[str, np.ndarray]:
+        return self._cols
+
+    @cols.setter
+    def cols(self, value: dict[str, np.ndarray]) -> None:
+        self._cols = value
+        self.buffers = next(_STORE_BUFFERS)
+
+    @property
+    def views_key(self) -> tuple[int, int]:
+        """(n, buffers): while it is unchanged, views of the first n rows stay valid."""
+        return self.n, self.buffers
+
     def _alloc(self, cap):
+        self.buffers = next(_STORE_BUFFERS)
         for name, (shape, dtype, fill) in self.spec.items():
             new = np.empty((cap, *shape), dtype=dtype)
             kept = self.n if name in self.cols else 0
@@ -224,10 +247,8 @@ class _MultiGrid:
         per_level = cells * (1 + yaw_bins)
         self.base = np.concatenate([[0], np.cumsum(per_level)[:-1]]).astype(np.int64)
         self.plain = cells  # keys [base, base + cells) are plain, the rest binned
-        # per level, for insert_many: the largest cell indices, and the same as ints
+        # per level, for insert_many's numpy expansion: the largest cell indices
         self._ij_max = np.stack([self.nx - 1, self.ny - 1], axis=1)
-        self._py_levels = list(zip(self.base.tolist(), self.plain.tolist(),
-                                   self.ny.tolist(), strict=True))
         self.main = _CSR(int(per_level.sum()))
         self.pending = _CSR(int(per_level.sum()))
         self.version = 0  # a new number (unique across grids) at every change of the entries
@@ -768,17 +789,13 @@ class CSpaceCache:
             packed = (key, (gf, gi, gm, starts, soff, np.concatenate(ents),
                             np.array(eoff, np.int64)))
             self.__dict__["_packed"] = packed
-        # the regions' views, made again only when the tables, the count or a column's
-        # buffer (the store grew) changed: views of the same buffers see every in-place
-        # write, so the tuple equals a fresh one
-        c = R.cols
+        # the regions' views, made again only when the tables or the store's views_key
+        # changed (the same views otherwise)
         made = self.__dict__.get("_tables_out")
-        if (made is not None and made[0] is packed and made[1] == n
-                and all(c[k] is b for k, b in zip(_TABLE_COLUMNS, made[2], strict=True))):
-            return made[3]
-        bases = tuple(c[k] for k in _TABLE_COLUMNS)
-        out = packed[1] + tuple(b[:n] for b in bases)
-        self.__dict__["_tables_out"] = (packed, n, bases, out)
+        if made is not None and made[0] is packed and made[1] == R.views_key:
+            return made[2]
+        out = packed[1] + tuple(R.cols[k][:n] for k in _TABLE_COLUMNS)
+        self.__dict__["_tables_out"] = (packed, R.views_key, out)
         return out
 
     def _starts_arena(self, grids: list) -> tuple[np.ndarray, np.ndarray]:

@@ -174,16 +174,13 @@ def cert_store(cache) -> tuple:
     """(S, D, DS, RXY, DM, REF) of a ``CSpaceCache``'s certificates: the arrays
     :meth:`~highfive.collision.cache.CSpaceCache.in_certificate` hands to
     :func:`cert_slack` (views, valid until the next append or eviction). Made again only
-    when the count or a column's buffer changed (views of the same buffers see every
-    in-place write, so the tuple equals a fresh one)."""
+    when the store's ``views_key`` changed (the same views otherwise)."""
     C = cache.certs
+    made = cache.__dict__.get("_cert_store")
+    if made is not None and made[0] == C.views_key:
+        return made[1]
     n = C.n
     cols = C.cols
-    made = cache.__dict__.get("_cert_store")
-    if (made is not None and made[0] == n and made[1] is cols["s"] and made[2] is cols["d"]
-            and made[3] is cols["d_self"] and made[4] is cols["r_xy"]
-            and made[5] is cols["d_moving"] and made[6] is cols["ref"]):
-        return made[7]
     M = len(cache.moving)
     NB = cols["d"].shape[1]
     DM = cols["d_moving"][:n, :M] if M else np.zeros((n, 0, NB))
@@ -191,8 +188,7 @@ def cert_store(cache) -> tuple:
     DS = cols["d_self"][:n] if cache.robot_pairs else np.zeros((n, 0))
     c = np.ascontiguousarray
     out = (cols["s"][:n], cols["d"][:n], c(DS), cols["r_xy"][:n], c(DM), c(REF))
-    cache.__dict__["_cert_store"] = (n, cols["s"], cols["d"], cols["d_self"], cols["r_xy"],
-                                     cols["d_moving"], cols["ref"], out)
+    cache.__dict__["_cert_store"] = (C.views_key, out)
     return out
 
 
