@@ -373,6 +373,97 @@ def test_planar_region_vertices(rng):
     assert false == 0
 
 
+# --- collision proofs at the contact boundary -----------------------------------------
+
+
+def contact_points(exact: ClassicalChecker, rng, n: int, t=0.0, iters: int = 45):
+    """Points on segments from a free to a colliding configuration, near the first contact
+    found by bisection (``iters`` halvings): the last free parameter times (1 - EPS), the
+    first colliding one times (1 + EPS), then 1e-7 .. 0.5 of the way on to the colliding
+    end; and each segment's scene time (t: scalar or (40 n,) per sample)."""
+    Q = exact.space.sample(rng, 40 * n)
+    tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))
+    free = exact.are_configs_free(Q, tt)
+    k = min(n, int(free.sum()), int((~free).sum()))
+    F, C = Q[free][:k], Q[~free][:k]
+    tF = tt[~free][:k]  # each segment at its colliding end's time
+    lo, hi = np.zeros(k), np.ones(k)
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        ok = exact.are_configs_free(F + mid[:, None] * (C - F), tF)
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    steps = [lo * (1 - EPS), hi * (1 + EPS)]
+    steps += [hi + f * (1 - hi) for f in (1e-7, 1e-4, 1e-2, 0.1, 0.5)]
+    S = np.concatenate(steps)
+    X = np.tile(F, (len(steps), 1)) + S[:, None] * np.tile(C - F, (len(steps), 1))
+    return X, np.tile(tF, len(steps))
+
+
+@settings(max_examples=4, **SETTINGS)
+@given(seed=st.integers(0, 2**31 - 1), scene=st.sampled_from([("rooms", 2), ("arch", 1)]))
+def test_collision_proofs_at_the_contact_boundary(seed, scene):
+    """``CachedChecker.prove_collisions`` (a region built at a configuration contains it)
+    on points from 1e-9 outside the first contact to deep inside, wrapped by +-2 pi on
+    q3, q7: every proof is a collision for the exact checker and Drake's signed distance,
+    and the deep points are mostly proved."""
+    case = "collision proof, contact"
+    cc = CachedChecker(generate(*scene), free_space=True)
+    exact = cc.exact
+    rng = np.random.default_rng(seed)
+    X, _ = contact_points(exact, rng, 20)
+    proved, _ = cc.prove_collisions(X)
+    false = audit(case, exact, X, collision=proved)
+    deep = X[-2 * len(X) // 7:]  # halfway and a tenth of the way in
+    assert cc.prove_collisions(deep)[0].mean() > 0.4
+    W = wrapped(X)
+    proved_w, _ = CachedChecker(generate(*scene), free_space=True).prove_collisions(W)
+    false += audit(case + " (wrapped)", exact, W, collision=proved_w)
+    assert proved.sum() >= 10 and proved_w.sum() >= 30
+    assert false == 0
+
+
+@settings(max_examples=4, **SETTINGS)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_collision_proofs_against_a_moving_obstacle(seed, missions_scenario):
+    """The same near a moving obstacle (the missions' cart), each segment at a random
+    scene time: a proof against it holds at that time only."""
+    case = "collision proof, moving"
+    cc = CachedChecker(missions_scenario, free_space=True)
+    exact = cc.exact
+    rng = np.random.default_rng(seed)
+    cart = cc.bound.moving[0]
+    T = rng.uniform(0.0, 30.0, 800)
+    Q = exact.space.sample(rng, 800)
+    Q[:, :2] = cart.position_at(T)[:, :2] + rng.normal(0, 0.35, (800, 2))  # near it
+    X, tX = [], []
+    for lo in range(0, 800, 200):
+        free = exact.are_configs_free(Q[lo:lo + 200], T[lo:lo + 200])
+        # segments from free to colliding configurations at the same time
+        F, C = Q[lo:lo + 200][free], Q[lo:lo + 200][~free]
+        k = min(len(F), len(C), 15)
+        t = T[lo:lo + 200][~free][:k]
+        lo_s, hi_s = np.zeros(k), np.ones(k)
+        for _ in range(40):
+            mid = 0.5 * (lo_s + hi_s)
+            ok = exact.are_configs_free(F[:k] + mid[:, None] * (C[:k] - F[:k]), t)
+            lo_s, hi_s = np.where(ok, mid, lo_s), np.where(ok, hi_s, mid)
+        for f in (-EPS, EPS, 1e-4, 0.1, 0.5):
+            s_ = hi_s + f * (1 - hi_s) if f > 0 else lo_s * (1 + f)
+            X.append(F[:k] + s_[:, None] * (C[:k] - F[:k]))
+            tX.append(t)
+    X, tX = np.concatenate(X), np.concatenate(tX)
+    proved, _ = cc.prove_collisions(X, tX)
+    false = audit(case, exact, X, tX, collision=proved)
+    regions = cc.cache.regions
+    assert regions["moving"][:regions.n].any()  # some proofs are against the cart
+    # the same configurations a second later (the cart has moved on)
+    proved_later, _ = CachedChecker(missions_scenario, free_space=True).prove_collisions(
+        X, tX + 1.0)
+    false += audit(case + ", a second later", exact, X, tX + 1.0, collision=proved_later)
+    assert proved.sum() >= 10
+    assert false == 0
+
+
 # --- near-parallel and touching geometry ----------------------------------------------
 
 
@@ -400,6 +491,8 @@ def test_near_parallel_contact(log_tilt, log_gap, sign, yaw, wrap):
     # the cache's own claims: certificates (one at each proved point) and regions
     claimed_free = cc.cache.certified_free(Q)
     false += audit(case, exact, Q, free=claimed_free, collision=cc.cache.contains(Q))
+    fresh = CachedChecker(sc, free_space=True, exact=exact)
+    false += audit(case + ", proofs", exact, Q, collision=fresh.prove_collisions(Q)[0])
     for a, b in ((0, 1), (0, 2), (1, 2)):
         edge = CachedChecker(sc, free_space=True, exact=exact)
         false += audit_checker(case + ", edges", [edge.is_edge_free(Q[a], Q[b])],
@@ -427,6 +520,8 @@ def test_touching_the_crate(log_gap, sign, side, seed, box_scenario, box_checker
     false = audit_checker(case, cc.are_configs_free(Q), truth)
     false += audit(case, box_checker, Q, free=cc.cache.certified_free(Q),
                    collision=cc.cache.contains(Q))
+    fresh = CachedChecker(box_scenario, free_space=True, exact=box_checker)
+    false += audit(case + ", proofs", box_checker, Q, collision=fresh.prove_collisions(Q)[0])
     # edges sliding along the face, with a certificate at each end
     B = Q.copy()
     B[:, 1] += 0.03
@@ -484,6 +579,9 @@ def test_an_obstacle_arriving_at_an_edges_end_time(log_gap, sign, t_a, seed):
     free = own | cc.cache.certified_free(points, times)
     false += audit(case, exact, points, times, free=free,
                    collision=~free & cc.cache.contains(points, times))
+    fresh = CachedChecker(sc, free_space=True, exact=exact, influence=1.5)
+    false += audit(case + ", proofs", exact, points, times,
+                   collision=fresh.prove_collisions(points, times)[0])
     assert false == 0
 
 
@@ -542,6 +640,9 @@ def test_boundary_verdicts_after_eviction(rooms_scenario):
         P = np.concatenate(kept)
         false += audit(case, exact, P, free=cc.cache.certified_free(P),
                        collision=cc.cache.contains(P))
+        # proofs add regions to the full cache (evicting), then are looked up again
+        proved, _ = cc.prove_collisions(P)
+        false += audit(case + ", proofs", exact, P, collision=proved)
         truth = exact.are_configs_free(P)
         false += audit_checker(case, cc.are_configs_free(P), truth)
         # edges between kept points: end certificates remembered across evictions

@@ -796,24 +796,32 @@ def test_a_small_configuration_batch_skips_the_certificate_index(rooms_scenario)
     assert checker.stats["cache_free_hits"] > before
 
 
-def _residue_run(scenario, rounds, batches=25):
+def _residue_run(scenario, rounds, batches=25, prove=False):
     """Fresh cached-free checker, seeded batches of RRT-like edges (12 edges into one
-    new configuration); (wrong verdicts, edges, its exact checks, edges colliding)."""
+    new configuration); (wrong verdicts, edges, its exact checks, edges colliding).
+    Collision proofs only with ``prove``."""
     checker = CachedChecker(scenario, free_space=True)
     checker.RESIDUE_ROUNDS = rounds
+    checker.PROVE = prove
     rng = np.random.default_rng(8)
     space = checker.space
     wrong = total = colliding = 0
+    own = {"classical_checks": 0, "classical_colliding": 0}  # the checker's, not the reference's
     for _ in range(batches):
         x_new = space.sample(rng, 1)[0]
         A = space.clip(x_new + rng.normal(0, 0.35, (12, 7)))
         B = np.repeat(x_new[None], 12, axis=0)
+        before = checker.stats
         got = checker.are_edges_free(A, B)
+        after = checker.stats
+        for key in own:
+            own[key] += after[key] - before[key]
         want = checker.exact.are_edges_free(A, B)
         wrong += int((got != want).sum())
         total += len(A)
         colliding += int((~want).sum())
-    return wrong, total, checker.stats["classical_checks"], colliding
+    _residue_run.stats = {**dict(checker.stats), **own}
+    return wrong, total, own["classical_checks"], colliding
 
 
 def test_the_residue_is_checked_in_rounds_that_learn(rooms_scenario):
@@ -825,7 +833,22 @@ def test_the_residue_is_checked_in_rounds_that_learn(rooms_scenario):
     assert wrong == 0 and total == 300 and colliding > 60
     wrong, _, whole_checks, _ = _residue_run(rooms_scenario, (1,))
     assert wrong == 0
-    assert rounds_checks < 0.85 * whole_checks, (rounds_checks, whole_checks)  # 3261, 4218
+    assert rounds_checks < 0.85 * whole_checks, (rounds_checks, whole_checks)  # 77, 1034
+
+
+def test_collision_proofs_in_the_residue_rounds_keep_verdicts_and_save_drake(rooms_scenario):
+    """The rounds with collision proofs (the default): the same exact verdicts, fewer
+    exact checks, and most of those that found collisions are gone (proved instead)."""
+    wrong, total, proved_checks, colliding = _residue_run(rooms_scenario, ("middle", 4, 2, 1),
+                                                          prove=True)
+    proving = _residue_run.stats
+    assert wrong == 0 and total == 300 and colliding > 60
+    _, _, drake_checks, _ = _residue_run(rooms_scenario, ("middle", 4, 2, 1))
+    drake = _residue_run.stats
+    assert proving["collision_proofs"] > 40 and drake["collision_proofs"] == 0
+    assert proved_checks < drake_checks
+    assert proving["classical_colliding"] < 0.5 * drake["classical_colliding"], (
+        proving["classical_colliding"], drake["classical_colliding"])
 
 
 def test_a_region_hit_in_the_residue_rounds_is_counted_once(rooms_scenario):
@@ -833,19 +856,58 @@ def test_a_region_hit_in_the_residue_rounds_is_counted_once(rooms_scenario):
     edge 0 is one colliding point, edge 1 the same point between two free ones, its free
     middle point first; Drake's collision on edge 0 is learned, and the lookup decides
     edge 1 with one hit."""
-    checker = CachedChecker(rooms_scenario, free_space=True)
-    rng = np.random.default_rng(4)
-    space, exact = checker.space, checker.exact
-    q = next(x for x in space.sample(rng, 400)
-             if not exact.is_config_free(x)
-             and CachedChecker(rooms_scenario, free_space=True).learn_collisions(x[None]))
-    f = [x for x in space.sample(rng, 200) if exact.is_config_free(x)][:2]
-    # edge 1's residue: q, f0 (its middle: rank 1 of 3), f1
-    points = np.array([q, q, f[0], f[1]])
-    edge_index = np.array([0, 1, 1, 1])
-    todo = np.ones(4, dtype=bool)
-    free = checker._residue_rounds(points, edge_index, np.zeros(4), np.ones(2, bool), todo)
-    assert not free.any()
-    regions = checker.cache.regions
-    assert int(regions["hits"][:regions.n].sum()) == 1
-    assert checker.stats["cache_collision_hits"] == 1
+    for prove in (False, True):
+        checker = CachedChecker(rooms_scenario, free_space=True)
+        checker.PROVE = prove
+        rng = np.random.default_rng(4)
+        space, exact = checker.space, checker.exact
+        q = next(x for x in space.sample(rng, 400)
+                 if not exact.is_config_free(x)
+                 and CachedChecker(rooms_scenario, free_space=True).prove_collisions(x)[0][0])
+        f = [x for x in space.sample(rng, 200) if exact.is_config_free(x)][:2]
+        # edge 1's residue: q, f0 (its middle: rank 1 of 3), f1
+        points = np.array([q, q, f[0], f[1]])
+        edge_index = np.array([0, 1, 1, 1])
+        todo = np.ones(4, dtype=bool)
+        checker.reset_stats()
+        free = checker._residue_rounds(points, edge_index, np.zeros(4), np.ones(2, bool), todo)
+        assert not free.any()
+        regions = checker.cache.regions
+        assert int(regions["hits"][:regions.n].sum()) == 1
+        stats = checker.stats
+        # with proofs, q is proved (a hit, no Drake call): Drake checks only f0
+        assert stats["cache_collision_hits"] == 1 + prove
+        assert stats["collision_proofs"] == prove
+        assert stats["classical_checks"] == 2 - prove
+
+
+@pytest.mark.parametrize("name", ["rooms", "arch", "missions"])
+def test_every_contact_is_a_collision_candidate(name, request):
+    """``collision_candidates`` keeps every (body, obstacle) pair Drake finds in contact
+    (its penetration query, every pair, not only the deepest), on colliding
+    configurations at random scene times, moving obstacles included: a proof looks at
+    every pair that could give one."""
+    scenario = request.getfixturevalue(f"{name}_scenario") if name != "arch" else generate(
+        "arch", 0)
+    checker = CachedChecker(scenario, free_space=True)
+    exact = checker.exact
+    rng = np.random.default_rng(3)
+    Q = checker.space.sample(rng, 600)
+    T = rng.uniform(0.0, 30.0, 600)
+    if name == "missions":  # near the cart, so that it is in some contacts
+        cart = checker.bound.moving[0]
+        Q[:300, :2] = cart.position_at(T[:300])[:, :2] + rng.normal(0, 0.4, (300, 2))
+    bad = ~exact.are_configs_free(Q, T)
+    Q, T = Q[bad], T[bad]
+    qi, bi, ki, _ = checker.collision_candidates(Q, T)
+    names = [p.name for p in checker.bound.static + checker.bound.moving]
+    candidates = {(int(i), int(b), names[k]) for i, b, k in zip(qi, bi, ki, strict=True)}
+    contacts = moving = 0
+    for i, (q, t) in enumerate(zip(Q, T, strict=True)):
+        for w in exact.witnesses(q, float(t)):
+            if w.obstacle.startswith("self:"):
+                continue
+            contacts += 1
+            moving += w.obstacle in {p.name for p in checker.bound.moving}
+            assert (i, BODY_NAMES.index(w.body), w.obstacle) in candidates, (i, w)
+    assert contacts > 200 and (name != "missions" or moving > 10)

@@ -298,6 +298,47 @@ def test_env_bounds_is_identical():
         identical(ckernels.env_bounds(*args), kernels.env_bounds(*args), "raw segments")
 
 
+def test_pair_bounds_are_the_narrow_phase_or_a_positive_box_gap():
+    """``pair_bounds``: per (configuration, body, obstacle), where the bounding boxes of
+    the capsule and the obstacle touch, bit for bit ``env_bounds`` against that obstacle
+    alone (no cut-off); elsewhere positive (the boxes are apart, so are the capsule and
+    the obstacle). So a pair in contact is never positive, which
+    ``CachedChecker.collision_candidates`` relies on."""
+    rng = np.random.default_rng(11)
+    checked = touching = 0
+    for trial in range(8):
+        n, K = int(rng.integers(1, 40)), int(rng.integers(1, 30))
+        Q = random_configs(rng, n)
+        P0, P1 = ckernels.capsule_segments(Q, L0, *DH)
+        kinds, centers, rot, size, ext = random_obstacles(rng, K)
+        per_config = trial % 2 == 1
+        if per_config:
+            centers = np.ascontiguousarray(centers + rng.normal(size=(n, K, 3)) * 0.2)
+        # a box touching a capsule's end (its face one capsule radius away)
+        i, b = rng.integers(n), rng.integers(6)
+        kinds[0], rot[0] = ckernels.BOX, np.eye(3)
+        size[0] = ext[0] = [0.1, 0.2, 0.3]
+        centers[i if per_config else 0, 0] = P0[i, b] + [0.1 + CAPSULE_RADIUS[b], 0.0, 0.0]
+        out = np.empty((n, 6, K))
+        _ckernels.pair_bounds(P0, P1, CAPSULE_RADIUS, kinds, centers, per_config, rot, size,
+                              ext, out)
+        lo = np.minimum(P0, P1) - CAPSULE_RADIUS[None, :, None]
+        hi = np.maximum(P0, P1) + CAPSULE_RADIUS[None, :, None]
+        for k in range(K):
+            one = np.ascontiguousarray(centers[:, k:k + 1])
+            want = ckernels.env_bounds(P0, P1, CAPSULE_RADIUS, kinds[k:k + 1], one,
+                                       per_config, rot[k:k + 1], size[k:k + 1],
+                                       ext[k:k + 1], np.inf)
+            c = one[:, 0][:, None] if per_config else one[0]
+            apart = np.any((c - ext[k] > hi) | (lo > c + ext[k]), axis=2)
+            got = out[:, :, k]
+            identical(got[~apart], want[~apart], f"trial {trial} obstacle {k}")
+            assert np.all(got[apart] > 0)
+            checked += got.size
+            touching += int((~apart).sum())
+    assert touching > 100 and checked > touching
+
+
 @pytest.mark.parametrize("name", ["arch", "rooms", "missions", "dynamic"])
 def test_chunked_env_bounds_equal_the_loop_over_every_obstacle(name):
     """The static bounds skip whole chunks of 8 obstacles on their box gap

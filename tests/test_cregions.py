@@ -417,3 +417,24 @@ def test_bad_input_to_the_wrapper_is_refused():
         cregions.build_regions_compiled(5, "hand", weird, s)
     with pytest.raises(ValueError, match="cone"):
         build_regions_python(5, "hand", weird, s)
+
+
+def test_own_member_is_the_region_test_at_the_witness(witnesses):
+    """``cregions.own_member``: a built region contains its own witness exactly when
+    ``regions.region_test`` at dq = 0 says so (certified linearised regions always do,
+    planar ones when the witness is inside the polygon, seed ones usually)."""
+    rows = [(k, p, s, position) for k, p, s, position, mode in witnesses if mode == "certified"]
+    for mode in ("certified", "seed"):
+        out, _ = cregions.build_arrays(rows, mode=mode)
+        got = cregions.own_member(out)
+        ok = np.flatnonzero(out.ok)
+        want = np.zeros(len(rows), dtype=bool)
+        want[ok] = regions.region_test(np.zeros((len(ok), 7)), out.tau[ok], out.A[ok],
+                                       out.b[ok], out.c[ok], out.t_lo[ok], out.t_hi[ok])
+        np.testing.assert_array_equal(got, want)
+        assert 0 < got.sum() < len(rows)
+        linear = out.ok & ~out.planar
+        if mode == "certified":
+            assert got[linear].all()  # the witness is depth / 2 inside its own rows
+        assert (got & out.planar).any() and (~got & out.planar & out.ok).any()
+

@@ -290,13 +290,73 @@ static void hf_chunk_boxes(Py_ssize_t K, const double *centers, const double *ex
  * the same way, with the same results.
  *   P0, P1 (n, nb, 3); cap (nb,); kinds (K,); centers (n if per_config else 1, K, 3);
  *   rot (K, 3, 3); size (K, 3); ext (K, 3); out (n, nb). */
+/* The distance (or its lower bound: see hf_seg_box) from the segment p-q to one obstacle
+ * of kind `kind` at centre c (rotation Rk, size sk), before a body's radius is taken off:
+ * a box's bound, a sphere's distance, a cylinder's distance to its axis segment minus its
+ * radius (as numba: any other kind too). alpha, beta: (6,) scratch for the box. */
+static inline double hf_obstacle_gap(const double *p, const double *q, const double *c,
+                                     const double *Rk, const double *sk, int64_t kind,
+                                     double *alpha, double *beta)
+{
+    if (kind == HF_BOX)
+        return hf_seg_box(p, q, c, Rk, sk, alpha, beta);
+    if (kind == HF_SPHERE)
+        return hf_point_seg(c, p, q) - sk[0];
+    double a0[3], a1[3];
+    for (int a = 0; a < 3; a++) {
+        a0[a] = c[a] - Rk[a * 3 + 2] * sk[1];
+        a1[a] = c[a] + Rk[a * 3 + 2] * sk[1];
+    }
+    return hf_seg_seg(p, q, a0, a1) - sk[0];
+}
+
+/* pair_bounds: a lower bound on every (configuration, body, obstacle) distance: the
+ * narrow phase of env_bounds where the bounding boxes of the body's capsule and of the
+ * obstacle touch, the (positive) gap between the boxes where they do not; no cut-off.
+ *   P0, P1 (n, nb, 3); cap (nb,); obstacles as env_bounds; out (n, nb, K). */
+static void hf_pair_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const double *P0,
+                           const double *P1, const double *cap, const int64_t *kinds,
+                           const double *centers, int per_config, const double *rot,
+                           const double *size, const double *ext, double *out)
+{
+    double alpha[6], beta[6];
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double *cen = centers + (per_config ? i : 0) * K * 3;
+        for (Py_ssize_t b = 0; b < nb; b++) {
+            double r = cap[b];
+            const double *p = P0 + (i * nb + b) * 3;
+            const double *q = P1 + (i * nb + b) * 3;
+            double lo[3], hi[3];
+            for (int a = 0; a < 3; a++) {
+                lo[a] = hf_min(p[a], q[a]) - r;
+                hi[a] = hf_max(p[a], q[a]) + r;
+            }
+            double *o = out + (i * nb + b) * K;
+            for (Py_ssize_t k = 0; k < K; k++) {
+                const double *ck = cen + k * 3, *ek = ext + k * 3;
+                double g2 = 0.0;
+                for (int a = 0; a < 3; a++) {
+                    double g = hf_max(hf_max(ck[a] - ek[a] - hi[a], lo[a] - ck[a] - ek[a]), 0.0);
+                    g2 += g * g;
+                }
+                if (g2 > 0.0) {
+                    o[k] = sqrt(g2);
+                    continue;
+                }
+                o[k] = hf_obstacle_gap(p, q, ck, rot + k * 9, size + k * 3, kinds[k], alpha,
+                                       beta) - r - 1e-9;
+            }
+        }
+    }
+}
+
 static void hf_env_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const double *P0,
                           const double *P1, const double *cap, const int64_t *kinds,
                           const double *centers, int per_config, const double *rot,
                           const double *size, const double *ext, double influence,
                           const double *box, double *out)
 {
-    double alpha[6], beta[6], a0[3], a1[3], c[3];
+    double alpha[6], beta[6], c[3];
     for (Py_ssize_t i = 0; i < n; i++) {
         const double *cen = centers + (per_config ? i : 0) * K * 3;
         for (Py_ssize_t b = 0; b < nb; b++) {
@@ -337,21 +397,8 @@ static void hf_env_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const doubl
                     c[0] = cx;
                     c[1] = cy;
                     c[2] = cz;
-                    const double *Rk = rot + k * 9;
-                    const double *sk = size + k * 3;
-                    int64_t kind = kinds[k];
-                    double d;
-                    if (kind == HF_BOX) {
-                        d = hf_seg_box(p, q, c, Rk, sk, alpha, beta);
-                    } else if (kind == HF_SPHERE) {
-                        d = hf_point_seg(c, p, q) - sk[0];
-                    } else { /* cylinder: its axis segment (as numba: any other kind too) */
-                        for (int a = 0; a < 3; a++) {
-                            a0[a] = c[a] - Rk[a * 3 + 2] * sk[1];
-                            a1[a] = c[a] + Rk[a * 3 + 2] * sk[1];
-                        }
-                        d = hf_seg_seg(p, q, a0, a1) - sk[0];
-                    }
+                    double d = hf_obstacle_gap(p, q, c, rot + k * 9, size + k * 3, kinds[k],
+                                               alpha, beta);
                     d = d - r - 1e-9;
                     if (d < best)
                         best = d;
@@ -1365,6 +1412,44 @@ static PyObject *py_env_bounds(PyObject *self, PyObject *args)
     hf_env_bounds(n, nb, K, P0, P1, cap, kinds, centers, per_config, rot, size, ext,
                   influence, box, out);
     PyMem_Free(box);
+    bufs_release(&B);
+    Py_RETURN_NONE;
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
+static PyObject *py_pair_bounds(PyObject *self, PyObject *args)
+{
+    PyObject *o[9];
+    int per_config;
+    Bufs B;
+    B.fn = "pair_bounds";
+    B.n = 0;
+    double *P0, *P1, *cap, *centers, *rot, *size, *ext, *out;
+    int64_t *kinds;
+    if (!PyArg_ParseTuple(args, "OOOOOpOOOO:pair_bounds", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &per_config, &o[5], &o[6], &o[7], &o[8]))
+        return NULL;
+    TAKE(P0, o[0], "P0", 'd', 3, 0);
+    TAKE(P1, o[1], "P1", 'd', 3, 0);
+    TAKE(cap, o[2], "cap", 'd', 1, 0);
+    TAKE(kinds, o[3], "kinds", 'q', 1, 0);
+    TAKE(centers, o[4], "centers", 'd', 3, 0);
+    TAKE(rot, o[5], "rot", 'd', 3, 0);
+    TAKE(size, o[6], "size", 'd', 2, 0);
+    TAKE(ext, o[7], "ext", 'd', 2, 0);
+    TAKE(out, o[8], "out", 'd', 3, 1);
+    Py_ssize_t n = dim(&B, 0, 0), nb = dim(&B, 0, 1), K = dim(&B, 3, 0);
+    if (SHAPE(0, "P0", "(n, nb, 3)", -1, -1, 3) || SHAPE(1, "P1", "(n, nb, 3) as P0", n, nb, 3)
+        || SHAPE(2, "cap", "(nb,)", nb)
+        || SHAPE(4, "centers", per_config ? "(n, K, 3) with per_config"
+                                          : "(1, K, 3) without per_config",
+                 per_config ? n : 1, K, 3)
+        || SHAPE(5, "rot", "(K, 3, 3)", K, 3, 3) || SHAPE(6, "size", "(K, 3)", K, 3)
+        || SHAPE(7, "ext", "(K, 3)", K, 3) || SHAPE(8, "out", "(n, nb, K)", n, nb, K))
+        goto fail;
+    hf_pair_bounds(n, nb, K, P0, P1, cap, kinds, centers, per_config, rot, size, ext, out);
     bufs_release(&B);
     Py_RETURN_NONE;
 fail:
@@ -2706,6 +2791,8 @@ static PyMethodDef methods[] = {
     {"env_bounds", py_env_bounds, METH_VARARGS,
      "env_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, influence, out, "
      "chunked=True)"},
+    {"pair_bounds", py_pair_bounds, METH_VARARGS,
+     "pair_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, out)"},
     {"self_bounds", py_self_bounds, METH_VARARGS,
      "self_bounds(P0, P1, cap, pairs, influence, out)"},
     {"cert_slack", py_cert_slack, METH_VARARGS,

@@ -866,7 +866,71 @@ fail:
     return NULL;
 }
 
+/* own_member: out[i] = ok[i] and region i contains its own witness (dq = 0): every |0| <=
+ * tau_j, and some t in [t_lo, t_hi] has b t <= c row-wise (regions.region_test at dq = 0:
+ * the same bounds c / b on the rows with |b| > 1e-12, c >= 0 on the others). */
+static PyObject *py_own_member(PyObject *self, PyObject *args)
+{
+    PyObject *o[7];
+    Bufs B;
+    B.fn = "own_member";
+    B.n = 0;
+    if (!PyArg_ParseTuple(args, "OOOOOOO:own_member", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6]))
+        return NULL;
+    const double *tau, *b, *c, *t_lo, *t_hi;
+    const char *ok;
+    char *out;
+    TAKE(tau, o[0], "tau", 'd', 2, 0);
+    TAKE(b, o[1], "b", 'd', 2, 0);
+    TAKE(c, o[2], "c", 'd', 2, 0);
+    TAKE(t_lo, o[3], "t_lo", 'd', 1, 0);
+    TAKE(t_hi, o[4], "t_hi", 'd', 1, 0);
+    TAKE(ok, o[5], "ok", '?', 1, 0);
+    TAKE(out, o[6], "out", '?', 1, 1);
+    Py_ssize_t n = dim(&B, 0, 0);
+    if (SHAPE(0, "tau", "(n, 7)", n, 7) || SHAPE(1, "b", "(n, MAX_ROWS)", n, HF_MAX_ROWS)
+        || SHAPE(2, "c", "(n, MAX_ROWS)", n, HF_MAX_ROWS) || SHAPE(3, "t_lo", "(n,)", n)
+        || SHAPE(4, "t_hi", "(n,)", n) || SHAPE(5, "ok", "(n,)", n)
+        || SHAPE(6, "out", "(n,)", n))
+        goto fail;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        int in = ok[i] != 0;
+        for (int j = 0; in && j < 7; j++)
+            in = 0.0 <= tau[7 * i + j];
+        double lo = -INFINITY, hi = INFINITY;
+        for (int r = 0; in && r < HF_MAX_ROWS; r++) {
+            double br = b[HF_MAX_ROWS * i + r], cr = c[HF_MAX_ROWS * i + r];
+            if (br > 1e-12) {
+                double v = cr / br;
+                if (v < hi)
+                    hi = v;
+            } else if (br < -1e-12) {
+                double v = cr / br;
+                if (v > lo)
+                    lo = v;
+            } else if (!(cr >= 0.0)) {
+                in = 0;
+            }
+        }
+        if (in) {
+            lo = lo > t_lo[i] ? lo : t_lo[i];
+            hi = hi < t_hi[i] ? hi : t_hi[i];
+            in = lo <= hi;
+        }
+        out[i] = (char)in;
+    }
+    bufs_release(&B);
+    Py_RETURN_NONE;
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
+    {"own_member", py_own_member, METH_VARARGS,
+     "own_member(tau, b, c, t_lo, t_hi, ok, out): out[i] = ok[i] and region i contains its "
+     "witness"},
     {"build_regions", py_build_regions, METH_VARARGS,
      "build_regions(model, body, kind, size, rpy, pos, S, mode, depth_share, out_s, out_tau, "
      "out_A, out_b, out_c, out_t_lo, out_t_hi, out_null_dim, out_bbox, out_planar, out_ok) "

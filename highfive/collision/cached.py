@@ -169,6 +169,7 @@ class CachedChecker:
         self._node_cert = None  # _ckernels.node_map of the edge ends' ids, made on first use
         self._node_epoch = 0
         self._edge_scene = None  # the fused edge pass's constant arrays, built on first use
+        self._proof_rows = None  # prove_collisions' obstacle rows, built on first use
         self.reset_stats()
 
     @property
@@ -234,6 +235,7 @@ class CachedChecker:
         self._build_time = 0.0
         self._regions_built = 0
         self._witnesses = 0
+        self._proofs = 0
         self._clearance_queries = 0
         self._bound_queries = 0
         self._bound_time = 0.0
@@ -252,6 +254,7 @@ class CachedChecker:
             cache_hits=self._hits + self._free_hits,
             cache_collision_hits=self._hits,
             cache_free_hits=self._free_hits,
+            collision_proofs=self._proofs,
             cache_size=self.cache.num_regions + self.cache.num_certificates,
             regions=self.cache.num_regions,
             certificates=self.cache.num_certificates,
@@ -315,6 +318,111 @@ class CachedChecker:
         self._build_time += time.perf_counter() - start
         self._regions_built += added
         return added
+
+    def collision_candidates(self, Q, t=0.0):
+        """The (configuration, body, obstacle) pairs that may be in contact at Q (scene
+        times t): those whose capsule bound (``ckernels.pair_bounds``, a lower bound on
+        the distance from the body's capsule, which contains the body) is not positive,
+        obstacles without a region polytope left out; per configuration, smallest bound
+        first.
+
+        Returns:
+            (qi, bi, ki, where): row of Q, body (BODY_NAMES index), obstacle (index into
+            the static then the moving primitives of ``bound``), and the obstacle's centre
+            (m, 3) at the row's time.
+        """
+        from highfive.collision import _ckernels as ck
+        from highfive.collision import cregions
+        from highfive.collision.bounds import CAPSULE_RADIUS, compiled_segments
+
+        Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+        n = len(Q)
+        if self._proof_rows is None:
+            prims = self.bound.static + self.bound.moving
+            self._proof_rows = (cregions.obstacle_rows(prims), [p.name for p in prims])
+        (kind, _, _, pos), _ = self._proof_rows
+        tt = per_row(t, n)
+        P0, P1 = compiled_segments(Q)
+        scene = self._pass_scene()
+        kinds, centers, rot, sizes, ext = scene.static
+        K = len(kinds)
+        moving = self.bound.moving
+        nb = len(BODY_NAMES)
+        d = np.empty((n, nb, K + len(moving)))
+        gap = d if not moving else np.empty((n, nb, K))
+        ck.pair_bounds(P0, P1, CAPSULE_RADIUS, kinds, centers, False, rot, sizes, ext, gap)
+        at = []
+        if moving:
+            d[:, :, :K] = gap
+            mkinds, mrot, msize, mext = scene.moving
+            gap = np.empty((n, nb, 1))
+            for m, prim in enumerate(moving):
+                at.append(np.ascontiguousarray(
+                    np.atleast_2d(prim.position_at(tt)).reshape(n, 3)))
+                ck.pair_bounds(P0, P1, CAPSULE_RADIUS, mkinds[m:m + 1],
+                               at[m].reshape(n, 1, 3), True, mrot[m:m + 1], msize[m:m + 1],
+                               mext[m:m + 1], gap)
+                d[:, :, K + m] = gap[:, :, 0]
+        qi, bi, ki = np.nonzero(d <= 0.0)
+        keep = kind[ki] >= 0
+        qi, bi, ki = qi[keep], bi[keep], ki[keep]
+        order = np.lexsort((d[qi, bi, ki], qi))
+        qi, bi, ki = qi[order], bi[order], ki[order]
+        where = pos[ki]
+        for m in range(len(moving)):
+            rows = np.flatnonzero(ki == K + m)
+            where[rows] = at[m][qi[rows]]
+        return qi, bi, ki, where
+
+    def prove_collisions(self, Q, t=0.0) -> tuple[np.ndarray, int]:
+        """Configurations proved in collision without Drake, and their regions learned.
+
+        A configuration q is proved in collision when a certified region built at q
+        itself contains q: a region claims only collisions (:mod:`regions`), whatever
+        its witness. The regions of q's :meth:`collision_candidates` (every pair in
+        contact is one of them) are built in one call of the compiled builder; the first
+        that contains q (smallest capsule bound first) is kept in the cache. The others
+        (no candidate, or no region containing q: a shallow contact, a self-collision)
+        are left to Drake.
+
+        Only in ``certified`` mode with the compiled builder (the ``seed`` regions are not
+        sound); otherwise nothing is proved.
+
+        Returns:
+            (n,) bool, proved in collision; and how many regions were added.
+        """
+        Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+        n = len(Q)
+        proved = np.zeros(n, dtype=bool)
+        if (n == 0 or self.mode != "certified" or self.solver != "numpy"
+                or compiled_builder() is None):
+            return proved, 0
+        from highfive.collision import cregions
+
+        qi, bi, ki, where = self.collision_candidates(Q, t)
+        if len(qi) == 0:
+            return proved, 0
+        start = time.perf_counter()
+        (kind, size, rpy, _), names = self._proof_rows
+        K = len(self.bound.static)
+        arrays = cregions.build_rows(bi.astype(np.int64), kind[ki], size[ki], rpy[ki], where,
+                                     Q[qi], mode=self.mode, depth_share=DEPTH_SHARE)
+        inside = cregions.own_member(arrays)
+        # the first containing candidate of each configuration
+        hit = np.flatnonzero(inside)
+        first = np.zeros(len(qi), dtype=bool)
+        added = 0
+        if len(hit):
+            first[hit[run_starts(qi[hit])]] = True
+            proved[qi[first]] = True
+            arrays.ok[:] = first
+            obstacle = [names[k] for k in ki.tolist()]
+            refs = [where[j] if k >= K else None for j, k in enumerate(ki.tolist())]
+            added = self.cache.add_region_arrays(arrays, bi, obstacle, refs)
+        self._build_time += time.perf_counter() - start
+        self._regions_built += added
+        self._proofs += int(proved.sum())
+        return proved, added
 
     def _add_certificates(self, Q, proved, env, tt, **kwargs) -> np.ndarray:
         """Certificates at the proved-free rows of Q; ids per row (-1: none)."""
@@ -796,17 +904,32 @@ class CachedChecker:
             if not sel.any():
                 continue
             pick = idx[sel]
-            ok = exact.are_configs_free(points[pick], times[pick])
             pending[sel] = False
-            if ok.all():
-                continue
-            bad = pick[~ok]
-            # one witness per newly colliding edge (its first colliding point): the points
-            # are in edge order, so the first of each run (what np.unique's return_index
-            # gives on sorted values)
-            first_bad = np.flatnonzero(run_starts(edge_index[bad]))
-            free[edge_index[bad]] = False
-            added = self.learn_collisions(points[bad[first_bad]], times[bad[first_bad]])
+            if self.PROVE:
+                # proofs first (a region built at the point contains it); Drake decides
+                # the rest, and its collisions are not asked for witnesses: their regions
+                # would be the candidates that just failed
+                ok, added = self.prove_collisions(points[pick], times[pick])
+                ok = ~ok
+                rest_pick = np.flatnonzero(ok)
+                if len(rest_pick):
+                    ok[rest_pick] = exact.are_configs_free(points[pick[rest_pick]],
+                                                           times[pick[rest_pick]])
+                if ok.all():
+                    continue
+                free[edge_index[pick[~ok]]] = False
+                self._hits += int(len(pick) - len(rest_pick))
+            else:
+                ok = exact.are_configs_free(points[pick], times[pick])
+                if ok.all():
+                    continue
+                bad = pick[~ok]
+                # one witness per newly colliding edge (its first colliding point): the
+                # points are in edge order, so the first of each run (what np.unique's
+                # return_index gives on sorted values)
+                first_bad = np.flatnonzero(run_starts(edge_index[bad]))
+                free[edge_index[bad]] = False
+                added = self.learn_collisions(points[bad[first_bad]], times[bad[first_bad]])
             rest = pending & free[e]
             if added and rest.any():
                 start = time.perf_counter()
@@ -826,6 +949,9 @@ class CachedChecker:
         return free
 
     TRACK_STRIDE = 6
+    # the residue's points are first tested by prove_collisions (no Drake call, no
+    # witness query for what it proves)
+    PROVE = True
     # region hits of at most this many edges are counted by a loop, not np.add.at
     SMALL_HITS = 16
     # the edge pass's proved probes become certificates in one compiled call

@@ -181,6 +181,41 @@ def build_arrays(witnesses, *, mode: str = "certified", depth_share: float = 0.5
     return out, body
 
 
+def obstacle_rows(prims) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(kind, size, rpy, pos) of primitives as the builder's input rows (K,), (K, 3) x 3;
+    kind -1 for a shape the builder has no polytope for (no region)."""
+    K = len(prims)
+    kind = np.full(K, -1, dtype=_INT)
+    size = np.zeros((K, 3))
+    rpy = np.zeros((K, 3))
+    pos = np.zeros((K, 3))
+    for k, p in enumerate(prims):
+        if p.shape in SHAPES:
+            kind[k], size[k] = _shape_row(p)
+        rpy[k] = p.rpy
+        pos[k] = p.position
+    return kind, size, rpy, pos
+
+
+def build_rows(body, kind, size, rpy, pos, S, *, mode: str = "certified",
+               depth_share: float = 0.5) -> Outputs:
+    """The regions of n witnesses given as the builder's input rows (``body``, ``kind``
+    (n,) int64; ``size``, ``rpy``, ``pos`` (n, 3); ``S`` (n, 7), all C-contiguous): what
+    :func:`build_arrays` computes from the same rows, without the per-witness packing."""
+    out = Outputs(len(body))
+    _c.build_regions(_MODEL, body, kind, size, rpy, pos, S, _mode(mode), float(depth_share),
+                     *out.args())
+    return out
+
+
+def own_member(out: Outputs) -> np.ndarray:
+    """(n,) bool: region i is built (``ok``) and contains its own witness (the membership
+    test of :func:`regions.region_test` at dq = 0)."""
+    inside = np.empty(len(out.ok), dtype=bool)
+    _c.own_member(out.tau, out.b, out.c, out.t_lo, out.t_hi, out.ok, inside)
+    return inside
+
+
 def build_many(witnesses, *, mode: str = "certified", depth_share: float = 0.5) -> list:
     """Regions of many witnesses in one call: ``witnesses`` is a sequence of
     ``(body, primitive, s, position)`` (body: index into BODY_NAMES; position: None or

@@ -46,7 +46,10 @@ class CheckerStats(Mapping):
         classical_fallbacks: configurations decided by the exact checker's guarded path
             instead of Drake's batch call (see :mod:`highfive.collision.classical`).
         cache_hits: configurations the cache decided (both kinds).
-        cache_collision_hits: ... decided "in collision" by an obstacle region.
+        cache_collision_hits: ... decided "in collision" by an obstacle region (a
+            collision proof included).
+        collision_proofs: configurations proved in collision by a region built at
+            themselves, without a Drake call (``CachedChecker.prove_collisions``).
         cache_free_hits: ... decided "free" by a certificate or a clearance bound.
         cache_size: regions plus certificates held.
         regions: obstacle regions held.
@@ -69,6 +72,7 @@ class CheckerStats(Mapping):
     cache_hits: int = 0
     cache_collision_hits: int = 0
     cache_free_hits: int = 0
+    collision_proofs: int = 0
     cache_size: int = 0
     regions: int = 0
     certificates: int = 0
