@@ -51,6 +51,8 @@ STEPS = [  # (owner, attribute, label)
     (cached.CachedChecker, "_residue_rounds", "residue rounds glue"),
     (classical.ClassicalChecker, "are_configs_free", "Drake configs"),
     (cached.CachedChecker, "learn_collisions", "learning glue"),
+    (cached.CachedChecker, "prove_collisions", "collision proofs"),
+    (cached.CachedChecker, "collision_candidates", "collision candidates"),
     (classical.ClassicalChecker, "witnesses", "witness queries"),
     (cache_module.CSpaceCache, "add_region_arrays", "adding regions"),
     (cache_module._MultiGrid, "_refresh", "region index refresh"),

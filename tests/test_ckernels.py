@@ -298,6 +298,51 @@ def test_env_bounds_is_identical():
         identical(ckernels.env_bounds(*args), kernels.env_bounds(*args), "raw segments")
 
 
+def test_candidates_are_the_non_positive_pair_bounds_sorted():
+    """``_ckernels.candidates``: the pairs whose ``pair_bounds`` is not positive (static
+    obstacles, then each configuration's own moving-obstacle positions), valid obstacles
+    only, per configuration by bound with ties in (body, obstacle) order: what numpy's
+    nonzero and stable lexsort give on the same bounds."""
+    from highfive.collision.bounds import compiled_dh
+
+    rng = np.random.default_rng(12)
+    total = 0
+    for trial in range(10):
+        n, K, M = int(rng.integers(1, 30)), int(rng.integers(0, 25)), int(rng.integers(0, 3))
+        Q = random_configs(rng, n)
+        P0, P1 = ckernels.capsule_segments(Q, L0, *DH)
+        kinds, centers, rot, size, ext = random_obstacles(rng, K)
+        mk, mc, mrot, msize, mext = random_obstacles(rng, M)
+        mcenters = np.ascontiguousarray(np.repeat(mc, n, axis=0)
+                                        + rng.normal(size=(n, M, 3)) * 0.3)
+        if K:  # a duplicate obstacle: equal bounds, kept in obstacle order
+            for arr in (kinds, rot, size, ext):
+                arr[-1] = arr[0]
+            centers[0, -1] = centers[0, 0]
+        valid = rng.random(K + M) < 0.9
+        d = np.empty((n, 6, K + M))
+        gap = np.empty((n, 6, K))
+        _ckernels.pair_bounds(P0, P1, CAPSULE_RADIUS, kinds, centers, False, rot, size, ext,
+                              gap)
+        d[:, :, :K] = gap
+        gap = np.empty((n, 6, M))
+        _ckernels.pair_bounds(P0, P1, CAPSULE_RADIUS, mk, mcenters, True, mrot, msize, mext,
+                              gap)
+        d[:, :, K:] = gap
+        qi, bi, ki = np.nonzero((d <= 0.0) & valid)
+        order = np.lexsort((d[qi, bi, ki], qi))
+        room = n * 6 * (K + M)
+        out = [np.empty(room, dtype=np.int64) for _ in range(3)] + [np.empty(room)]
+        count = _ckernels.candidates(Q, *compiled_dh(), CAPSULE_RADIUS, kinds, centers, rot,
+                                     size, ext, mk, mcenters, mrot, msize, mext, valid, *out)
+        assert count == len(qi)
+        for got, want in zip(out, (qi[order], bi[order], ki[order], d[qi, bi, ki][order]),
+                             strict=True):
+            identical(got[:count], want, f"trial {trial}")
+        total += count
+    assert total > 50
+
+
 def test_pair_bounds_are_the_narrow_phase_or_a_positive_box_gap():
     """``pair_bounds``: per (configuration, body, obstacle), where the bounding boxes of
     the capsule and the obstacle touch, bit for bit ``env_bounds`` against that obstacle

@@ -1457,6 +1457,112 @@ fail:
     return NULL;
 }
 
+/* candidates: the (configuration, body, obstacle) pairs whose pair bound (pair_bounds) is
+ * not positive, obstacles with valid[k] only, in configuration order and, per
+ * configuration, by bound (a stable sort: ties in body, then obstacle order). Obstacles
+ * 0..K-1 are static (centers (1, K, 3)), K..K+M-1 moving (mcenters (n, M, 3), each
+ * configuration's own positions). Returns the count written to out_q, out_b, out_k, out_d
+ * (room for n * 6 * (K + M)). */
+static PyObject *py_candidates(PyObject *self, PyObject *args)
+{
+    PyObject *o[23];
+    double l0;
+    Bufs B;
+    B.fn = "candidates";
+    B.n = 0;
+    double *Q, *dh_d, *off, *dh_r, *alpha, *cap, *centers, *rot, *size, *ext, *mcenters, *mrot,
+        *msize, *mext, *out_d;
+    int64_t *joint, *kinds, *mkinds, *out_q, *out_b, *out_k;
+    char *valid;
+    if (!PyArg_ParseTuple(args, "OdOOOOOOOOOOOOOOOOOOOOO:candidates", &o[0], &l0, &o[1],
+                          &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10],
+                          &o[11], &o[12], &o[13], &o[14], &o[15], &o[16], &o[17], &o[18],
+                          &o[19], &o[20], &o[21]))
+        return NULL;
+    TAKE(Q, o[0], "Q", 'd', 2, 0);
+    TAKE(dh_d, o[1], "d", 'd', 1, 0);
+    TAKE(off, o[2], "off", 'd', 1, 0);
+    TAKE(dh_r, o[3], "r", 'd', 1, 0);
+    TAKE(alpha, o[4], "alpha", 'd', 1, 0);
+    TAKE(joint, o[5], "joint", 'q', 1, 0);
+    TAKE(cap, o[6], "cap", 'd', 1, 0);
+    TAKE(kinds, o[7], "kinds", 'q', 1, 0);
+    TAKE(centers, o[8], "centers", 'd', 3, 0);
+    TAKE(rot, o[9], "rot", 'd', 3, 0);
+    TAKE(size, o[10], "size", 'd', 2, 0);
+    TAKE(ext, o[11], "ext", 'd', 2, 0);
+    TAKE(mkinds, o[12], "mkinds", 'q', 1, 0);
+    TAKE(mcenters, o[13], "mcenters", 'd', 3, 0);
+    TAKE(mrot, o[14], "mrot", 'd', 3, 0);
+    TAKE(msize, o[15], "msize", 'd', 2, 0);
+    TAKE(mext, o[16], "mext", 'd', 2, 0);
+    TAKE(valid, o[17], "valid", '?', 1, 0);
+    TAKE(out_q, o[18], "out_q", 'q', 1, 1);
+    TAKE(out_b, o[19], "out_b", 'q', 1, 1);
+    TAKE(out_k, o[20], "out_k", 'q', 1, 1);
+    TAKE(out_d, o[21], "out_d", 'd', 1, 1);
+    Py_ssize_t n = dim(&B, 0, 0), K = dim(&B, 7, 0), M = dim(&B, 12, 0);
+    Py_ssize_t room = n * 6 * (K + M);
+    if (SHAPE(0, "Q", "(n, 7)", -1, 7) || SHAPE(1, "d", "(6,)", 6) || SHAPE(2, "off", "(6,)", 6)
+        || SHAPE(3, "r", "(6,)", 6) || SHAPE(4, "alpha", "(6,)", 6)
+        || SHAPE(5, "joint", "(6,)", 6) || SHAPE(6, "cap", "(6,)", 6)
+        || SHAPE(8, "centers", "(1, K, 3)", 1, K, 3) || SHAPE(9, "rot", "(K, 3, 3)", K, 3, 3)
+        || SHAPE(10, "size", "(K, 3)", K, 3) || SHAPE(11, "ext", "(K, 3)", K, 3)
+        || SHAPE(13, "mcenters", "(n, M, 3)", n, M, 3)
+        || SHAPE(14, "mrot", "(M, 3, 3)", M, 3, 3) || SHAPE(15, "msize", "(M, 3)", M, 3)
+        || SHAPE(16, "mext", "(M, 3)", M, 3) || SHAPE(17, "valid", "(K + M,)", K + M)
+        || SHAPE(18, "out_q", "(n * 6 * (K + M),)", room)
+        || SHAPE(19, "out_b", "(n * 6 * (K + M),)", room)
+        || SHAPE(20, "out_k", "(n * 6 * (K + M),)", room)
+        || SHAPE(21, "out_d", "(n * 6 * (K + M),)", room))
+        goto fail;
+    if (indices_ok(&B, joint, 6, 1, INT64_MIN, 7, "joint", "a joint 0..6 or < 0 if fixed"))
+        goto fail;
+    Py_ssize_t count = 0;
+    double P0[18], P1[18];
+    double *row = PyMem_Malloc((size_t)(K + M + 1) * sizeof(double));
+    if (!row) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        hf_capsule_segments(1, Q + 7 * i, l0, dh_d, off, dh_r, alpha, joint, P0, P1);
+        Py_ssize_t first = count;
+        for (Py_ssize_t b = 0; b < 6; b++) {
+            if (K)
+                hf_pair_bounds(1, 1, K, P0 + 3 * b, P1 + 3 * b, cap + b, kinds, centers, 0,
+                               rot, size, ext, row);
+            if (M)
+                hf_pair_bounds(1, 1, M, P0 + 3 * b, P1 + 3 * b, cap + b, mkinds,
+                               mcenters + i * M * 3, 0, mrot, msize, mext, row + K);
+            for (Py_ssize_t k = 0; k < K + M; k++) {
+                if (!(row[k] <= 0.0) || !valid[k])
+                    continue;
+                /* insertion into this configuration's run, stable by bound */
+                Py_ssize_t j = count;
+                while (j > first && out_d[j - 1] > row[k]) {
+                    out_q[j] = out_q[j - 1];
+                    out_b[j] = out_b[j - 1];
+                    out_k[j] = out_k[j - 1];
+                    out_d[j] = out_d[j - 1];
+                    j--;
+                }
+                out_q[j] = i;
+                out_b[j] = b;
+                out_k[j] = k;
+                out_d[j] = row[k];
+                count++;
+            }
+        }
+    }
+    PyMem_Free(row);
+    bufs_release(&B);
+    return PyLong_FromSsize_t(count);
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
 static PyObject *py_self_bounds(PyObject *self, PyObject *args)
 {
     PyObject *o[5];
@@ -2791,6 +2897,9 @@ static PyMethodDef methods[] = {
     {"env_bounds", py_env_bounds, METH_VARARGS,
      "env_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, influence, out, "
      "chunked=True)"},
+    {"candidates", py_candidates, METH_VARARGS,
+     "candidates(Q, l0, d, off, r, alpha, joint, cap, kinds, centers, rot, size, ext, mkinds, "
+     "mcenters, mrot, msize, mext, valid, out_q, out_b, out_k, out_d) -> count"},
     {"pair_bounds", py_pair_bounds, METH_VARARGS,
      "pair_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, out)"},
     {"self_bounds", py_self_bounds, METH_VARARGS,

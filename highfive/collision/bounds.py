@@ -83,19 +83,27 @@ def robot_segments(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 _DH = None
 
 
-def compiled_segments(Q: np.ndarray):
-    """:func:`robot_segments` from the compiled kernel."""
+def compiled_dh() -> tuple:
+    """(l0, d, off, r, alpha, joint): the DH arguments of ``ckernels.capsule_segments``
+    (and of ``_ckernels.candidates``), made once."""
     global _DH
-    from highfive.collision.ckernels import capsule_segments
     from highfive.robot.model import dh_table
 
     if _DH is None:
         rows = dh_table()
-        _DH = (np.array([r.d for r in rows]), np.array([r.theta_offset for r in rows]),
-               np.array([r.r for r in rows]), np.array([r.alpha for r in rows]),
+        _DH = (float(LINK_LENGTHS["l0"]), np.array([r.d for r in rows]),
+               np.array([r.theta_offset for r in rows]), np.array([r.r for r in rows]),
+               np.array([r.alpha for r in rows]),
                np.array([-1 if r.joint is None else r.joint for r in rows], dtype=np.int64))
+    return _DH
+
+
+def compiled_segments(Q: np.ndarray):
+    """:func:`robot_segments` from the compiled kernel."""
+    from highfive.collision.ckernels import capsule_segments
+
     return capsule_segments(np.ascontiguousarray(np.atleast_2d(Q), dtype=float),
-                            LINK_LENGTHS["l0"], *_DH)
+                            *compiled_dh())
 
 
 def _point_segment_sq(x, p, d) -> np.ndarray:

@@ -333,45 +333,38 @@ class CachedChecker:
         """
         from highfive.collision import _ckernels as ck
         from highfive.collision import cregions
-        from highfive.collision.bounds import CAPSULE_RADIUS, compiled_segments
+        from highfive.collision.bounds import CAPSULE_RADIUS, compiled_dh
 
         Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
         n = len(Q)
         if self._proof_rows is None:
             prims = self.bound.static + self.bound.moving
-            self._proof_rows = (cregions.obstacle_rows(prims), [p.name for p in prims])
-        (kind, _, _, pos), _ = self._proof_rows
-        tt = per_row(t, n)
-        P0, P1 = compiled_segments(Q)
+            kind = cregions.obstacle_rows(prims)
+            self._proof_rows = (kind, [p.name for p in prims],
+                                np.ascontiguousarray(kind[0] >= 0))
+        (_, _, _, pos), _, valid = self._proof_rows
         scene = self._pass_scene()
         kinds, centers, rot, sizes, ext = scene.static
         K = len(kinds)
         moving = self.bound.moving
-        nb = len(BODY_NAMES)
-        d = np.empty((n, nb, K + len(moving)))
-        gap = d if not moving else np.empty((n, nb, K))
-        ck.pair_bounds(P0, P1, CAPSULE_RADIUS, kinds, centers, False, rot, sizes, ext, gap)
-        at = []
+        mkinds, mrot, msize, mext = scene.moving
+        at = np.empty((n, len(moving), 3))
         if moving:
-            d[:, :, :K] = gap
-            mkinds, mrot, msize, mext = scene.moving
-            gap = np.empty((n, nb, 1))
+            tt = per_row(t, n)
             for m, prim in enumerate(moving):
-                at.append(np.ascontiguousarray(
-                    np.atleast_2d(prim.position_at(tt)).reshape(n, 3)))
-                ck.pair_bounds(P0, P1, CAPSULE_RADIUS, mkinds[m:m + 1],
-                               at[m].reshape(n, 1, 3), True, mrot[m:m + 1], msize[m:m + 1],
-                               mext[m:m + 1], gap)
-                d[:, :, K + m] = gap[:, :, 0]
-        qi, bi, ki = np.nonzero(d <= 0.0)
-        keep = kind[ki] >= 0
-        qi, bi, ki = qi[keep], bi[keep], ki[keep]
-        order = np.lexsort((d[qi, bi, ki], qi))
-        qi, bi, ki = qi[order], bi[order], ki[order]
+                at[:, m] = np.atleast_2d(prim.position_at(tt)).reshape(n, 3)
+        room = n * len(BODY_NAMES) * (K + len(moving))
+        qi = np.empty(room, dtype=np.int64)
+        bi = np.empty(room, dtype=np.int64)
+        ki = np.empty(room, dtype=np.int64)
+        d = np.empty(room)
+        count = ck.candidates(Q, *compiled_dh(), CAPSULE_RADIUS, kinds, centers, rot, sizes,
+                              ext, mkinds, at, mrot, msize, mext, valid, qi, bi, ki, d)
+        qi, bi, ki = qi[:count], bi[:count], ki[:count]
         where = pos[ki]
-        for m in range(len(moving)):
-            rows = np.flatnonzero(ki == K + m)
-            where[rows] = at[m][qi[rows]]
+        if moving:
+            rows = np.flatnonzero(ki >= K)
+            where[rows] = at[qi[rows], ki[rows] - K]
         return qi, bi, ki, where
 
     def prove_collisions(self, Q, t=0.0) -> tuple[np.ndarray, int]:
@@ -403,7 +396,7 @@ class CachedChecker:
         if len(qi) == 0:
             return proved, 0
         start = time.perf_counter()
-        (kind, size, rpy, _), names = self._proof_rows
+        (kind, size, rpy, _), names, _ = self._proof_rows
         K = len(self.bound.static)
         arrays = cregions.build_rows(bi.astype(np.int64), kind[ki], size[ki], rpy[ki], where,
                                      Q[qi], mode=self.mode, depth_share=DEPTH_SHARE)
