@@ -899,7 +899,7 @@ def test_every_contact_is_a_collision_candidate(name, request):
         Q[:300, :2] = cart.position_at(T[:300])[:, :2] + rng.normal(0, 0.4, (300, 2))
     bad = ~exact.are_configs_free(Q, T)
     Q, T = Q[bad], T[bad]
-    qi, bi, ki, _ = checker.collision_candidates(Q, T)
+    qi, bi, ki, _, _ = checker.collision_candidates(Q, T)
     names = [p.name for p in checker.bound.static + checker.bound.moving]
     candidates = {(int(i), int(b), names[k]) for i, b, k in zip(qi, bi, ki, strict=True)}
     contacts = moving = 0
@@ -911,3 +911,65 @@ def test_every_contact_is_a_collision_candidate(name, request):
             moving += w.obstacle in {p.name for p in checker.bound.moving}
             assert (i, BODY_NAMES.index(w.body), w.obstacle) in candidates, (i, w)
     assert contacts > 200 and (name != "missions" or moving > 10)
+
+
+@pytest.mark.parametrize("free_space", [False, True])
+def test_collision_proofs_in_configuration_batches(free_space, rooms_scenario):
+    """``are_configs_free`` proves collisions before Drake when learning (certified mode):
+    the exact verdicts, the proved configurations never reach Drake, and Drake's own
+    collisions are not asked for witnesses; frozen, or in seed mode, nothing is proved."""
+    rng = np.random.default_rng(21)
+    Q = CachedChecker(rooms_scenario).space.sample(rng, 400)
+    runs = {}
+    for prove in (False, True):
+        checker = CachedChecker(rooms_scenario, free_space=free_space)
+        checker.PROVE = prove
+        got = np.concatenate([checker.are_configs_free(Q[i:i + 50]) for i in range(0, 400, 50)])
+        runs[prove] = (got, dict(checker.stats), checker._witnesses)
+    truth = CachedChecker(rooms_scenario).exact.are_configs_free(Q)
+    (off, off_stats, off_witnesses), (on, on_stats, on_witnesses) = runs[False], runs[True]
+    np.testing.assert_array_equal(off, truth)
+    np.testing.assert_array_equal(on, truth)
+    assert on_stats["collision_proofs"] > 0.3 * (~truth).sum()
+    assert off_stats["collision_proofs"] == 0
+    assert (on_stats["classical_checks"] + on_stats["collision_proofs"]
+            <= off_stats["classical_checks"])
+    assert on_witnesses == 0 and off_witnesses > 0
+    for checker in (CachedChecker(rooms_scenario, free_space=free_space, learn=False),
+                    CachedChecker(rooms_scenario, free_space=free_space, mode="seed")):
+        checker.are_configs_free(Q)
+        assert checker.stats["collision_proofs"] == 0
+
+
+def test_collision_proofs_in_the_obstacle_only_edge_check(rooms_scenario):
+    """The obstacle-only cache proves one point per undecided edge (its smallest capsule
+    bound) before handing the edge to Drake: the exact verdicts, Drake's colliding checks
+    fewer, regions still learned from Drake's collisions."""
+    runs = {}
+    for prove in (False, True):
+        checker = CachedChecker(rooms_scenario)
+        checker.PROVE = prove
+        rng = np.random.default_rng(5)
+        space = checker.space
+        verdicts = []
+        for _ in range(15):
+            x_new = space.sample(rng, 1)[0]
+            A = space.clip(x_new + rng.normal(0, 0.35, (12, 7)))
+            verdicts.append(checker.are_edges_free(A, np.repeat(x_new[None], 12, axis=0)))
+        runs[prove] = (np.concatenate(verdicts), dict(checker.stats), checker._witnesses)
+    exact = CachedChecker(rooms_scenario).exact
+    rng = np.random.default_rng(5)
+    space = exact.space
+    truth = []
+    for _ in range(15):
+        x_new = space.sample(rng, 1)[0]
+        A = space.clip(x_new + rng.normal(0, 0.35, (12, 7)))
+        truth.append(exact.are_edges_free(A, np.repeat(x_new[None], 12, axis=0)))
+    truth = np.concatenate(truth)
+    (off, off_stats, _), (on, on_stats, on_w) = runs[False], runs[True]
+    np.testing.assert_array_equal(off, truth)
+    np.testing.assert_array_equal(on, truth)
+    assert (~truth).sum() > 40
+    assert on_stats["collision_proofs"] > 10 and off_stats["collision_proofs"] == 0
+    assert on_stats["classical_colliding"] < off_stats["classical_colliding"]
+    assert on_w > 0  # Drake's collisions on unproved edges still become regions

@@ -1520,18 +1520,43 @@ static PyObject *py_candidates(PyObject *self, PyObject *args)
         goto fail;
     Py_ssize_t count = 0;
     double P0[18], P1[18];
-    double *row = PyMem_Malloc((size_t)(K + M + 1) * sizeof(double));
+    /* the row of one body's bounds, then the static obstacles' chunk boxes: a chunk whose
+     * box is apart from the capsule's box holds no candidate (every obstacle in it is
+     * apart by its own box test: the argument of hf_chunk_boxes), so its bounds are
+     * not computed (a positive 1 stands for them) */
+    Py_ssize_t nc = hf_num_chunks(K);
+    double *row = PyMem_Malloc((size_t)(K + M + 1 + 6 * nc) * sizeof(double));
     if (!row) {
         PyErr_NoMemory();
         goto fail;
     }
+    double *box = row + K + M + 1;
+    hf_chunk_boxes(K, centers, ext, box);
     for (Py_ssize_t i = 0; i < n; i++) {
         hf_capsule_segments(1, Q + 7 * i, l0, dh_d, off, dh_r, alpha, joint, P0, P1);
         Py_ssize_t first = count;
         for (Py_ssize_t b = 0; b < 6; b++) {
-            if (K)
-                hf_pair_bounds(1, 1, K, P0 + 3 * b, P1 + 3 * b, cap + b, kinds, centers, 0,
-                               rot, size, ext, row);
+            const double *p = P0 + 3 * b, *q = P1 + 3 * b;
+            double lo[3], hi[3];
+            int chunked = 1;
+            for (int a = 0; a < 3; a++) {
+                lo[a] = hf_min(p[a], q[a]) - cap[b];
+                hi[a] = hf_max(p[a], q[a]) + cap[b];
+                chunked &= fabs(lo[a]) <= HF_CHUNK_RANGE && fabs(hi[a]) <= HF_CHUNK_RANGE;
+            }
+            for (Py_ssize_t c0 = 0, c = 0; c0 < K; c0 += HF_CHUNK, c++) {
+                Py_ssize_t c1 = c0 + HF_CHUNK < K ? c0 + HF_CHUNK : K;
+                const double *bx = box + c * 6;
+                if (chunked && (bx[0] - hi[0] > 0.0 || lo[0] - bx[3] > 0.0
+                                || bx[1] - hi[1] > 0.0 || lo[1] - bx[4] > 0.0
+                                || bx[2] - hi[2] > 0.0 || lo[2] - bx[5] > 0.0)) {
+                    for (Py_ssize_t k = c0; k < c1; k++)
+                        row[k] = 1.0;
+                    continue;
+                }
+                hf_pair_bounds(1, 1, c1 - c0, p, q, cap + b, kinds + c0, centers + c0 * 3, 0,
+                               rot + c0 * 9, size + c0 * 3, ext + c0 * 3, row + c0);
+            }
             if (M)
                 hf_pair_bounds(1, 1, M, P0 + 3 * b, P1 + 3 * b, cap + b, mkinds,
                                mcenters + i * M * 3, 0, mrot, msize, mext, row + K);

@@ -327,9 +327,9 @@ class CachedChecker:
         first.
 
         Returns:
-            (qi, bi, ki, where): row of Q, body (BODY_NAMES index), obstacle (index into
-            the static then the moving primitives of ``bound``), and the obstacle's centre
-            (m, 3) at the row's time.
+            (qi, bi, ki, where, d): row of Q, body (BODY_NAMES index), obstacle (index into
+            the static then the moving primitives of ``bound``), the obstacle's centre
+            (m, 3) at the row's time, and the bound (metres, not positive).
         """
         from highfive.collision import _ckernels as ck
         from highfive.collision import cregions
@@ -365,7 +365,7 @@ class CachedChecker:
         if moving:
             rows = np.flatnonzero(ki >= K)
             where[rows] = at[qi[rows], ki[rows] - K]
-        return qi, bi, ki, where
+        return qi, bi, ki, where, d[:count]
 
     def prove_collisions(self, Q, t=0.0) -> tuple[np.ndarray, int]:
         """Configurations proved in collision without Drake, and their regions learned.
@@ -392,7 +392,7 @@ class CachedChecker:
             return proved, 0
         from highfive.collision import cregions
 
-        qi, bi, ki, where = self.collision_candidates(Q, t)
+        qi, bi, ki, where, _ = self.collision_candidates(Q, t)
         if len(qi) == 0:
             return proved, 0
         start = time.perf_counter()
@@ -618,12 +618,20 @@ class CachedChecker:
             out[rest[proved]] = True
             self._free_hits += int(proved.sum())
             rest = rest[~proved]
+        proving = self.learn and self.PROVE and self.mode == "certified"
+        if len(rest) and proving:
+            # collision proofs first; Drake's collisions then get no witness (their regions
+            # would be the candidates that just failed: see _residue_rounds)
+            proved, _ = self.prove_collisions(Q[rest], t if np.ndim(t) == 0
+                                              else per_row(t, n)[rest])
+            self._hits += int(proved.sum())
+            rest = rest[~proved]
         if len(rest):
             # a scalar time stays a scalar (the exact checker broadcasts it)
             tt = t if np.ndim(t) == 0 else per_row(t, n)[rest]
             ok = self.exact.are_configs_free(Q[rest] if len(rest) < n else Q, tt)
             out[rest] = ok
-            if self.learn and not ok.all():
+            if self.learn and not proving and not ok.all():
                 self.learn_collisions(Q[rest[~ok]], tt if np.ndim(tt) == 0 else tt[~ok])
         return out
 
@@ -853,6 +861,10 @@ class CachedChecker:
             return free
         if self.learn and self.free_space:
             return self._residue_rounds(points, edge_index, times, free, ~skip)
+        if self.learn and self.PROVE and self.mode == "certified":
+            skip = self._prove_edges(points, edge_index, times, free, skip)
+            if skip.all():
+                return free
         ok_edges, collided = self.exact.check_edge_points(
             points, edge_index, times, num_edges, skip=skip, return_collisions=True)
         free &= ok_edges
@@ -862,6 +874,28 @@ class CachedChecker:
             collided = collided[first]
             self.learn_collisions(points[collided], times[collided])
         return free
+
+    def _prove_edges(self, points, edge_index, times, free, skip) -> np.ndarray:
+        """One collision proof per undecided edge before Drake's check (the obstacle-only
+        caches): at the point of the edge with the smallest capsule bound among its
+        points' :meth:`collision_candidates` (the deepest-looking contact). A proved edge
+        is colliding (``free`` updated in place); returns the new ``skip`` mask (points
+        known free or of decided edges)."""
+        idx = np.flatnonzero(~skip)
+        qi, _, _, _, d = self.collision_candidates(points[idx], times[idx])
+        if len(qi) == 0:
+            return skip
+        first = np.flatnonzero(run_starts(qi))  # each point's smallest bound
+        pts = idx[qi[first]]
+        e = edge_index[pts]
+        order = np.lexsort((d[first], e))
+        pick = pts[order][run_starts(e[order])]
+        proved, _ = self.prove_collisions(points[pick], times[pick])
+        if not proved.any():
+            return skip
+        free[edge_index[pick[proved]]] = False
+        self._hits += int(proved.sum())
+        return skip | ~free[edge_index]
 
     # rounds of the residue check: the middle point of each edge's residue, then every
     # 4th, every 2nd and the rest (ranks within the edge's residue)
