@@ -32,8 +32,9 @@ from test_free_space import post_case
 from highfive.collision.cache import CERT_MARGIN
 from highfive.collision.cached import CachedChecker
 from highfive.collision.classical import ClassicalChecker, edge_samples
+from highfive.collision.cregions import build_regions_compiled
 from highfive.collision.kinematics import LEVER_ARMS
-from highfive.collision.regions import region_test
+from highfive.collision.regions import build_regions, region_test
 from highfive.robot.model import CONTINUOUS
 from highfive.scene import generate, scenario_from_dict
 
@@ -461,6 +462,48 @@ def test_collision_proofs_against_a_moving_obstacle(seed, missions_scenario):
         X, tX + 1.0)
     false += audit(case + ", a second later", exact, X, tX + 1.0, collision=proved_later)
     assert proved.sum() >= 10
+    assert false == 0
+
+
+def test_a_tall_obstacle_tilted_below_the_upright_tolerance():
+    """A 2 km tower tilted by 9e-10 rad (|sin| under the 1e-9 upright tolerance) moves its
+    cross-section at the base by ~1e-6 m, more than the planar regions' margin: it gets no
+    planar region (regions._upright), so the base just outside its first contact is never
+    claimed (found by bisection along y, points 5e-8 .. 2e-6 m before and after it). The
+    same tower 2 m tall still gets its polygon."""
+    case = "tilted tower"
+    tall = scenario_from_dict({
+        "name": "tower", "workspace": {"x": [-3.0, 3.0], "y": [-3.0, 3.0]},
+        "obstacles": [{"name": "tower", "shape": "box", "size": [1.0, 1.0, 2000.0],
+                       "position": [0.0, 0.0, 1000.0], "rpy": [9e-10, 0.0, 0.0]}]})
+    cc = CachedChecker(tall, free_space=True)
+    exact = cc.exact
+    tower = cc.bound.static[0]
+    assert build_regions(0, "base", tower, np.zeros(7)) == []
+    assert build_regions_compiled(0, "base", tower, np.zeros(7)) == []
+    short = scenario_from_dict({
+        "name": "short", "workspace": {"x": [-3.0, 3.0], "y": [-3.0, 3.0]},
+        "obstacles": [{"name": "tower", "shape": "box", "size": [1.0, 1.0, 2.0],
+                       "position": [0.0, 0.0, 1.0], "rpy": [9e-10, 0.0, 0.0]}]})
+    small = CachedChecker(short).bound.static[0]
+    assert [r.planar for r in build_regions(0, "base", small, np.zeros(7))] == [True]
+    xs = np.linspace(-0.3, 0.3, 40)
+
+    def at(y):
+        Q = np.zeros((len(y), 7))
+        Q[:, 0], Q[:, 1] = xs, y
+        return Q
+
+    lo, hi = np.full(40, -0.7 - 1e-5), np.full(40, -0.7 + 1e-5)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        ok = exact.are_configs_free(at(mid))
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    offsets = np.array([5e-8, 1.5e-7, 3e-7, 7e-7, 2e-6])
+    X = np.concatenate([at(lo - o) for o in offsets] + [at(hi + o) for o in offsets])
+    proved, _ = cc.prove_collisions(X)
+    false = audit(case, exact, X, collision=proved | cc.cache.contains(X))
+    false += audit_checker(case, cc.are_configs_free(X), exact.are_configs_free(X))
     assert false == 0
 
 

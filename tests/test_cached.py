@@ -973,3 +973,30 @@ def test_collision_proofs_in_the_obstacle_only_edge_check(rooms_scenario):
     assert on_stats["collision_proofs"] > 10 and off_stats["collision_proofs"] == 0
     assert on_stats["classical_colliding"] < off_stats["classical_colliding"]
     assert on_w > 0  # Drake's collisions on unproved edges still become regions
+
+
+@pytest.mark.parametrize("options", [
+    {"free_space": True, "mode": "seed"}, {"free_space": True, "solver": "cvxpy"},
+    {"solver": "cvxpy"}, {"free_space": True, "python_builder": True}])
+def test_learning_goes_on_where_proofs_cannot_run(options, rooms_scenario, monkeypatch):
+    """Without proofs (seed mode, the cvxpy solver, no compiled builder), Drake's
+    collisions are still asked for witnesses and learned, on edges and on configuration
+    batches (the proofs' shortcut, no witness for Drake's collisions, holds only where
+    they run)."""
+    from highfive.collision import cached as cached_module
+
+    options = dict(options)
+    if options.pop("python_builder", False):
+        monkeypatch.setattr(cached_module, "compiled_builder", lambda: None)
+    checker = CachedChecker(rooms_scenario, **options)
+    assert not checker.proves
+    rng = np.random.default_rng(2)
+    space = checker.space
+    for _ in range(4):
+        x_new = space.sample(rng, 1)[0]
+        A = space.clip(x_new + rng.normal(0, 0.35, (12, 7)))
+        checker.are_edges_free(A, np.repeat(x_new[None], 12, axis=0))
+    after_edges = checker.cache.num_regions
+    checker.are_configs_free(space.sample(rng, 60))
+    assert checker.stats["collision_proofs"] == 0 and checker._witnesses > 0
+    assert after_edges > 0 and checker.cache.num_regions > after_edges

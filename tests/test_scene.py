@@ -73,6 +73,15 @@ BAD_CASES = [
      "obstacles[0].motion.waypoints[0]"),
     ("mission both", _with("missions.0.hand", [1.0, 1.0, 1.0]), "missions[0]"),
     ("string number", _with("walls.0.height", "tall"), "walls[0].height"),
+    # beyond the collision code's working range (MAX_EXTENT, 100 km)
+    ("position out of range", _with("obstacles.0.position", [1e9, 0.0, 0.5]),
+     "obstacles[0].position[0]"),
+    ("size out of range", _with("obstacles.0.size", [0.4, 2e5, 0.8]), "obstacles[0].size[1]"),
+    ("workspace out of range", _with("workspace.x", [-1e6, 3.0]), "workspace.x[0]"),
+    ("wall out of range", _with("walls.0.end", [0.0, 1e7]), "walls[0].end[1]"),
+    ("waypoint out of range", _with("obstacles.0.motion.waypoints", [[0.0, 1.0, 1.0, 0.5],
+                                                                     [5.0, 1.0, 3e5, 0.5]]),
+     "obstacles[0].motion.waypoints[1][2]"),
 ]
 
 

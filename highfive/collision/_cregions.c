@@ -330,7 +330,12 @@ static int hf_planar(const double *model, const double *body, int kind, const do
     double z0 = body[B_Z0], z1 = body[B_Z1], radius = body[B_RADIUS];
     double pm = model[M_PLANAR_MARGIN];
     double roll = rpy[0], pitch = rpy[1], yaw = rpy[2];
-    int upright = fabs(sin(roll)) < 1e-9 && fabs(sin(pitch)) < 1e-9;
+    /* as regions._upright: |sin| of roll and pitch below 1e-9, and the tilt moving no
+     * point (at most the sum of the half sizes from the centre) by more than pm / 2 */
+    double sr = fabs(sin(roll)), sp = fabs(sin(pitch));
+    double reach = kind == HF_BOX ? size[0] / 2 + size[1] / 2 + size[2] / 2
+                                  : size[0] + size[1] / 2;
+    int upright = sr < 1e-9 && sp < 1e-9 && (sr + sp) * reach <= pm / 2;
     double rows[HF_MAX_ROWS][2], offs[HF_MAX_ROWS], ext[2];
     int n = 0;
     if (kind == HF_BOX && upright) {

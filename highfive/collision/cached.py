@@ -367,6 +367,15 @@ class CachedChecker:
             where[rows] = at[qi[rows], ki[rows] - K]
         return qi, bi, ki, where, d[:count]
 
+    @property
+    def proves(self) -> bool:
+        """Whether :meth:`prove_collisions` can prove anything: ``PROVE`` on, ``certified``
+        mode (the ``seed`` regions are not sound), the numpy solver and the compiled
+        builder loaded (the regions it builds are the proofs). Where it cannot, the
+        checker asks Drake's collisions for witnesses as it did without proofs."""
+        return (self.PROVE and self.mode == "certified" and self.solver == "numpy"
+                and compiled_builder() is not None)
+
     def prove_collisions(self, Q, t=0.0) -> tuple[np.ndarray, int]:
         """Configurations proved in collision without Drake, and their regions learned.
 
@@ -378,8 +387,7 @@ class CachedChecker:
         (no candidate, or no region containing q: a shallow contact, a self-collision)
         are left to Drake.
 
-        Only in ``certified`` mode with the compiled builder (the ``seed`` regions are not
-        sound); otherwise nothing is proved.
+        Only where :attr:`proves` (otherwise nothing is proved).
 
         Returns:
             (n,) bool, proved in collision; and how many regions were added.
@@ -387,8 +395,7 @@ class CachedChecker:
         Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
         n = len(Q)
         proved = np.zeros(n, dtype=bool)
-        if (n == 0 or self.mode != "certified" or self.solver != "numpy"
-                or compiled_builder() is None):
+        if n == 0 or not self.proves:
             return proved, 0
         from highfive.collision import cregions
 
@@ -408,7 +415,12 @@ class CachedChecker:
         if len(hit):
             first[hit[run_starts(qi[hit])]] = True
             proved[qi[first]] = True
-            arrays.ok[:] = first
+        # kept: each proved configuration's region, and every planar region built (the
+        # polygon does not depend on its witness: the one a Drake witness of that pair
+        # would give, once per (body, obstacle), whether or not it contains q)
+        keep = first | (arrays.ok & arrays.planar)
+        if keep.any():
+            arrays.ok[:] = keep
             obstacle = [names[k] for k in ki.tolist()]
             refs = [where[j] if k >= K else None for j, k in enumerate(ki.tolist())]
             added = self.cache.add_region_arrays(arrays, bi, obstacle, refs)
@@ -618,7 +630,7 @@ class CachedChecker:
             out[rest[proved]] = True
             self._free_hits += int(proved.sum())
             rest = rest[~proved]
-        proving = self.learn and self.PROVE and self.mode == "certified"
+        proving = self.learn and self.proves
         if len(rest) and proving:
             # collision proofs first; Drake's collisions then get no witness (their regions
             # would be the candidates that just failed: see _residue_rounds)
@@ -861,7 +873,7 @@ class CachedChecker:
             return free
         if self.learn and self.free_space:
             return self._residue_rounds(points, edge_index, times, free, ~skip)
-        if self.learn and self.PROVE and self.mode == "certified":
+        if self.learn and self.proves:
             skip = self._prove_edges(points, edge_index, times, free, skip)
             if skip.all():
                 return free
@@ -925,6 +937,7 @@ class CachedChecker:
         rank = np.arange(len(idx)) - np.repeat(group, counts)
         size = np.repeat(counts, counts)
         pending = np.ones(len(idx), dtype=bool)
+        proving = self.proves
         exact = self.exact
         for r in self.RESIDUE_ROUNDS:
             sel = pending & free[e] & ((rank == size // 2) if r == "middle" else (rank % r == 0))
@@ -932,7 +945,7 @@ class CachedChecker:
                 continue
             pick = idx[sel]
             pending[sel] = False
-            if self.PROVE:
+            if proving:
                 # proofs first (a region built at the point contains it); Drake decides
                 # the rest, and its collisions are not asked for witnesses: their regions
                 # would be the candidates that just failed
@@ -976,8 +989,8 @@ class CachedChecker:
         return free
 
     TRACK_STRIDE = 6
-    # the residue's points are first tested by prove_collisions (no Drake call, no
-    # witness query for what it proves)
+    # collision proofs (prove_collisions) before Drake, where the checker ``proves``: no
+    # Drake call for what they prove, no witness query for Drake's other collisions
     PROVE = True
     # region hits of at most this many edges are counted by a loop, not np.add.at
     SMALL_HITS = 16

@@ -230,6 +230,22 @@ def _pad(A, b, c):
     return Ap, bp, cp_
 
 
+def _upright(p: Primitive) -> bool:
+    """Whether a box or cylinder counts as upright for :func:`planar_region`: its roll
+    and pitch within 1e-9 of a multiple of pi (|sin| < 1e-9), and that tilt moving none
+    of its points by more than half of PLANAR_MARGIN (a rotation by t moves a point r
+    from the centre by at most t r; r at most the sum of the half sizes), so that the
+    polygon of the untilted footprint, pulled in by the margin, stays inside the true one
+    (without the second condition, an obstacle 200 m tall tilted by 9e-10 rad shifted
+    its cross-section at the base by more than the margin)."""
+    sr, sp = abs(math.sin(p.rpy[0])), abs(math.sin(p.rpy[1]))
+    if p.shape == "box":
+        reach = p.size[0] / 2 + p.size[1] / 2 + p.size[2] / 2
+    else:
+        reach = p.size[0] + p.size[1] / 2 if len(p.size) > 1 else p.size[0]
+    return sr < 1e-9 and sp < 1e-9 and (sr + sp) * reach <= PLANAR_MARGIN / 2
+
+
 def planar_region(body: int, body_name: str, p: Primitive, s: np.ndarray,
                   position=None) -> Region | None:
     """The exact-up-to-chords region of a yaw-symmetric body against an upright obstacle.
@@ -244,7 +260,7 @@ def planar_region(body: int, body_name: str, p: Primitive, s: np.ndarray,
     z0, z1, radius = PLANAR_BODIES[body_name]
     c = np.asarray(p.position if position is None else position, dtype=float)
     roll, pitch, yaw = p.rpy
-    upright = abs(math.sin(roll)) < 1e-9 and abs(math.sin(pitch)) < 1e-9
+    upright = _upright(p)
     rows, offs = [], []
     if p.shape == "box" and upright:
         hz = p.size[2] / 2
