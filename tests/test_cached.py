@@ -915,9 +915,10 @@ def test_every_contact_is_a_collision_candidate(name, request):
 
 @pytest.mark.parametrize("free_space", [False, True])
 def test_collision_proofs_in_configuration_batches(free_space, rooms_scenario):
-    """``are_configs_free`` proves collisions before Drake when learning (certified mode):
-    the exact verdicts, the proved configurations never reach Drake, and Drake's own
-    collisions are not asked for witnesses; frozen, or in seed mode, nothing is proved."""
+    """``are_configs_free`` proves collisions before Drake (certified mode): the exact
+    verdicts, the proved configurations never reach Drake, and Drake's own collisions are
+    not asked for witnesses; frozen, it proves without keeping regions; in seed mode
+    nothing is proved."""
     rng = np.random.default_rng(21)
     Q = CachedChecker(rooms_scenario).space.sample(rng, 400)
     runs = {}
@@ -935,10 +936,13 @@ def test_collision_proofs_in_configuration_batches(free_space, rooms_scenario):
     assert (on_stats["classical_checks"] + on_stats["collision_proofs"]
             <= off_stats["classical_checks"])
     assert on_witnesses == 0 and off_witnesses > 0
-    for checker in (CachedChecker(rooms_scenario, free_space=free_space, learn=False),
-                    CachedChecker(rooms_scenario, free_space=free_space, mode="seed")):
-        checker.are_configs_free(Q)
-        assert checker.stats["collision_proofs"] == 0
+    frozen = CachedChecker(rooms_scenario, free_space=free_space, learn=False)
+    np.testing.assert_array_equal(frozen.are_configs_free(Q), truth)
+    assert frozen.stats["collision_proofs"] > 0.3 * (~truth).sum()
+    assert frozen.cache.num_regions == 0 and frozen.cache.num_certificates == 0
+    seed = CachedChecker(rooms_scenario, free_space=free_space, mode="seed")
+    seed.are_configs_free(Q)
+    assert seed.stats["collision_proofs"] == 0
 
 
 def test_collision_proofs_in_the_obstacle_only_edge_check(rooms_scenario):

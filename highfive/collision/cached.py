@@ -377,15 +377,17 @@ class CachedChecker:
                 and compiled_builder() is not None)
 
     def prove_collisions(self, Q, t=0.0) -> tuple[np.ndarray, int]:
-        """Configurations proved in collision without Drake, and their regions learned.
+        """Configurations proved in collision without Drake, and (when learning) their
+        regions kept.
 
         A configuration q is proved in collision when a certified region built at q
         itself contains q: a region claims only collisions (:mod:`regions`), whatever
         its witness. The regions of q's :meth:`collision_candidates` (every pair in
         contact is one of them) are built in one call of the compiled builder; the first
-        that contains q (smallest capsule bound first) is kept in the cache. The others
-        (no candidate, or no region containing q: a shallow contact, a self-collision)
-        are left to Drake.
+        that contains q (smallest capsule bound first) is kept in the cache, unless the
+        checker is frozen (``set_learning(False)``: the proof decides q, the cache does not
+        grow). The others (no candidate, or no region containing q: a shallow contact, a
+        self-collision) are left to Drake.
 
         Only where :attr:`proves` (otherwise nothing is proved).
 
@@ -419,7 +421,7 @@ class CachedChecker:
         # polygon does not depend on its witness: the one a Drake witness of that pair
         # would give, once per (body, obstacle), whether or not it contains q)
         keep = first | (arrays.ok & arrays.planar)
-        if keep.any():
+        if self.learn and keep.any():
             arrays.ok[:] = keep
             obstacle = [names[k] for k in ki.tolist()]
             refs = [where[j] if k >= K else None for j, k in enumerate(ki.tolist())]
@@ -630,7 +632,7 @@ class CachedChecker:
             out[rest[proved]] = True
             self._free_hits += int(proved.sum())
             rest = rest[~proved]
-        proving = self.learn and self.proves
+        proving = self.proves
         if len(rest) and proving:
             # collision proofs first; Drake's collisions then get no witness (their regions
             # would be the candidates that just failed: see _residue_rounds)
@@ -873,7 +875,7 @@ class CachedChecker:
             return free
         if self.learn and self.free_space:
             return self._residue_rounds(points, edge_index, times, free, ~skip)
-        if self.learn and self.proves:
+        if self.proves:
             skip = self._prove_edges(points, edge_index, times, free, skip)
             if skip.all():
                 return free
@@ -893,7 +895,9 @@ class CachedChecker:
         points' :meth:`collision_candidates` (the deepest-looking contact). A proved edge
         is colliding (``free`` updated in place); returns the new ``skip`` mask (points
         known free or of decided edges)."""
-        idx = np.flatnonzero(~skip)
+        # every PROVE_STRIDE-th undecided point (a colliding edge's run of colliding points
+        # is usually longer; the candidates cost about 1 us a point)
+        idx = np.flatnonzero(~skip)[::self.PROVE_STRIDE]
         qi, _, _, _, d = self.collision_candidates(points[idx], times[idx])
         if len(qi) == 0:
             return skip
@@ -992,6 +996,8 @@ class CachedChecker:
     # collision proofs (prove_collisions) before Drake, where the checker ``proves``: no
     # Drake call for what they prove, no witness query for Drake's other collisions
     PROVE = True
+    # the obstacle-only edge check looks for its proof among every this many points
+    PROVE_STRIDE = 4
     # region hits of at most this many edges are counted by a loop, not np.add.at
     SMALL_HITS = 16
     # the edge pass's proved probes become certificates in one compiled call
