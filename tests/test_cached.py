@@ -945,6 +945,14 @@ def test_collision_proofs_in_configuration_batches(free_space, rooms_scenario):
     assert seed.stats["collision_proofs"] == 0
 
 
+def _star_batches(space, seed: int, batches: int):
+    """Seeded batches of 12 RRT-like edges into one new configuration each: (A, B)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(batches):
+        x_new = space.sample(rng, 1)[0]
+        yield space.clip(x_new + rng.normal(0, 0.35, (12, 7))), np.repeat(x_new[None], 12, 0)
+
+
 def test_collision_proofs_in_the_obstacle_only_edge_check(rooms_scenario):
     """The obstacle-only cache proves one point per undecided edge (its smallest capsule
     bound) before handing the edge to Drake: the exact verdicts, Drake's colliding checks
@@ -953,23 +961,12 @@ def test_collision_proofs_in_the_obstacle_only_edge_check(rooms_scenario):
     for prove in (False, True):
         checker = CachedChecker(rooms_scenario)
         checker.PROVE = prove
-        rng = np.random.default_rng(5)
-        space = checker.space
-        verdicts = []
-        for _ in range(15):
-            x_new = space.sample(rng, 1)[0]
-            A = space.clip(x_new + rng.normal(0, 0.35, (12, 7)))
-            verdicts.append(checker.are_edges_free(A, np.repeat(x_new[None], 12, axis=0)))
-        runs[prove] = (np.concatenate(verdicts), dict(checker.stats), checker._witnesses)
+        verdicts = np.concatenate([checker.are_edges_free(A, B)
+                                   for A, B in _star_batches(checker.space, 5, 15)])
+        runs[prove] = (verdicts, dict(checker.stats), checker._witnesses)
     exact = CachedChecker(rooms_scenario).exact
-    rng = np.random.default_rng(5)
-    space = exact.space
-    truth = []
-    for _ in range(15):
-        x_new = space.sample(rng, 1)[0]
-        A = space.clip(x_new + rng.normal(0, 0.35, (12, 7)))
-        truth.append(exact.are_edges_free(A, np.repeat(x_new[None], 12, axis=0)))
-    truth = np.concatenate(truth)
+    truth = np.concatenate([exact.are_edges_free(A, B)
+                            for A, B in _star_batches(exact.space, 5, 15)])
     (off, off_stats, _), (on, on_stats, on_w) = runs[False], runs[True]
     np.testing.assert_array_equal(off, truth)
     np.testing.assert_array_equal(on, truth)
@@ -994,13 +991,9 @@ def test_learning_goes_on_where_proofs_cannot_run(options, rooms_scenario, monke
         monkeypatch.setattr(cached_module, "compiled_builder", lambda: None)
     checker = CachedChecker(rooms_scenario, **options)
     assert not checker.proves
-    rng = np.random.default_rng(2)
-    space = checker.space
-    for _ in range(4):
-        x_new = space.sample(rng, 1)[0]
-        A = space.clip(x_new + rng.normal(0, 0.35, (12, 7)))
-        checker.are_edges_free(A, np.repeat(x_new[None], 12, axis=0))
+    for A, B in _star_batches(checker.space, 2, 4):
+        checker.are_edges_free(A, B)
     after_edges = checker.cache.num_regions
-    checker.are_configs_free(space.sample(rng, 60))
+    checker.are_configs_free(checker.space.sample(np.random.default_rng(2), 60))
     assert checker.stats["collision_proofs"] == 0 and checker._witnesses > 0
     assert after_edges > 0 and checker.cache.num_regions > after_edges

@@ -891,10 +891,11 @@ class CachedChecker:
 
     def _prove_edges(self, points, edge_index, times, free, skip) -> np.ndarray:
         """One collision proof per undecided edge before Drake's check (the obstacle-only
-        caches): at the point of the edge with the smallest capsule bound among its
-        points' :meth:`collision_candidates` (the deepest-looking contact). A proved edge
-        is colliding (``free`` updated in place); returns the new ``skip`` mask (points
-        known free or of decided edges)."""
+        caches, and a frozen two-sided one): at the point with the smallest capsule bound
+        (the deepest-looking contact) among the :meth:`collision_candidates` of every
+        ``PROVE_STRIDE``-th of the undecided points. A proved edge is colliding (``free``
+        updated in place); returns the new ``skip`` mask (points known free or of decided
+        edges)."""
         # every PROVE_STRIDE-th undecided point (a colliding edge's run of colliding points
         # is usually longer; the candidates cost about 1 us a point)
         idx = np.flatnonzero(~skip)[::self.PROVE_STRIDE]
