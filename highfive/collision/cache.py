@@ -390,12 +390,21 @@ class _MultiGrid:
         and entry arrays, int64). Made again only after a change."""
         self._refresh()
         if self._tables is None or self._tables[0] != self.version:
-            f = np.concatenate([self.lo, self.sizes]).astype(float)
-            i = np.concatenate([self.nx, self.ny, self.base, self.plain, [self.nb]]
-                               ).astype(np.int64)
+            f, i = self.geometry()
             csr = [(c.start, c.entries) for c in (self.main, self.pending)]
             self._tables = (self.version, f, i, csr)
         return self._tables[1:]
+
+    def geometry(self) -> tuple[np.ndarray, np.ndarray]:
+        """(floats, ints) of :meth:`tables`: the grid's corner, cell sizes, cell counts,
+        key bases and q3 bins, fixed at construction (made once)."""
+        made = self.__dict__.get("_geometry")
+        if made is None:
+            made = (np.concatenate([self.lo, self.sizes]).astype(float),
+                    np.concatenate([self.nx, self.ny, self.base, self.plain, [self.nb]]
+                                   ).astype(np.int64))
+            self.__dict__["_geometry"] = made
+        return made
 
     def candidates(self, Q: np.ndarray):
         """Pairs (query index, entry id) of the entries registered in each query's cells."""
@@ -776,9 +785,15 @@ class CSpaceCache:
         if packed is None or packed[0] != key:
             starts, soff = self._starts_arena([g for _, g in grids])
             parts = [(m, *g.tables()) for m, g in grids]
-            gf = np.stack([p[1] for p in parts])
-            gi = np.stack([p[2] for p in parts])
-            gm = np.array([p[0] for p in parts], dtype=np.int64)
+            # the grids' geometry and moving-obstacle columns, stacked once per set of grids
+            consts = self.__dict__.get("_grid_consts")
+            if (consts is None or len(consts[0]) != len(grids)
+                    or any(a is not b for a, (_, b) in zip(consts[0], grids, strict=True))):
+                consts = (tuple(g for _, g in grids), np.stack([p[1] for p in parts]),
+                          np.stack([p[2] for p in parts]),
+                          np.array([p[0] for p in parts], dtype=np.int64))
+                self.__dict__["_grid_consts"] = consts
+            _, gf, gi, gm = consts
             ents, eoff = [], []
             ne = 0
             for p in parts:
