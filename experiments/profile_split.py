@@ -1,6 +1,6 @@
 """Where the learned checker's planning time goes: exclusive wall time per step.
 
-    python experiments/profile_split.py [SCENARIO] [PLANS]   (default: rooms 10)
+    python experiments/profile_split.py [SCENARIO] [PLANS] [noproofs]   (default: rooms 10)
     python experiments/profile_split.py --bounds [SCENARIO]  (the static bound alone)
     python experiments/profile_split.py --learning [SCENARIO] [EDGES] [alone]
                                                          (default: rooms 500, interleaved)
@@ -8,7 +8,10 @@
 Plans mission 0 of SCENARIO (seed 0) PLANS times with ``cached-free`` (planner seeds
 0..PLANS-1, a fresh checker each, first solution), with wrappers that time the checker's
 steps (``time.perf_counter``; a step's time excludes the wrapped steps it calls), and
-prints each step's share of the planning time. "Drake configs" counts every exact
+prints each step's share of the planning time, and per plan the checker's own exact
+checks (the residue's; the verifier's are not counted), collision proofs, witness queries
+and regions learned (``noproofs``: with ``CachedChecker.PROVE`` off, for the counts without
+collision proofs). "Drake configs" counts every exact
 configuration check: the residue's and the final verification's ("verification" is only
 the verifier's own glue around them). The wrappers add about 1-2 us per call. A
 developer's tool for the README's profile table, not part of the package.
@@ -161,6 +164,8 @@ def main(argv: list[str]) -> int:
         return 0
     scenario = argv[0] if argv else "rooms"
     plans = int(argv[1]) if len(argv) > 1 else 10
+    if len(argv) > 2 and argv[2] == "noproofs":
+        cached.CachedChecker.PROVE = False
     for owner, name, label in STEPS:
         _wrap(owner, name, label)
     problem = load_problem(scenario, 0, "cached-free")
@@ -168,6 +173,7 @@ def main(argv: list[str]) -> int:
     TIME.clear()
     CALLS.clear()
     total, iterations = 0.0, 0
+    counts: Counter = Counter()
     for s in range(plans):
         checker = problem.new_checker("cached-free")
         planner = problem.planner(RRTStarOptions(time_limit_s=30.0, anytime=False),
@@ -177,9 +183,14 @@ def main(argv: list[str]) -> int:
                               np.random.default_rng(s), seed=s)
         total += time.perf_counter() - start
         iterations += result.iterations
+        stats = checker.stats
+        counts.update({"exact checks": stats["classical_checks"],
+                       "collision proofs": stats["collision_proofs"],
+                       "witness queries": checker._witnesses, "regions": stats["regions"]})
     steps = sum(TIME.values())
     print(f"{scenario}: {plans} plans, {total:.3f} s, {iterations} iterations, "
           f"{total / iterations * 1e6:.0f} us per iteration")
+    print("per plan: " + ", ".join(f"{k} {v / plans:.1f}" for k, v in counts.items()))
     print(f"| step | s | share | calls | us per call |\n|---|---|---|---|---|\n"
           f"| planner (the rest) | {total - steps:.3f} | {100 * (total - steps) / total:.1f} % "
           f"| | |")

@@ -283,13 +283,20 @@ static void hf_chunk_boxes(Py_ssize_t K, const double *centers, const double *ex
     }
 }
 
-/* env_bounds: (n, nb) lower bounds on body-obstacle distance, branch and bound over the
- * obstacles in index order (an obstacle whose bounding-box gap is not below the best
- * bound so far is skipped), exactly as the numba kernel; with ``box``
- * (hf_chunk_boxes of the obstacles; only with per_config 0) whole chunks are skipped
- * the same way, with the same results.
- *   P0, P1 (n, nb, 3); cap (nb,); kinds (K,); centers (n if per_config else 1, K, 3);
- *   rot (K, 3, 3); size (K, 3); ext (K, 3); out (n, nb). */
+/* The bounding box lo, hi (3,) of the capsule of radius r around the segment p-q; 1 when
+ * it lies inside HF_CHUNK_RANGE (where the chunks' argument holds), 0 otherwise. */
+static inline int hf_capsule_box(const double *p, const double *q, double r, double *lo,
+                                 double *hi)
+{
+    int in_range = 1;
+    for (int a = 0; a < 3; a++) {
+        lo[a] = hf_min(p[a], q[a]) - r;
+        hi[a] = hf_max(p[a], q[a]) + r;
+        in_range &= fabs(lo[a]) <= HF_CHUNK_RANGE && fabs(hi[a]) <= HF_CHUNK_RANGE;
+    }
+    return in_range;
+}
+
 /* The distance (or its lower bound: see hf_seg_box) from the segment p-q to one obstacle
  * of kind `kind` at centre c (rotation Rk, size sk), before a body's radius is taken off:
  * a box's bound, a sphere's distance, a cylinder's distance to its axis segment minus its
@@ -327,10 +334,7 @@ static void hf_pair_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const doub
             const double *p = P0 + (i * nb + b) * 3;
             const double *q = P1 + (i * nb + b) * 3;
             double lo[3], hi[3];
-            for (int a = 0; a < 3; a++) {
-                lo[a] = hf_min(p[a], q[a]) - r;
-                hi[a] = hf_max(p[a], q[a]) + r;
-            }
+            hf_capsule_box(p, q, r, lo, hi);
             double *o = out + (i * nb + b) * K;
             for (Py_ssize_t k = 0; k < K; k++) {
                 const double *ck = cen + k * 3, *ek = ext + k * 3;
@@ -350,6 +354,13 @@ static void hf_pair_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const doub
     }
 }
 
+/* env_bounds: (n, nb) lower bounds on body-obstacle distance, branch and bound over the
+ * obstacles in index order (an obstacle whose bounding-box gap is not below the best
+ * bound so far is skipped), exactly as the numba kernel; with ``box``
+ * (hf_chunk_boxes of the obstacles; only with per_config 0) whole chunks are skipped
+ * the same way, with the same results.
+ *   P0, P1 (n, nb, 3); cap (nb,); kinds (K,); centers (n if per_config else 1, K, 3);
+ *   rot (K, 3, 3); size (K, 3); ext (K, 3); out (n, nb). */
 static void hf_env_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const double *P0,
                           const double *P1, const double *cap, const int64_t *kinds,
                           const double *centers, int per_config, const double *rot,
@@ -363,17 +374,13 @@ static void hf_env_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const doubl
             double r = cap[b];
             const double *p = P0 + (i * nb + b) * 3;
             const double *q = P1 + (i * nb + b) * 3;
-            double lox = hf_min(p[0], q[0]) - r;
-            double loy = hf_min(p[1], q[1]) - r;
-            double loz = hf_min(p[2], q[2]) - r;
-            double hix = hf_max(p[0], q[0]) + r;
-            double hiy = hf_max(p[1], q[1]) + r;
-            double hiz = hf_max(p[2], q[2]) + r;
-            double best = influence;
+            double lo[3], hi[3];
             /* the chunks' argument holds only for bodies inside HF_CHUNK_RANGE */
-            const int chunked = box && fabs(lox) <= HF_CHUNK_RANGE && fabs(hix) <= HF_CHUNK_RANGE
-                                && fabs(loy) <= HF_CHUNK_RANGE && fabs(hiy) <= HF_CHUNK_RANGE
-                                && fabs(loz) <= HF_CHUNK_RANGE && fabs(hiz) <= HF_CHUNK_RANGE;
+            const int in_range = hf_capsule_box(p, q, r, lo, hi);  /* fills lo, hi */
+            const int chunked = box && in_range;
+            const double lox = lo[0], loy = lo[1], loz = lo[2];
+            const double hix = hi[0], hiy = hi[1], hiz = hi[2];
+            double best = influence;
             for (Py_ssize_t c0 = 0; c0 < K; c0 += HF_CHUNK) {
                 Py_ssize_t c1 = c0 + HF_CHUNK < K ? c0 + HF_CHUNK : K;
                 if (chunked) {
@@ -1538,12 +1545,7 @@ static PyObject *py_candidates(PyObject *self, PyObject *args)
         for (Py_ssize_t b = 0; b < 6; b++) {
             const double *p = P0 + 3 * b, *q = P1 + 3 * b;
             double lo[3], hi[3];
-            int chunked = 1;
-            for (int a = 0; a < 3; a++) {
-                lo[a] = hf_min(p[a], q[a]) - cap[b];
-                hi[a] = hf_max(p[a], q[a]) + cap[b];
-                chunked &= fabs(lo[a]) <= HF_CHUNK_RANGE && fabs(hi[a]) <= HF_CHUNK_RANGE;
-            }
+            const int chunked = hf_capsule_box(p, q, cap[b], lo, hi);
             for (Py_ssize_t c0 = 0, c = 0; c0 < K; c0 += HF_CHUNK, c++) {
                 Py_ssize_t c1 = c0 + HF_CHUNK < K ? c0 + HF_CHUNK : K;
                 const double *bx = box + c * 6;
@@ -1558,8 +1560,8 @@ static PyObject *py_candidates(PyObject *self, PyObject *args)
                                rot + c0 * 9, size + c0 * 3, ext + c0 * 3, row + c0);
             }
             if (M)
-                hf_pair_bounds(1, 1, M, P0 + 3 * b, P1 + 3 * b, cap + b, mkinds,
-                               mcenters + i * M * 3, 0, mrot, msize, mext, row + K);
+                hf_pair_bounds(1, 1, M, p, q, cap + b, mkinds, mcenters + i * M * 3, 0, mrot,
+                               msize, mext, row + K);
             for (Py_ssize_t k = 0; k < K + M; k++) {
                 if (!(row[k] <= 0.0) || !valid[k])
                     continue;

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,6 +28,18 @@ from highfive.scene.model import Scenario
 
 MODES = ("certified", "seed")
 CERTIFICATE_SOURCES = ("bound", "padding", "clearance")
+
+
+class ProofRows(NamedTuple):
+    """The builder's input rows of the bound's obstacles (static, then moving), for
+    :meth:`CachedChecker.prove_collisions`: ``cregions.obstacle_rows`` and the names."""
+
+    kind: np.ndarray  # (K + M,) int64, -1: no region polytope
+    size: np.ndarray  # (K + M, 3)
+    rpy: np.ndarray  # (K + M, 3)
+    pos: np.ndarray  # (K + M, 3) nominal centres (a moving obstacle's is replaced)
+    names: list[str]
+    valid: np.ndarray  # (K + M,) bool, kind >= 0 (the candidates' filter)
 
 
 @dataclass
@@ -332,17 +345,11 @@ class CachedChecker:
             (m, 3) at the row's time, and the bound (metres, not positive).
         """
         from highfive.collision import _ckernels as ck
-        from highfive.collision import cregions
         from highfive.collision.bounds import CAPSULE_RADIUS, compiled_dh
 
         Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
         n = len(Q)
-        if self._proof_rows is None:
-            prims = self.bound.static + self.bound.moving
-            kind = cregions.obstacle_rows(prims)
-            self._proof_rows = (kind, [p.name for p in prims],
-                                np.ascontiguousarray(kind[0] >= 0))
-        (_, _, _, pos), _, valid = self._proof_rows
+        rows = self._obstacle_rows()
         scene = self._pass_scene()
         kinds, centers, rot, sizes, ext = scene.static
         K = len(kinds)
@@ -359,13 +366,24 @@ class CachedChecker:
         ki = np.empty(room, dtype=np.int64)
         d = np.empty(room)
         count = ck.candidates(Q, *compiled_dh(), CAPSULE_RADIUS, kinds, centers, rot, sizes,
-                              ext, mkinds, at, mrot, msize, mext, valid, qi, bi, ki, d)
+                              ext, mkinds, at, mrot, msize, mext, rows.valid, qi, bi, ki, d)
         qi, bi, ki = qi[:count], bi[:count], ki[:count]
-        where = pos[ki]
+        where = rows.pos[ki]
         if moving:
-            rows = np.flatnonzero(ki >= K)
-            where[rows] = at[qi[rows], ki[rows] - K]
+            mov = np.flatnonzero(ki >= K)
+            where[mov] = at[qi[mov], ki[mov] - K]
         return qi, bi, ki, where, d[:count]
+
+    def _obstacle_rows(self) -> ProofRows:
+        """:class:`ProofRows` of the bound's obstacles, made once."""
+        if self._proof_rows is None:
+            from highfive.collision import cregions
+
+            prims = self.bound.static + self.bound.moving
+            kind, size, rpy, pos = cregions.obstacle_rows(prims)
+            self._proof_rows = ProofRows(kind, size, rpy, pos, [p.name for p in prims],
+                                         np.ascontiguousarray(kind >= 0))
+        return self._proof_rows
 
     @property
     def proves(self) -> bool:
@@ -405,9 +423,9 @@ class CachedChecker:
         if len(qi) == 0:
             return proved, 0
         start = time.perf_counter()
-        (kind, size, rpy, _), names, _ = self._proof_rows
+        rows = self._obstacle_rows()
         K = len(self.bound.static)
-        arrays = cregions.build_rows(bi.astype(np.int64), kind[ki], size[ki], rpy[ki], where,
+        arrays = cregions.build_rows(bi, rows.kind[ki], rows.size[ki], rows.rpy[ki], where,
                                      Q[qi], mode=self.mode, depth_share=DEPTH_SHARE)
         inside = cregions.own_member(arrays)
         # the first containing candidate of each configuration
@@ -423,7 +441,7 @@ class CachedChecker:
         keep = first | (arrays.ok & arrays.planar)
         if self.learn and keep.any():
             arrays.ok[:] = keep
-            obstacle = [names[k] for k in ki.tolist()]
+            obstacle = [rows.names[k] for k in ki.tolist()]
             refs = [where[j] if k >= K else None for j, k in enumerate(ki.tolist())]
             added = self.cache.add_region_arrays(arrays, bi, obstacle, refs)
         self._build_time += time.perf_counter() - start
@@ -954,8 +972,8 @@ class CachedChecker:
                 # proofs first (a region built at the point contains it); Drake decides
                 # the rest, and its collisions are not asked for witnesses: their regions
                 # would be the candidates that just failed
-                ok, added = self.prove_collisions(points[pick], times[pick])
-                ok = ~ok
+                proved, added = self.prove_collisions(points[pick], times[pick])
+                ok = ~proved
                 rest_pick = np.flatnonzero(ok)
                 if len(rest_pick):
                     ok[rest_pick] = exact.are_configs_free(points[pick[rest_pick]],

@@ -156,22 +156,6 @@ def _fail(where: str, path: str, message: str):
     raise ScenarioError(f"{where}: {path}: {message}")
 
 
-def _number(value, where, path) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        _fail(where, path, f"expected a number, got {value!r}")
-    if not math.isfinite(value):
-        _fail(where, path, f"expected a finite number, got {value!r}")
-    return float(value)
-
-
-def _vector(value, length, where, path) -> list[float]:
-    if not isinstance(value, list):
-        _fail(where, path, f"expected a list of {length} numbers, got {value!r}")
-    if length is not None and len(value) != length:
-        _fail(where, path, f"expected {length} numbers, got {len(value)}")
-    return [_number(v, where, f"{path}[{i}]") for i, v in enumerate(value)]
-
-
 #: metres: every coordinate and length of a scene is at most this in magnitude. The
 #: collision code's tolerances are absolute (1e-9 m in the capsule bounds, 1e-7 m in the
 #: planar regions), and doubles near 1e9 m are 1e-7 m apart; 100 km keeps every rounding
@@ -179,15 +163,24 @@ def _vector(value, length, where, path) -> list[float]:
 MAX_EXTENT = 1e5
 
 
-def _extent(values, where, path) -> list[float]:
-    """values (a number or a list of them), each within +-MAX_EXTENT metres."""
-    items = values if isinstance(values, list) else [values]
-    for i, v in enumerate(items):
-        if abs(v) > MAX_EXTENT:
-            name = f"{path}[{i}]" if isinstance(values, list) else path
-            _fail(where, name, f"must be within +-{MAX_EXTENT:g} m (the collision code's "
-                               f"working range), got {v}")
-    return values
+def _number(value, where, path, *, metres: bool = False) -> float:
+    """A finite number; with ``metres``, a coordinate or length within +-MAX_EXTENT."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        _fail(where, path, f"expected a number, got {value!r}")
+    if not math.isfinite(value):
+        _fail(where, path, f"expected a finite number, got {value!r}")
+    if metres and abs(value) > MAX_EXTENT:
+        _fail(where, path, f"must be within +-{MAX_EXTENT:g} m (the collision code's "
+                           f"working range), got {value}")
+    return float(value)
+
+
+def _vector(value, length, where, path, *, metres: bool = False) -> list[float]:
+    if not isinstance(value, list):
+        _fail(where, path, f"expected a list of {length} numbers, got {value!r}")
+    if length is not None and len(value) != length:
+        _fail(where, path, f"expected {length} numbers, got {len(value)}")
+    return [_number(v, where, f"{path}[{i}]", metres=metres) for i, v in enumerate(value)]
 
 
 def _mapping(value, allowed, where, path) -> dict:
@@ -200,8 +193,8 @@ def _mapping(value, allowed, where, path) -> dict:
     return value
 
 
-def _positive(value, where, path, *, allow_zero=False) -> float:
-    x = _number(value, where, path)
+def _positive(value, where, path, *, allow_zero=False, metres: bool = False) -> float:
+    x = _number(value, where, path, metres=metres)
     if x < 0 or (x == 0 and not allow_zero):
         _fail(where, path, f"must be {'non-negative' if allow_zero else 'positive'}, got {x}")
     return x
@@ -214,12 +207,9 @@ def _parse_opening(data, where, path) -> Opening:
         _fail(where, f"{path}.kind", f"must be one of {', '.join(OPENING_KINDS)}, got {kind!r}")
     return Opening(
         kind=kind,
-        offset=_extent(_number(data.get("offset", 0.0), where, f"{path}.offset"), where,
-                       f"{path}.offset"),
-        width=_extent(_positive(data.get("width", 0.9), where, f"{path}.width"), where,
-                      f"{path}.width"),
-        height=_extent(_positive(data.get("height", 1.5), where, f"{path}.height"), where,
-                       f"{path}.height"),
+        offset=_number(data.get("offset", 0.0), where, f"{path}.offset", metres=True),
+        width=_positive(data.get("width", 0.9), where, f"{path}.width", metres=True),
+        height=_positive(data.get("height", 1.5), where, f"{path}.height", metres=True),
     )
 
 
@@ -229,13 +219,11 @@ def _parse_wall(data, where, path) -> Wall:
         if key not in data:
             _fail(where, f"{path}.{key}", "missing")
     wall = Wall(
-        start=_extent(_vector(data["start"], 2, where, f"{path}.start"), where,
-                      f"{path}.start"),
-        end=_extent(_vector(data["end"], 2, where, f"{path}.end"), where, f"{path}.end"),
-        height=_extent(_positive(data.get("height", 2.0), where, f"{path}.height"), where,
-                       f"{path}.height"),
-        thickness=_extent(_positive(data.get("thickness", 0.2), where, f"{path}.thickness"),
-                          where, f"{path}.thickness"),
+        start=_vector(data["start"], 2, where, f"{path}.start", metres=True),
+        end=_vector(data["end"], 2, where, f"{path}.end", metres=True),
+        height=_positive(data.get("height", 2.0), where, f"{path}.height", metres=True),
+        thickness=_positive(data.get("thickness", 0.2), where, f"{path}.thickness",
+                            metres=True),
     )
     if wall.length <= 1e-9:
         _fail(where, f"{path}.end", "wall has zero length (start == end)")
@@ -264,9 +252,9 @@ def _parse_motion(data, where, path) -> Motion:
     if not isinstance(raw, list) or not raw:
         _fail(where, f"{path}.waypoints", "expected a non-empty list of [t, x, y, z]")
     waypoints = [_vector(w, 4, where, f"{path}.waypoints[{i}]") for i, w in enumerate(raw)]
-    for i, w in enumerate(waypoints):
+    for i, w in enumerate(waypoints):  # [t, x, y, z]: the positions in metres
         for a in range(1, 4):
-            _extent(w[a], where, f"{path}.waypoints[{i}][{a}]")
+            _number(w[a], where, f"{path}.waypoints[{i}][{a}]", metres=True)
     for i in range(1, len(waypoints)):
         if waypoints[i][0] <= waypoints[i - 1][0]:
             _fail(where, f"{path}.waypoints[{i}][0]", "times must increase strictly")
@@ -285,12 +273,11 @@ def _parse_obstacle(data, where, path) -> Obstacle:
         _fail(where, f"{path}.size", "missing")
     size = _vector(data["size"], SHAPE_SIZE_LENGTH[shape], where, f"{path}.size")
     for i, s in enumerate(size):
-        _positive(s, where, f"{path}.size[{i}]")
-    _extent(size, where, f"{path}.size")
+        _positive(s, where, f"{path}.size[{i}]", metres=True)
     obstacle = Obstacle(
         name=name, shape=shape, size=size,
-        position=_extent(_vector(data.get("position", [0.0, 0.0, 0.0]), 3, where,
-                                 f"{path}.position"), where, f"{path}.position"),
+        position=_vector(data.get("position", [0.0, 0.0, 0.0]), 3, where, f"{path}.position",
+                         metres=True),
         rpy=_vector(data.get("rpy", [0.0, 0.0, 0.0]), 3, where, f"{path}.rpy"),
     )
     if data.get("motion") is not None:
@@ -320,10 +307,8 @@ def scenario_from_dict(data: Any, where: str = "<memory>") -> Scenario:
         _fail(where, "name", "expected a string")
     ws = _mapping(data.get("workspace", {}), {"x", "y"}, where, "workspace")
     workspace = Workspace(
-        x=_extent(_vector(ws.get("x", [-3.0, 3.0]), 2, where, "workspace.x"), where,
-                  "workspace.x"),
-        y=_extent(_vector(ws.get("y", [-2.0, 2.0]), 2, where, "workspace.y"), where,
-                  "workspace.y"),
+        x=_vector(ws.get("x", [-3.0, 3.0]), 2, where, "workspace.x", metres=True),
+        y=_vector(ws.get("y", [-2.0, 2.0]), 2, where, "workspace.y", metres=True),
     )
     for axis in ("x", "y"):
         lo, hi = getattr(workspace, axis)
