@@ -623,6 +623,12 @@ static inline int64_t hf_yaw_bin(double q3, int64_t nb)
     return r < 0 ? r + nb : r;
 }
 
+/* The joints in the order the box test takes them: the arm's first (in the scenes, the
+ * shoulder alone rejects about 95 % of a query's candidates, at one subtraction each),
+ * then the base, whose cells the index already matched and whose yaw needs a wrap. The
+ * test is a conjunction: its verdict does not depend on the order. */
+static const int HF_BOX_ORDER[7] = {3, 4, 5, 2, 0, 1, 6};
+
 /* Is q in region r, the region's obstacle displaced by shift (3,)? (region_pairs) */
 static inline int hf_in_region(const HfRegions *R, const double *q, int64_t r,
                                const double *shift)
@@ -630,7 +636,8 @@ static inline int hf_in_region(const HfRegions *R, const double *q, int64_t r,
     double dq[7];
     if (fabs(shift[2]) >= 1e-9)
         return 0;
-    for (int j = 0; j < 7; j++) {
+    for (int o = 0; o < 7; o++) {
+        const int j = HF_BOX_ORDER[o];
         double x = q[j] - R->S[r * 7 + j];
         if (j < 2)
             x -= shift[j];
