@@ -23,8 +23,9 @@ import numpy as np
 import pytest
 from conftest import identical
 
+from highfive.collision import cache as cache_module
 from highfive.collision import ckernels
-from highfive.collision.cache import CERT_MARGIN
+from highfive.collision.cache import CERT_MARGIN, q4_interval
 from highfive.collision.cached import CachedChecker
 from highfive.robot.model import CONTINUOUS
 
@@ -461,7 +462,9 @@ def test_region_tables_arena_stays_the_tables(request, name):
     moving obstacle's grid appearing, the index cleared by an eviction, a table whose
     start array is no longer its view and a deep copy of the cache (whose tables own
     their arrays: attached again), the arena holds every table's start array as numpy
-    counts it from the table's keys, and the scan finds what the numpy reference finds."""
+    counts it from the table's keys, the regions' q4 intervals are those of their rows
+    (kept row by row: after eviction and in the copy too), and the scan finds what the
+    numpy reference finds."""
     import copy
     scenario = request.getfixturevalue(f"{name}_scenario")
     checker = learned(scenario, 7, 10)
@@ -476,6 +479,8 @@ def test_region_tables_arena_stays_the_tables(request, name):
         starts, entries = _fresh_tables(c)
         identical(tables[3], starts, "arena starts")
         identical(tables[5], entries, "entries")
+        R = c.regions
+        identical(tables[-1], q4_interval(R["s"][:, 3], R["tau"][:, 3]), "q4 intervals")
         Q = np.concatenate([near_regions(checker, rng, 300), checker.space.sample(rng, 100)])
         t = float(rng.choice(t_choices))
         _, want = contains_first(c, Q, t)
@@ -519,3 +524,84 @@ def test_region_tables_arena_stays_the_tables(request, name):
     finally:
         checker.cache = original
     check(cache)
+
+
+def _box_rejects(q4, s4, tau4):
+    """The region box test's verdict on q4 alone, as hf_in_region computes it: reject when
+    |q4 - s4| > tau4 in float64."""
+    return np.abs(q4 - s4) > tau4
+
+
+def test_q4_interval_holds_every_q4_the_box_test_accepts():
+    """q4_interval (the compiled scan's first test of a candidate) never rejects a q4 the
+    region's box test accepts: at s4 +- tau4 and the doubles next to them, for tiny, zero,
+    large and infinite tau4 and centres from 0 to 1e5, and at NaN. Without its widening
+    (Q4_PAD = 0) the same boundaries fail: the test can see a bound one double too tight."""
+    s_values = np.array([0.0, 1e-300, -1e-300, 0.7, -0.7, math.pi, -math.pi, 2.5, 1e5, -1e5])
+    t_values = np.array([0.0, 1e-300, 1e-12, 1e-3, 0.3, 1.0, math.pi, 1e3, np.inf])
+    s4, tau4 = (a.ravel() for a in np.meshgrid(s_values, t_values))
+    rng = np.random.default_rng(0)
+    s4 = np.concatenate([s4, rng.uniform(-4, 4, 4000)])
+    tau4 = np.concatenate([tau4, rng.uniform(0, 3, 4000) ** 3])
+
+    def queries(s, t):
+        edges = [s - t, s + t, s]
+        out = []
+        for e in edges:
+            out += [e, np.nextafter(e, np.inf), np.nextafter(e, -np.inf),
+                    np.nextafter(np.nextafter(e, np.inf), np.inf),
+                    np.nextafter(np.nextafter(e, -np.inf), -np.inf)]
+        return np.stack(out, axis=1)  # (n, 15)
+
+    def missed(box):
+        q = queries(s4, tau4)
+        accepted = ~_box_rejects(q, s4[:, None], tau4[:, None])
+        outside = (q < box[:, :1]) | (q > box[:, 1:])
+        return int((accepted & outside).sum()), int(accepted.sum())
+
+    bad, accepted = missed(q4_interval(s4, tau4))
+    assert bad == 0 and accepted > 4000 * 5
+    old = cache_module.Q4_PAD
+    try:
+        cache_module.Q4_PAD = 0.0
+        with np.errstate(invalid="ignore"):  # 0 x inf
+            assert missed(q4_interval(s4, tau4))[0] > 0  # the widening is needed
+    finally:
+        cache_module.Q4_PAD = old
+    # a NaN centre or extent rejects nothing; an infinite extent is the whole line
+    box = q4_interval(np.array([np.nan, 0.0, 1.0]), np.array([0.1, np.nan, np.inf]))
+    for q in (-1e300, 0.0, 1.0, 1e300):
+        assert not ((q < box[:, 0]) | (q > box[:, 1])).any()
+
+
+@pytest.mark.parametrize("name", ["rooms", "missions"])
+def test_point_scan_at_the_q4_boundaries(request, name):
+    """At configurations on the q4 boundaries of their regions (s4 +- tau4 and the
+    doubles next to them, the rest of each configuration inside the region), the compiled
+    scan finds the region the numpy reference finds, static and moving."""
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = learned(scenario, 3, 60)
+    cache = checker.cache
+    rng = np.random.default_rng(11)
+    R = cache.regions
+    moving = not checker.is_static
+    checked = 0
+    for t in ([0.0, 5.0, 12.5] if moving else [0.0]):
+        Q = near_regions(checker, rng, 3000)
+        hit, which = contains_first(cache, Q, t)
+        Q, which = Q[hit], which[hit]
+        s4, tau4 = R["s"][which, 3], R["tau"][which, 3]
+        finite = np.isfinite(tau4)
+        Q, s4, tau4 = Q[finite], s4[finite], tau4[finite]
+        probes = []
+        for edge in (s4 - tau4, s4 + tau4):
+            for v in (edge, np.nextafter(edge, np.inf), np.nextafter(edge, -np.inf)):
+                q = Q.copy()
+                q[:, 3] = v
+                probes.append(q)
+        P = np.concatenate(probes)
+        _, want = contains_first(cache, P, t)
+        _, got = cache.contains(P, t, return_region=True)
+        identical(got, want, "which vs contains_reference at the q4 boundaries")
+        checked += len(P)
+    assert checked > 1000

@@ -593,6 +593,11 @@ typedef struct {
     const int64_t *eoff;   /* (2 G,) */
     /* the regions (as contains hands them to region_pairs) and their reference positions */
     const double *S, *TAU, *A, *Bc, *C, *TLO, *THI, *REF;
+    /* (nR, 2): an interval of q4 (joint 4, the shoulder) containing every q4 the region's
+     * box test accepts, widened by a relative 1e-9 (CSpaceCache.region_tables): a point
+     * outside it is outside the region. One read of 16 contiguous bytes per candidate
+     * instead of a row of S and one of TAU. */
+    const double *BOX;
     const unsigned char *cont;
     Py_ssize_t nR;        /* regions */
     const int64_t *navail; /* (2 G,): entries available to each table (from its offset) */
@@ -745,6 +750,8 @@ static int64_t hf_region_hit(const HfRegions *R, const double *q, const double *
                         *R->bad = 1;
                         return -1;
                     }
+                    if (q[3] < R->BOX[2 * r] || q[3] > R->BOX[2 * r + 1])
+                        continue; /* outside the region's q4 interval: not in it */
                     if (m >= 0)
                         for (int a = 0; a < 3; a++)
                             shift[a] = pos[m * 3 + a] - R->REF[r * 3 + a];
@@ -2261,7 +2268,7 @@ fail:
     return NULL;
 }
 
-/* The region tables of edge_pass (buffers EP_GF .. EP_RREF), checked: every CSR start
+/* The region tables of edge_pass (buffers EP_GF .. EP_RBOX), checked: every CSR start
  * array lies in starts, increases, and points into its own entries; every entry is a
  * region row; every grid's moving obstacle is one of the M. Fills R (R->G = 0: none). */
 static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M, int base);
@@ -2356,7 +2363,7 @@ enum {
     EP_POINTS, EP_TIMES, EP_EDGE, EP_FREE, EP_ISPROBE, EP_PROVED, EP_PROBE,
     EP_ENV, EP_MOVING, EP_SELF,
     EP_GF, EP_GI, EP_GM, EP_STARTS, EP_SOFF, EP_ENTS, EP_EOFF,
-    EP_RS, EP_RTAU, EP_RA, EP_RB, EP_RC, EP_RTLO, EP_RTHI, EP_RREF,
+    EP_RS, EP_RTAU, EP_RA, EP_RB, EP_RC, EP_RTLO, EP_RTHI, EP_RREF, EP_RBOX,
     EP_EHIT, EP_HITPT,
     EP_NBUF
 };
@@ -2387,7 +2394,8 @@ static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M, int base)
         || shape_is(B, RT(EP_RC), "region_c", "(nR, rows)", 2, (Py_ssize_t[]){nR, rows})
         || shape_is(B, RT(EP_RTLO), "region_t_lo", "(nR,)", 1, (Py_ssize_t[]){nR})
         || shape_is(B, RT(EP_RTHI), "region_t_hi", "(nR,)", 1, (Py_ssize_t[]){nR})
-        || shape_is(B, RT(EP_RREF), "region_ref", "(nR, 3)", 2, (Py_ssize_t[]){nR, 3}))
+        || shape_is(B, RT(EP_RREF), "region_ref", "(nR, 3)", 2, (Py_ssize_t[]){nR, 3})
+        || shape_is(B, RT(EP_RBOX), "region_box", "(nR, 2)", 2, (Py_ssize_t[]){nR, 2}))
         return -1;
     R->L = L, R->rows = rows;
     R->gf = B->v[RT(EP_GF)].buf, R->gi = B->v[RT(EP_GI)].buf, R->gm = B->v[RT(EP_GM)].buf;
@@ -2396,6 +2404,7 @@ static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M, int base)
     R->S = B->v[RT(EP_RS)].buf, R->TAU = B->v[RT(EP_RTAU)].buf, R->A = B->v[RT(EP_RA)].buf;
     R->Bc = B->v[RT(EP_RB)].buf, R->C = B->v[RT(EP_RC)].buf, R->TLO = B->v[RT(EP_RTLO)].buf;
     R->THI = B->v[RT(EP_RTHI)].buf, R->REF = B->v[RT(EP_RREF)].buf;
+    R->BOX = B->v[RT(EP_RBOX)].buf;
     if (indices_ok(B, R->gm, G, 1, -1, M, "grid_moving", "-1 or a moving obstacle"))
         return -1;
     R->nR = nR;
@@ -2450,7 +2459,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(
             args,
             "OOOOOOdOO" "OOOOOOOOO" "OOO" "dOOOOOO" "OOOOO" "OOOOO" "dLd" "OOOOOOOOOO"
-            "OOOOOOO" "OOOOOOOO" "LpOO" ":edge_pass",
+            "OOOOOOO" "OOOOOOOOO" "LpOO" ":edge_pass",
             &o[EP_A], &o[EP_B], &o[EP_TA], &o[EP_TB], &o[EP_W], &o[EP_SCONT], &step, &o[EP_CA],
             &o[EP_CB], &o[EP_S], &o[EP_D], &o[EP_DS], &o[EP_RXY], &o[EP_DM], &o[EP_REF],
             &o[EP_LEVER], &o[EP_PAIRW], &o[EP_CONT], &o[EP_WPT], &o[EP_WPX], &o[EP_WPN], &l0,
@@ -2461,7 +2470,8 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             &o[EP_PROVED], &o[EP_PROBE], &o[EP_ENV], &o[EP_MOVING], &o[EP_SELF],
             &o[EP_GF], &o[EP_GI], &o[EP_GM], &o[EP_STARTS], &o[EP_SOFF], &o[EP_ENTS],
             &o[EP_EOFF], &o[EP_RS], &o[EP_RTAU], &o[EP_RA], &o[EP_RB], &o[EP_RC], &o[EP_RTLO],
-            &o[EP_RTHI], &o[EP_RREF], &rstride, &march, &o[EP_EHIT], &o[EP_HITPT]))
+            &o[EP_RTHI], &o[EP_RREF], &o[EP_RBOX], &rstride, &march, &o[EP_EHIT],
+            &o[EP_HITPT]))
         return NULL;
     HfRegions R;
     double *A, *Bq, *ta, *tb, *w, *S, *D, *DS, *RXY, *DM, *REF, *lever, *pair_w;
@@ -2499,7 +2509,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     TAKE(env, o[EP_ENV], "env", 'd', 2, 1);
     TAKE(moving, o[EP_MOVING], "moving", 'd', 3, 1);
     TAKE(self_, o[EP_SELF], "self_", 'd', 2, 1);
-    double *gf, *RS, *RTAU, *RA, *RB, *RC, *RTLO, *RTHI, *RREF;
+    double *gf, *RS, *RTAU, *RA, *RB, *RC, *RTLO, *RTHI, *RREF, *RBOX;
     int64_t *gi, *gm, *starts, *soff, *ents, *eoff, *edge_hit, *hit_point;
     TAKE(gf, o[EP_GF], "grid_f", 'd', 2, 0);
     TAKE(gi, o[EP_GI], "grid_i", 'q', 2, 0);
@@ -2516,6 +2526,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     TAKE(RTLO, o[EP_RTLO], "region_t_lo", 'd', 1, 0);
     TAKE(RTHI, o[EP_RTHI], "region_t_hi", 'd', 1, 0);
     TAKE(RREF, o[EP_RREF], "region_ref", 'd', 2, 0);
+    TAKE(RBOX, o[EP_RBOX], "region_box", 'd', 2, 0);
     TAKE(edge_hit, o[EP_EHIT], "edge_hit", 'q', 1, 1);
     TAKE(hit_point, o[EP_HITPT], "hit_point", 'q', 1, 1);
     Py_ssize_t E = dim(&B, EP_A, 0), nC = dim(&B, EP_S, 0), P = dim(&B, EP_PAIRW, 1);
@@ -2639,10 +2650,11 @@ fail:
 
 /* region_hits(Q, pos, continuous, grid_f, grid_i, grid_moving, starts, start_offsets,
  * entries, entry_offsets, region_s, region_tau, region_A, region_b, region_c, region_t_lo,
- * region_t_hi, region_ref, which) -> hits: the region scan of edge_pass for configurations:
- * which[i] = the region CSpaceCache.contains finds for Q[i] (the first containing
- * candidate), -1 for none; pos (n, M, 3): each moving obstacle's position at Q[i]'s time. */
-enum { RH_Q, RH_POS, RH_CONT, RH_TABLES, RH_WHICH = RH_TABLES + (EP_RREF - EP_GF) + 1,
+ * region_t_hi, region_ref, region_box, which) -> hits: the region scan of edge_pass for
+ * configurations: which[i] = the region CSpaceCache.contains finds for Q[i] (the first
+ * containing candidate), -1 for none; pos (n, M, 3): each moving obstacle's position at
+ * Q[i]'s time. */
+enum { RH_Q, RH_POS, RH_CONT, RH_TABLES, RH_WHICH = RH_TABLES + (EP_RBOX - EP_GF) + 1,
        RH_NBUF };
 
 static PyObject *py_region_hits(PyObject *self, PyObject *args)
@@ -2651,16 +2663,16 @@ static PyObject *py_region_hits(PyObject *self, PyObject *args)
     Bufs B;
     B.fn = "region_hits";
     B.n = 0;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOOOOOO:region_hits", &o[0], &o[1], &o[2], &o[3],
-                          &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12],
-                          &o[13], &o[14], &o[15], &o[16], &o[17], &o[18]))
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOOOOOOO:region_hits", &o[0], &o[1], &o[2],
+                          &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11],
+                          &o[12], &o[13], &o[14], &o[15], &o[16], &o[17], &o[18], &o[19]))
         return NULL;
     static const char *names[] = {"grid_f", "grid_i", "grid_moving", "starts",
                                   "start_offsets", "entries", "entry_offsets", "region_s",
                                   "region_tau", "region_A", "region_b", "region_c",
-                                  "region_t_lo", "region_t_hi", "region_ref"};
-    static const char kinds[] = "dqqqqqqddddddd" "d";
-    static const int ndims[] = {2, 2, 1, 1, 1, 1, 1, 2, 2, 3, 2, 2, 1, 1, 2};
+                                  "region_t_lo", "region_t_hi", "region_ref", "region_box"};
+    static const char kinds[] = "dqqqqqqddddddd" "dd";
+    static const int ndims[] = {2, 2, 1, 1, 1, 1, 1, 2, 2, 3, 2, 2, 1, 1, 2, 2};
     double *Q, *pos;
     unsigned char *cont;
     int64_t *which;
@@ -2971,8 +2983,8 @@ static PyMethodDef methods[] = {
      "pairs, influence, stride, margin, points, times, edge_index, known_free, is_probe, "
      "proved, probe, env, moving, self_, grid_f, grid_i, grid_moving, starts, "
      "start_offsets, entries, entry_offsets, region_s, region_tau, region_A, region_b, "
-     "region_c, region_t_lo, region_t_hi, region_ref, region_stride, march, edge_hit, "
-     "hit_point) "
+     "region_c, region_t_lo, region_t_hi, region_ref, region_box, region_stride, march, "
+     "edge_hit, hit_point) "
      "-> (m, probes, free_known, residue, proved): the cached-free edge check up to "
      "Drake's step (see "
      "highfive/collision/ckernels.py)"},
@@ -2989,8 +3001,8 @@ static PyMethodDef methods[] = {
     {"region_hits", py_region_hits, METH_VARARGS,
      "region_hits(Q, pos, continuous, grid_f, grid_i, grid_moving, starts, start_offsets, "
      "entries, entry_offsets, region_s, region_tau, region_A, region_b, region_c, "
-     "region_t_lo, region_t_hi, region_ref, which) -> hits: the region each configuration "
-     "lies in (CSpaceCache.contains), -1 for none"},
+     "region_t_lo, region_t_hi, region_ref, region_box, which) -> hits: the region each "
+     "configuration lies in (CSpaceCache.contains), -1 for none"},
     {NULL, NULL, 0, NULL},
 };
 

@@ -95,6 +95,28 @@ def _wrap(d):
     return d
 
 
+# the widening of q4_interval, relative to 1 + |s4| + tau4: far above the rounding of the
+# box test (2^-53 relative), far below any region's extent
+Q4_PAD = 1e-9
+
+
+def q4_interval(s4: np.ndarray, tau4: np.ndarray) -> np.ndarray:
+    """(n, 2): per region, an interval of q4 containing every q4 its box test accepts.
+
+    The box test rejects q when ``|q4 - s4| > tau4`` in floating point. The interval is
+    [s4 - tau4, s4 + tau4] widened by ``Q4_PAD`` (1 + |s4| + tau4), which exceeds the
+    test's rounding, so a q4 outside it is rejected by the test too (an infinite tau4
+    gives the whole line; a NaN gives bounds no comparison fails, so it rejects
+    nothing). ``tests/test_region_scan.py`` holds it to the test at the boundaries."""
+    s4 = np.asarray(s4, dtype=float)
+    tau4 = np.asarray(tau4, dtype=float)
+    pad = Q4_PAD * (1.0 + np.abs(s4) + tau4)
+    out = np.empty((len(s4), 2))
+    out[:, 0] = (s4 - tau4) - pad
+    out[:, 1] = (s4 + tau4) + pad
+    return out
+
+
 _STORE_BUFFERS = itertools.count(1)
 
 
@@ -102,9 +124,10 @@ class _Store:
     """Growable column arrays.
 
     ``buffers``: a number (unique across stores) that changes whenever the columns are
-    new arrays (growth, or ``cols`` assigned); views ``cols[name][:n]`` made under the
-    same ``(n, buffers)`` are views of the same memory, so they see every later in-place
-    write."""
+    new arrays (growth, or ``cols`` assigned) or their rows move (``keep``); views
+    ``cols[name][:n]`` made under the same ``(n, buffers)`` are views of the same memory,
+    so they see every later in-place write, and rows derived from the first n rows under
+    one number stay derived from them while it holds."""
 
     def __init__(self, spec: dict[str, tuple[tuple, type, float]]):
         self.spec = spec
@@ -167,6 +190,8 @@ class _Store:
         for name in self.cols:
             self.cols[name][: len(idx)] = self.cols[name][idx]
         self.n = len(idx)
+        # the rows moved: what was derived from them under the old number is stale
+        self.buffers = next(_STORE_BUFFERS)
 
     def __getitem__(self, name):
         return self.cols[name][: self.n]
@@ -773,7 +798,8 @@ class CSpaceCache:
         without regions. The grids come in the order :meth:`contains` tests them (the
         static one, then each moving obstacle's), so the scan finds the region contains
         would (the first containing candidate). Views of the stores: valid until the
-        next change of the regions."""
+        next change of the regions. The last array is :meth:`_region_box` (each region's
+        :func:`q4_interval`, the scan's first test of a candidate)."""
         R = self.regions
         n = R.n
         if n == 0:
@@ -809,9 +835,28 @@ class CSpaceCache:
         made = self.__dict__.get("_tables_out")
         if made is not None and made[0] is packed and made[1] == R.views_key:
             return made[2]
-        out = packed[1] + tuple(R.cols[k][:n] for k in _TABLE_COLUMNS)
+        out = packed[1] + tuple(R.cols[k][:n] for k in _TABLE_COLUMNS) + (self._region_box(),)
         self.__dict__["_tables_out"] = (packed, R.views_key, out)
         return out
+
+    def _region_box(self) -> np.ndarray:
+        """(n, 2): each region's :func:`q4_interval`, for the compiled scan's first test
+        (``hf_region_hit``).
+
+        Each row is computed once: a region's s and tau change only with new rows
+        (``extend``), moved rows (``keep``) or new columns, and the last two change the
+        store's ``buffers`` number, which starts the rows over (as growth does)."""
+        R = self.regions
+        n = R.n
+        made = self.__dict__.get("_box")
+        if made is None or made[0] != R.buffers or len(made[1]) < n:
+            made = (R.buffers, np.empty((R.cap, 2)), 0)
+        buffers, box, done = made
+        if done < n:
+            box[done:n] = q4_interval(R.cols["s"][done:n, 3], R.cols["tau"][done:n, 3])
+            made = (buffers, box, n)
+        self.__dict__["_box"] = made
+        return box[:n]
 
     def _starts_arena(self, grids: list) -> tuple[np.ndarray, np.ndarray]:
         """One buffer holding every grid's main and pending start arrays (grid by grid,

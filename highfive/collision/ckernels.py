@@ -217,7 +217,8 @@ class EdgePass(NamedTuple):
 _NO_REGIONS = (np.zeros((0, 3)), np.zeros((0, 5), np.int64), np.zeros(0, np.int64),
                np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64),
                np.zeros(0, np.int64), np.zeros((0, 7)), np.zeros((0, 7)), np.zeros((0, 1, 7)),
-               np.zeros((0, 1)), np.zeros((0, 1)), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
+               np.zeros((0, 1)), np.zeros((0, 1)), np.zeros(0), np.zeros(0), np.zeros((0, 3)),
+               np.zeros((0, 2)))
 
 
 def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, stride,
@@ -320,4 +321,4 @@ def region_hits(Q, pos, continuous, tables, which) -> int:
     (the region scan of :func:`edge_pass`): ``which`` (n,) int64, written (-1: none);
     ``pos`` (n, M, 3) each moving obstacle's position at the configuration's time;
     ``tables`` :meth:`CSpaceCache.region_tables`. Returns the number of hits."""
-    return _c.region_hits(Q, pos, continuous, *tables[:15], which)
+    return _c.region_hits(Q, pos, continuous, *tables[:16], which)
