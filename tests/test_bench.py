@@ -17,7 +17,8 @@ CHECKER_KEYS = (
     "claimed_samples", "regions", "build_ms_per_region", "bytes_per_region",
     "colliding_share_of_exact_time", "scenario", "seed", "samples", "git_commit", "versions",
     "machine", "free_hit_rate", "edge_free_hit_rate", "false_free_rate", "claimed_free_samples",
-    "two_sided_us_per_config", "notes",
+    "two_sided_us_per_config", "obstacle_only_ceiling", "obstacle_only_share_of_ceiling",
+    "edge_classical_free_edges_us", "notes",
 )
 
 
@@ -44,6 +45,9 @@ def test_checkers_json(capsys):
     assert 0 <= data["colliding_share_of_exact_time"] <= 1
     assert data["samples"] == 300 and data["scenario"] == "arch"
     assert data["edge_points"] > data["edges"] and data["cache_us_per_point"] > 0
+    # the free edges alone cost the exact checker less than the whole batches
+    assert 0 < data["edge_classical_free_edges_us"] < data["edge_classical_us"]
+    assert 0 < data["obstacle_only_ceiling"] < 1
 
 
 def test_planner_json(capsys):

@@ -78,7 +78,11 @@ NOTES = [
     "colliding_share_of_exact_time: exact point checks made by exact are_edges_free on "
     "the RRT-like edges, weighted by the separately measured batch cost of colliding and "
     "free configurations; colliding_edges_share_of_exact_time: exact are_edges_free time "
-    "on colliding edges over all edges",
+    "on colliding edges over all edges (each set timed apart, in batches of its own)",
+    "obstacle_only_ceiling: 1 - (exact time on each batch's free edges alone) / (exact "
+    "time on the whole batches), timed interleaved with the checkers on the same batches: "
+    "what a cache that decided every colliding edge at no cost could save; "
+    "obstacle_only_share_of_ceiling: (1 - edge_cached_ratio) / obstacle_only_ceiling",
 ]
 FREE_SPACE_NOTES = [
     "edge_free_hit_rate: share of free RRT-like test edges whose every interpolated "
@@ -328,14 +332,36 @@ def _measure_edges(b: _Bench) -> None:
     fns = {"classical": lambda sl: exact.are_edges_free(A[sl], B[sl])}
     for k, c in checkers.items():
         fns[k] = edge_fn(c, k)
+
+    extra = [0]  # the exact checks of free_edges_only, not the exact checker's own
+
+    def free_edges_only(sl):
+        # the same batches without their colliding edges: what a checker that decided
+        # every colliding edge at no cost, and checked the rest as the exact one does,
+        # would pay (its per-call costs included)
+        keep = np.flatnonzero(edge_free[sl]) + sl.start
+        if len(keep):
+            before = stat(exact, "classical_checks")
+            exact.are_edges_free(A[keep], B[keep])
+            extra[0] += stat(exact, "classical_checks") - before
+
+    fns["classical_free_edges"] = free_edges_only
     everyone = [("classical", exact), *checkers.items()]
     before = {k: stat(c, "classical_checks") for k, c in everyone}
     d["edge_times"] = times = interleaved(fns, len(A), args.edge_batch, args.reps)
     after = {k: stat(c, "classical_checks") for k, c in everyone}
+    after["classical"] -= extra[0]
     pts = {k: (after[k] - before[k]) / args.reps for k in after}
     out["edge_classical_us"] = 1e6 * times["classical"] / len(A)
     out["edge_cached_us"] = 1e6 * times["cached"] / len(A)
     out["edge_cached_ratio"] = ratio(times["cached"], times["classical"])
+    # the obstacle-only cache's ceiling on these batches, timed with them: the colliding
+    # edges' share of the exact time, and how much of it the cache saves
+    out["edge_classical_free_edges_us"] = 1e6 * times["classical_free_edges"] / len(A)
+    ceiling = 1 - ratio(times["classical_free_edges"], times["classical"])
+    out["obstacle_only_ceiling"] = ceiling
+    out["obstacle_only_share_of_ceiling"] = (ratio(1 - out["edge_cached_ratio"], ceiling)
+                                             if ceiling > 0 else None)
     out["edge_exact_point_checks_per_edge"] = {k: v / len(A) for k, v in pts.items()}
     out["exact_checks_avoided_edges"] = {k: 1 - pts[k] / pts["classical"] if pts["classical"]
                                          else None for k in checkers}
