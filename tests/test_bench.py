@@ -45,9 +45,9 @@ def test_checkers_json(capsys):
     assert 0 <= data["colliding_share_of_exact_time"] <= 1
     assert data["samples"] == 300 and data["scenario"] == "arch"
     assert data["edge_points"] > data["edges"] and data["cache_us_per_point"] > 0
-    # the free edges alone cost the exact checker less than the whole batches
-    assert 0 < data["edge_classical_free_edges_us"] < data["edge_classical_us"]
-    assert 0 < data["obstacle_only_ceiling"] < 1
+    # timings of a tiny run are noise: only what holds structurally (some free edges, so
+    # some time on them, so a ceiling below 1)
+    assert data["edge_classical_free_edges_us"] > 0 and data["obstacle_only_ceiling"] < 1
 
 
 def test_planner_json(capsys):

@@ -605,3 +605,142 @@ def test_point_scan_at_the_q4_boundaries(request, name):
         identical(got, want, "which vs contains_reference at the q4 boundaries")
         checked += len(P)
     assert checked > 1000
+
+
+def test_an_unpickled_cache_derives_its_tables_anew(rooms_scenario, monkeypatch):
+    """A cache pickled in one process and loaded in another (simulated: the counters of
+    buffer numbers and grid versions start again, as in a new process) does not trust what
+    it derived before: after an obstacle's regions are dropped and the store is renumbered
+    until its old number comes round again, the q4 intervals are still those of its rows
+    and the compiled scan still finds what the reference finds. (Before, the intervals
+    made under the old number were kept and the scan missed regions.)"""
+    import itertools
+    import pickle
+
+    checker = learned(rooms_scenario, 3, 40)
+    cache = checker.cache
+    cache.region_tables()
+    ckernels.cert_store(cache)
+    old_number = cache.regions.buffers
+    position, cache.position = cache.position, None
+    try:
+        blob = pickle.dumps(cache)
+    finally:
+        cache.position = position
+    monkeypatch.setattr(cache_module, "_STORE_BUFFERS", itertools.count(1))
+    monkeypatch.setattr(cache_module, "_GRID_VERSIONS", itertools.count(1))
+    twin = pickle.loads(blob)
+    twin.position = position
+    assert not set(cache_module.CSpaceCache._DERIVED) & set(twin.__dict__)
+    R = twin.regions
+    obstacle = twin.obstacles[int(np.bincount(R["obstacle"]).argmax())]
+    assert twin.drop_obstacle(obstacle) > 0 and R.n > 5
+    while R.buffers < old_number:  # the old number again, rows unchanged since the drop
+        R.keep(np.ones(R.n, dtype=bool))
+    assert R.buffers == old_number
+    identical(twin.region_tables()[-1], q4_interval(R["s"][:, 3], R["tau"][:, 3]),
+              "q4 intervals")
+    rng = np.random.default_rng(12)
+    original = checker.cache
+    checker.cache = twin
+    try:
+        Q = np.concatenate([near_regions(checker, rng, 1000), checker.space.sample(rng, 200)])
+    finally:
+        checker.cache = original
+    _, want = contains_first(twin, Q, 0.0)
+    _, which = twin.contains(Q, 0.0, return_region=True)
+    identical(which, want, "which vs contains_reference")
+    assert (which >= 0).sum() > 50
+
+
+def test_point_scan_with_joint_4_wrapped_does_without_the_q4_intervals(rooms_scenario):
+    """The q4 intervals hold raw q4 values, so a direct caller of region_hits whose
+    continuous mask wraps joint 4 (the package passes CONTINUOUS, which does not) gets
+    the scan without them: with q4 shifted by whole turns, the regions region_pairs finds
+    under the same mask."""
+    checker = learned(rooms_scenario, 3, 40)
+    cache = checker.cache
+    rng = np.random.default_rng(13)
+    Q = near_regions(checker, rng, 2000)
+    Q[:, 3] += TWO_PI * rng.choice([-1.0, 1.0], len(Q))
+    cont = np.array(CONTINUOUS, dtype=bool)
+    cont[3] = True
+    qi, ri = cache._region_candidates(Q, 0.0)
+    R = cache.regions
+    m = R.n
+    hit = np.zeros(len(Q), dtype=bool)
+    want = np.full(len(Q), -1, dtype=np.int64)
+    ckernels.region_pairs(Q, qi, ri, np.zeros((len(qi), 3)), R.cols["s"][:m],
+                          R.cols["tau"][:m], R.cols["A"][:m], R.cols["b"][:m],
+                          R.cols["c"][:m], R.cols["t_lo"][:m], R.cols["t_hi"][:m], cont, hit,
+                          want)
+    got = np.empty(len(Q), dtype=np.int64)
+    ckernels.region_hits(Q, np.zeros((len(Q), 1, 3)), cont, cache.region_tables(), got)
+    identical(got, want, "which with joint 4 wrapped")
+    assert (want >= 0).sum() > 100
+
+
+def _membership_numpy(cache, Q, t):
+    """The first region containing each configuration, from the index's candidate pairs
+    and a numpy transcription of the compiled membership test (hf_in_region: the box test
+    on every joint, continuous joints wrapped as Python's %, then the rows accumulated
+    joint by joint in index order and divided as the C code does, NaN bounds ignored): a
+    reference that does not run the C test (contains_reference does, through
+    region_pairs)."""
+    R = cache.regions
+    qi, ri = cache._region_candidates(Q, t)
+    shift = np.zeros((len(qi), 3))
+    moving = R["moving"][ri]
+    tt = np.broadcast_to(np.asarray(t, dtype=float), (len(Q),))[qi]
+    for oid in np.unique(R["obstacle"][ri[moving]]):
+        sel = moving & (R["obstacle"][ri] == oid)
+        shift[sel] = (np.atleast_2d(cache.position(cache.obstacles[oid], tt[sel]))
+                      - R["ref"][ri[sel]])
+    x = Q[qi] - R["s"][ri]
+    x[:, :2] -= shift[:, :2]
+    cont = np.asarray(CONTINUOUS, dtype=bool)
+    x[:, cont] = (x[:, cont] + math.pi) % TWO_PI - math.pi
+    ok = (np.abs(shift[:, 2]) < 1e-9) & ~np.any(np.abs(x) > R["tau"][ri], axis=1)
+    A, b = R["A"][ri], R["b"][ri]
+    rhs = R["c"][ri].copy()
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for j in range(7):  # (a q4 moved to an infinite bound meets zero coefficients)
+            rhs = rhs - A[:, :, j] * x[:, None, j]
+        v = rhs / b
+    up, down = b > 1e-12, b < -1e-12
+    flat = ~(up | down)
+    hi = np.minimum(R["t_hi"][ri], np.min(np.where(up & (v == v), v, np.inf), axis=1))
+    lo = np.maximum(R["t_lo"][ri], np.max(np.where(down & (v == v), v, -np.inf), axis=1))
+    ok &= ~np.any(flat & (rhs < 0.0), axis=1) & (lo <= hi)
+    which = np.full(len(Q), -1, dtype=np.int64)
+    inside = np.flatnonzero(ok)  # in the scan's order: static grid first, then each moving
+    _, first = np.unique(qi[inside], return_index=True)  # each query's first, in that order
+    which[qi[inside[first]]] = ri[inside[first]]
+    return which
+
+
+@pytest.mark.parametrize("name", ["rooms", "missions"])
+def test_point_scan_equals_a_numpy_membership_test(request, name):
+    """The compiled scan (the index, the q4 intervals, the box test in its joint order,
+    the rows) finds for every configuration the region a numpy transcription of the test
+    finds, on points near the regions (inside, on their q4 boundaries, outside, wrapped)
+    and at random, static and moving at several times."""
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = learned(scenario, 3, 60)
+    cache = checker.cache
+    rng = np.random.default_rng(14)
+    R = cache.regions
+    times = [0.0, 5.0, 12.5] if not checker.is_static else [0.0]
+    found = 0
+    for t in times:
+        Q = near_regions(checker, rng, 3000)
+        _, which = contains_first(cache, Q, t)
+        edge = Q[which >= 0].copy()  # q4 moved to the boundary of the region it was in
+        r = which[which >= 0]
+        side = rng.choice([-1.0, 1.0], len(edge))
+        edge[:, 3] = R["s"][r, 3] + side * R["tau"][r, 3]
+        Q = np.concatenate([Q, edge, checker.space.sample(rng, 500)])
+        _, got = cache.contains(Q, t, return_region=True)
+        identical(got, _membership_numpy(cache, Q, t), f"which at t = {t}")
+        found += int((got >= 0).sum())
+    assert found > 300

@@ -596,7 +596,7 @@ typedef struct {
     /* (nR, 2): an interval of q4 (joint 4, the shoulder) containing every q4 the region's
      * box test accepts, widened by a relative 1e-9 (CSpaceCache.region_tables): a point
      * outside it is outside the region. One read of 16 contiguous bytes per candidate
-     * instead of a row of S and one of TAU. */
+     * instead of a row of S and one of TAU. Unused when cont says joint 4 wraps. */
     const double *BOX;
     const unsigned char *cont;
     Py_ssize_t nR;        /* regions */
@@ -628,10 +628,11 @@ static inline int64_t hf_yaw_bin(double q3, int64_t nb)
     return r < 0 ? r + nb : r;
 }
 
-/* The joints in the order the box test takes them: the arm's first (in the scenes, the
- * shoulder alone rejects about 95 % of a query's candidates, at one subtraction each),
- * then the base, whose cells the index already matched and whose yaw needs a wrap. The
- * test is a conjunction: its verdict does not depend on the order. */
+/* The joints in the order the box test takes them: the shoulder, elbow and wrist first
+ * (in the scenes, the shoulder alone rejects about 95 % of a query's candidates, at one
+ * subtraction each), then the base, whose cells the index already matched and whose yaw
+ * needs a wrap, and the wrapped hand roll last. The test is a conjunction: its verdict
+ * does not depend on the order. */
 static const int HF_BOX_ORDER[7] = {3, 4, 5, 2, 0, 1, 6};
 
 /* Is q in region r, the region's obstacle displaced by shift (3,)? (region_pairs) */
@@ -708,6 +709,8 @@ static void hf_region_pairs(Py_ssize_t npairs, Py_ssize_t rows, const double *Q,
 static int64_t hf_region_hit(const HfRegions *R, const double *q, const double *pos)
 {
     const Py_ssize_t L = R->L;
+    /* the q4 intervals hold raw q4 values: not for a caller that wraps joint 4 */
+    const int box = !R->cont[3];
     double shift[3];
     int64_t keys[2 * HF_MAX_LEVELS];
     for (Py_ssize_t g = 0; g < R->G; g++) {
@@ -750,7 +753,7 @@ static int64_t hf_region_hit(const HfRegions *R, const double *q, const double *
                         *R->bad = 1;
                         return -1;
                     }
-                    if (q[3] < R->BOX[2 * r] || q[3] > R->BOX[2 * r + 1])
+                    if (box && (q[3] < R->BOX[2 * r] || q[3] > R->BOX[2 * r + 1]))
                         continue; /* outside the region's q4 interval: not in it */
                     if (m >= 0)
                         for (int a = 0; a < 3; a++)

@@ -150,6 +150,12 @@ class _Store:
         """(n, buffers): while it is unchanged, views of the first n rows stay valid."""
         return self.n, self.buffers
 
+    def __setstate__(self, state) -> None:
+        # a copy's columns are arrays of its own, and an unpickled store's number came from
+        # another process's counter: a number of this one's
+        self.__dict__.update(state)
+        self.buffers = next(_STORE_BUFFERS)
+
     def _alloc(self, cap):
         self.buffers = next(_STORE_BUFFERS)
         for name, (shape, dtype, fill) in self.spec.items():
@@ -279,6 +285,11 @@ class _MultiGrid:
         self.version = 0  # a new number (unique across grids) at every change of the entries
         self._tables = None
         self.clear()
+
+    def __setstate__(self, state) -> None:
+        # as _Store's: a version of this process's counter
+        self.__dict__.update(state)
+        self.version = next(_GRID_VERSIONS)
 
     def clear(self):
         self.version = next(_GRID_VERSIONS)
@@ -467,6 +478,18 @@ class CSpaceCache:
         yaw_bins: number of q3 bins.
         max_regions, max_certificates: caps (see the module docstring for eviction).
     """
+
+    # what the cache derives from its stores and grids for the compiled calls, kept in
+    # its __dict__ under keys of (row count, buffer number) or grid versions: a copy or an
+    # unpickled cache starts without them (its numbers are new, and the derived arrays
+    # would be copies, no longer views of its columns)
+    _DERIVED = ("_cert_store", "_packed", "_tables_out", "_grid_consts", "_arena", "_box")
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for key in self._DERIVED:
+            state.pop(key, None)
+        return state
 
     def __init__(self, lower, upper, *, moving=(), position=None, cell: float = 0.25,
                  yaw_bins: int = 8, cert_cell: float = 0.1, cert_yaw_bins: int = 16,
