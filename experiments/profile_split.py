@@ -4,6 +4,7 @@
     python experiments/profile_split.py --bounds [SCENARIO]  (the static bound alone)
     python experiments/profile_split.py --learning [SCENARIO] [EDGES] [alone]
                                                          (default: rooms 500, interleaved)
+    python experiments/profile_split.py --scan [SCENARIO]  (the region scan alone)
 
 Plans mission 0 of SCENARIO (seed 0) PLANS times with ``cached-free`` (planner seeds
 0..PLANS-1, a fresh checker each, first solution), with wrappers that time the checker's
@@ -23,6 +24,12 @@ fresh RRT-like edges between free training configurations in batches of 20, lear
 each batch after the exact checker's check of the same batch (the benchmark's
 interleaving; the exact checker's time is not in the table; ``alone``: without it). Per
 edge.
+
+``--scan``: the compiled region scan (``CSpaceCache.contains``) alone, best of 20, over the
+points of 500 fresh RRT-like edges, in an obstacle-only ``cached`` checker warmed as the
+benchmark warms it; with the regions' and candidates' counts and the share of candidates
+the shoulder's (q4) box bound rejects. It uses only what every version of the cache has,
+so it measures older trees too (``PYTHONPATH`` of the tree, this script's copy).
 """
 
 from __future__ import annotations
@@ -110,8 +117,10 @@ def bound_timing(scenario: str, n: int = 20000, repeats: int = 5) -> None:
           f"over every obstacle")
 
 
-def learning_split(scenario: str, edges: int = 500, alone: bool = False) -> None:
-    """The step split of ``--learning`` (see the module docstring)."""
+def _warmed(scenario: str, name: str, edges: int):
+    """A fresh ``name`` checker warmed as ``bench checkers`` warms it (20 000 random
+    configurations in batches of 100, 500 RRT-like edges between the free ones in batches
+    of 20, seed 0, untimed), the exact checker, and ``edges`` fresh RRT-like edges."""
     from highfive.bench.common import batches, rrt_like_edges, time_batches
     from highfive.planning.rrt_star import default_steering_range
 
@@ -123,11 +132,37 @@ def learning_split(scenario: str, edges: int = 500, alone: bool = False) -> None
     edge_range = default_steering_range(space)
     WA, WB = rrt_like_edges(space, rng, pool, 500, edge_range)
     A, B = rrt_like_edges(space, rng, pool, edges, edge_range)
-    checker = problem.new_checker("cached-free")
-    _ON[0] = False  # the warm-up as the benchmark's, untimed
+    checker = problem.new_checker(name)
+    _ON[0] = False
     time_batches(checker.are_configs_free, train, 100)
     for sl in batches(len(WA), 20):
         checker.are_edges_free(WA[sl], WB[sl])
+    return checker, exact, A, B
+
+
+def scan_timing(scenario: str, edges: int = 500, repeats: int = 20) -> None:
+    """``--scan`` (see the module docstring)."""
+    checker, _, A, B = _warmed(scenario, "cached", edges)
+    cache = checker.cache
+    P, _, _ = classical.edge_samples(checker.space, A, B)
+    qi, ri = cache._region_candidates(P, 0.0)
+    R = cache.regions
+    rejected = np.abs(P[qi, 3] - R["s"][ri, 3]) > R["tau"][ri, 3]
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        cache.contains(P, 0.0)
+        best = min(best, time.perf_counter() - start)
+    print(f"{scenario}: {cache.num_regions} regions, {len(P)} edge points, "
+          f"{len(qi) / len(P):.1f} candidates per point, {100 * rejected.mean():.1f} % of "
+          f"them outside their q4 bound; the scan {best / len(P) * 1e6:.2f} us per point")
+
+
+def learning_split(scenario: str, edges: int = 500, alone: bool = False) -> None:
+    """The step split of ``--learning`` (see the module docstring)."""
+    from highfive.bench.common import batches
+
+    checker, exact, A, B = _warmed(scenario, "cached-free", edges)
     TIME.clear()
     CALLS.clear()
     total = 0.0
@@ -154,6 +189,9 @@ def learning_split(scenario: str, edges: int = 500, alone: bool = False) -> None
 def main(argv: list[str]) -> int:
     if argv and argv[0] == "--bounds":
         bound_timing(argv[1] if len(argv) > 1 else "rooms")
+        return 0
+    if argv and argv[0] == "--scan":
+        scan_timing(argv[1] if len(argv) > 1 else "rooms")
         return 0
     if argv and argv[0] == "--learning":
         for owner, name, label in STEPS:
