@@ -619,6 +619,10 @@ def test_an_unpickled_cache_derives_its_tables_anew(rooms_scenario, monkeypatch)
 
     checker = learned(rooms_scenario, 3, 40)
     cache = checker.cache
+    # a number well above what the restarted counter draws at loading (however many
+    # stores the tests made before), derived from before pickling
+    monkeypatch.setattr(cache_module, "_STORE_BUFFERS", itertools.count(1000))
+    cache.regions.keep(np.ones(cache.regions.n, dtype=bool))
     cache.region_tables()
     ckernels.cert_store(cache)
     old_number = cache.regions.buffers
@@ -744,3 +748,53 @@ def test_point_scan_equals_a_numpy_membership_test(request, name):
         identical(got, _membership_numpy(cache, Q, t), f"which at t = {t}")
         found += int((got >= 0).sum())
     assert found > 300
+
+
+def test_an_unpickled_grid_makes_its_tables_anew(rooms_scenario, monkeypatch):
+    """The grid's own tables (_MultiGrid.tables, kept under its version) are not trusted
+    after unpickling either: with the loading process's counter restarted, learning and
+    then changes until the version equals the one the tables were kept under, the region
+    tables are still the index's (as numpy counts them from the keys) and the scan finds
+    what the reference finds."""
+    import itertools
+    import pickle
+
+    checker = learned(rooms_scenario, 3, 30)
+    cache = checker.cache
+    # a version well above what the restarted counter draws at loading, tables kept under it
+    monkeypatch.setattr(cache_module, "_GRID_VERSIONS", itertools.count(1000))
+    cache._grid._append_pending(np.zeros(0, np.int64), np.zeros(0, np.int64))
+    cache.region_tables()
+    kept_under = cache._grid._tables[0]
+    position, cache.position = cache.position, None
+    try:
+        blob = pickle.dumps(cache)
+    finally:
+        cache.position = position
+    monkeypatch.setattr(cache_module, "_GRID_VERSIONS", itertools.count(1))
+    twin = pickle.loads(blob)
+    twin.position = position
+    original = checker.cache
+    checker.cache = twin
+    try:
+        rng = np.random.default_rng(15)
+        before = twin.num_regions
+        while twin.num_regions == before:
+            Q = checker.space.sample(rng, 64)
+            bad = ~checker.exact.are_configs_free(Q)
+            checker.learn_collisions(Q[bad][:6])
+        grid = twin._grid
+        grid._refresh()
+        while grid.version < kept_under:  # changes without new keys, to the old version
+            grid._append_pending(np.zeros(0, np.int64), np.zeros(0, np.int64))
+        assert grid.version == kept_under
+        tables = twin.region_tables()
+        starts, entries = _fresh_tables(twin)
+        identical(tables[3], starts, "arena starts")
+        identical(tables[5], entries, "entries")
+        Q = near_regions(checker, rng, 1000)
+    finally:
+        checker.cache = original
+    _, want = contains_first(twin, Q, 0.0)
+    _, which = twin.contains(Q, 0.0, return_region=True)
+    identical(which, want, "which vs contains_reference")

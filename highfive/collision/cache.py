@@ -287,9 +287,11 @@ class _MultiGrid:
         self.clear()
 
     def __setstate__(self, state) -> None:
-        # as _Store's: a version of this process's counter
+        # as _Store's: a version of this process's counter, and the tables kept under the
+        # old one made again (this process's counter may draw that number later)
         self.__dict__.update(state)
         self.version = next(_GRID_VERSIONS)
+        self._tables = None
 
     def clear(self):
         self.version = next(_GRID_VERSIONS)
