@@ -48,6 +48,16 @@ def test_checkers_json(capsys):
     # timings of a tiny run are noise: only what holds structurally (some free edges, so
     # some time on them, so a ceiling below 1)
     assert data["edge_classical_free_edges_us"] > 0 and data["obstacle_only_ceiling"] < 1
+    # the derived keys are the formulas of the notes, over the reported times
+    classical = data["edge_classical_us"]
+    assert data["edge_cached_ratio"] == pytest.approx(data["edge_cached_us"] / classical)
+    ceiling = 1 - data["edge_classical_free_edges_us"] / classical
+    assert data["obstacle_only_ceiling"] == pytest.approx(ceiling, abs=1e-12)
+    if ceiling > 0:
+        assert data["obstacle_only_share_of_ceiling"] == pytest.approx(
+            (1 - data["edge_cached_ratio"]) / ceiling)
+    else:
+        assert data["obstacle_only_share_of_ceiling"] is None
 
 
 def test_planner_json(capsys):
