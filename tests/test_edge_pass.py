@@ -576,3 +576,123 @@ def test_certify_bounds_checks_the_scene_as_edge_pass_does(box_scenario):
                                                       np.zeros((1, 3))))
     with pytest.raises(ValueError, match=r"certify_bounds\(\): wp_t\[0\] must increase"):
         ckernels.certify_bounds(flat, Q, t)
+
+
+def _stores_equal(new, old, what):
+    """The same certificate rows (every column), capacity, clock and region rows: the
+    ends' ids and the appends made in one call leave the cache as the separate calls
+    do."""
+    assert new.certs.n == old.certs.n > 0 and new._clock == old._clock, what
+    assert new.certs.cap == old.certs.cap and new.nbytes() == old.nbytes(), what
+    for col in old.certs.cols:
+        identical(new.certs[col], old.certs[col], f"{what}: certificate column {col}")
+    assert new.regions.n == old.regions.n, what
+    for col in old.regions.cols:
+        identical(new.regions[col], old.regions[col], f"{what}: region column {col}")
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_fused_call_gives_the_same_cache_and_verdicts(scenarios, name):
+    """``CachedChecker.C_FUSED`` (``ckernels.edge_pass_fused``: the ends' certificates,
+    the pass and the appends in one call) against the calls it replaces, over RRT-like
+    batches with repeated ends (the new sample shared by several edges, tree nodes
+    asked again): the same verdicts, certificate and region rows, node-map ids and
+    counts. On missions (a moving obstacle) the fused call is not taken, and the two
+    checkers are the same code."""
+    checkers = []
+    for fused in (False, True):
+        checker = CachedChecker(scenarios[name], free_space=True)
+        checker.C_FUSED = fused
+        checkers.append(checker)
+    rng = np.random.default_rng(23)
+    moving = not checkers[0].is_static
+    calls = []
+    original = ckernels.edge_pass_fused
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+
+    ckernels.edge_pass_fused = counted
+    try:
+        for A, B, t_a, t_b in batches(checkers[0].space, rng, moving, 30):
+            free = [c.are_edges_free(A, B, t_a, t_b) for c in checkers]
+            identical(free[1], free[0], "edge verdicts")
+            # the ends again (the map's ids), and a batch sharing one new end
+            X = np.concatenate([A, B])
+            ends = [c._end_certificates(X, np.zeros(len(X))) for c in checkers]
+            identical(ends[1], ends[0], "end ids")
+            shared = np.repeat(B[:1], len(A), axis=0)
+            free = [c.are_edges_free(A, shared, t_a, t_a) for c in checkers]
+            identical(free[1], free[0], "edge verdicts, a shared end")
+    finally:
+        ckernels.edge_pass_fused = original
+    assert (len(calls) > 0) == (name != "missions")
+    old, new = (c.cache for c in checkers)
+    _stores_equal(new, old, name)
+    s_old, s_new = (c.stats for c in checkers)
+    for key in ("queries", "cache_hits", "cache_collision_hits", "cache_free_hits",
+                "collision_proofs", "classical_checks", "classical_calls", "bound_queries",
+                "regions_built", "cache_size", "hits_by_body"):
+        assert s_new[key] == s_old[key], key
+
+
+def test_fused_call_declines_near_the_certificate_cap(box_scenario):
+    """Near ``max_certificates`` the fused call is not made (its rows might not fit) and
+    the path that evicts first runs: the same cache and verdicts as without it."""
+    checkers = []
+    for fused in (False, True):
+        checker = CachedChecker(box_scenario, free_space=True)
+        checker.cache.max_certificates = 60
+        checker.C_FUSED = fused
+        checkers.append(checker)
+    rng = np.random.default_rng(5)
+    for A, B, t_a, t_b in batches(checkers[0].space, rng, False, 24):
+        free = [c.are_edges_free(A, B, t_a, t_b) for c in checkers]
+        identical(free[1], free[0], "edge verdicts")
+    old, new = (c.cache for c in checkers)
+    assert old.evicted_certificates > 0
+    assert new.evicted_certificates == old.evicted_certificates
+    _stores_equal(new, old, "box, capped")
+
+
+def test_fused_call_writes_only_rows_that_fit(box_scenario):
+    """The fused call writes the store it reads, and only rows that fit: new ends whose
+    rows exceed the capacity or the limit make it return the rows they need with
+    nothing written; probes that do not fit are left to the caller; columns of
+    different lengths, a bad row count or a map that is not one are refused."""
+    checker = CachedChecker(box_scenario, free_space=True)
+    checker.are_edges_free(np.zeros((1, 7)), np.full((1, 7), 0.3))
+    cache, scene = checker.cache, checker._pass_scene()
+    C = cache.certs
+    c = C.cols
+    store = (c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
+             c["hits"], c["born"])
+    A = np.zeros((2, 7))
+    A[:, 0] = [-0.5, 0.5]
+    B = A + 0.6
+    t = np.zeros(2)
+    before = {k: v.copy() for k, v in c.items()}
+    call = lambda n, limit, store=store, m=None: ckernels.edge_pass_fused(  # noqa: E731
+        scene, A, B, t, t, _ckernels.node_map() if m is None else m, store, n, limit, 7,
+        checker.advance_stride)
+    need = call(C.n, C.n)  # no room under the limit for the four new ends
+    assert type(need) is int and 0 < need <= 4
+    assert call(C.cap - 1, 10**9) == need  # no room in the columns
+    for bad, error in (((c["s"][:-1], *store[1:]), "must have shape"),):
+        with pytest.raises(ValueError, match=error):
+            call(C.n, 10**9, store=bad)
+    with pytest.raises(ValueError, match="not in"):
+        call(-1, 10**9)
+    with pytest.raises(TypeError, match="node_map"):
+        call(C.n, 10**9, m=object())
+    for k, v in c.items():
+        identical(v, before[k], f"column {k} untouched")
+    # room for the ends only: they are written, the probes left to the caller
+    got = call(C.n, C.n + need)
+    assert got.rows == C.n + need and not got.probes_appended
+    assert got.result.proved_count > 0 and got.certified == 4
+    ids = got.ends[got.ends >= 0]
+    assert sorted(ids.tolist()) == list(range(C.n, C.n + need))
+    identical(c["s"][ids], np.concatenate([A, B])[got.ends >= 0], "the ends' rows")
+    identical(c["born"][C.n:C.n + need], 7 + 1 + np.arange(need), "born")

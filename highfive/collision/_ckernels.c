@@ -2027,29 +2027,13 @@ static inline int64_t hf_seen_slot(const int64_t *seen_at, int64_t cap, const do
     return t;
 }
 
-/* node_map_lookup(map, X, ids, first) -> r: ids[i] the value of row i of X (k, 8), or
- * NODE_MISSING; first[:r] the rows of the missing keys, each key once, in order of
- * first occurrence. */
-static PyObject *py_node_map_lookup(PyObject *self, PyObject *args)
+/* The lookup of node_map_lookup: ids[i] the value of row i of X (k rows of 8 doubles), or
+ * HF_NODE_MISSING; first[:r] the rows of the missing keys, each key once, in order of
+ * first occurrence. Returns r, or -1 (out of memory, an exception set). */
+static Py_ssize_t hf_map_lookup_rows(const HfNodeMap *m, const double *X, Py_ssize_t k,
+                                     int64_t *ids, int64_t *first)
 {
-    PyObject *cap, *o[3];
-    Bufs B;
-    B.fn = "node_map_lookup";
-    B.n = 0;
-    double *X;
-    int64_t *ids, *first, *seen_at = NULL, seen_cap = 0;
-    if (!PyArg_ParseTuple(args, "OOOO:node_map_lookup", &cap, &o[0], &o[1], &o[2]))
-        return NULL;
-    HfNodeMap *m = hf_node_map_of(cap, B.fn);
-    if (!m)
-        return NULL;
-    TAKE(X, o[0], "X", 'd', 2, 0);
-    TAKE(ids, o[1], "ids", 'q', 1, 1);
-    TAKE(first, o[2], "first", 'q', 1, 1);
-    const Py_ssize_t k = dim(&B, 0, 0);
-    if (SHAPE(0, "X", "(k, 8)", -1, 8) || SHAPE(1, "ids", "(k,)", k)
-        || SHAPE(2, "first", "(k,)", k))
-        goto fail;
+    int64_t *seen_at = NULL, seen_cap = 0;
     /* the missing keys seen so far, by row: a scan of them while few, a hash table of
      * rows (at most half full) past HF_SEEN_SCAN, so that a large batch stays linear */
     Py_ssize_t r = 0;
@@ -2073,7 +2057,7 @@ static PyObject *py_node_map_lookup(PyObject *self, PyObject *args)
                 seen_at = PyMem_Malloc((size_t)seen_cap * sizeof(int64_t));
                 if (!seen_at) {
                     PyErr_NoMemory();
-                    goto fail;
+                    return -1;
                 }
                 for (int64_t t = 0; t < seen_cap; t++)
                     seen_at[t] = -1;
@@ -2090,10 +2074,38 @@ static PyObject *py_node_map_lookup(PyObject *self, PyObject *args)
             first[r++] = i;
     }
     PyMem_Free(seen_at);
+    return r;
+}
+
+/* node_map_lookup(map, X, ids, first) -> r: ids[i] the value of row i of X (k, 8), or
+ * NODE_MISSING; first[:r] the rows of the missing keys, each key once, in order of
+ * first occurrence. */
+static PyObject *py_node_map_lookup(PyObject *self, PyObject *args)
+{
+    PyObject *cap, *o[3];
+    Bufs B;
+    B.fn = "node_map_lookup";
+    B.n = 0;
+    double *X;
+    int64_t *ids, *first;
+    if (!PyArg_ParseTuple(args, "OOOO:node_map_lookup", &cap, &o[0], &o[1], &o[2]))
+        return NULL;
+    HfNodeMap *m = hf_node_map_of(cap, B.fn);
+    if (!m)
+        return NULL;
+    TAKE(X, o[0], "X", 'd', 2, 0);
+    TAKE(ids, o[1], "ids", 'q', 1, 1);
+    TAKE(first, o[2], "first", 'q', 1, 1);
+    const Py_ssize_t k = dim(&B, 0, 0);
+    if (SHAPE(0, "X", "(k, 8)", -1, 8) || SHAPE(1, "ids", "(k,)", k)
+        || SHAPE(2, "first", "(k,)", k))
+        goto fail;
+    Py_ssize_t r = hf_map_lookup_rows(m, X, k, ids, first);
+    if (r < 0)
+        goto fail;
     bufs_release(&B);
     return PyLong_FromSsize_t(r);
 fail:
-    PyMem_Free(seen_at);
     bufs_release(&B);
     return NULL;
 }
@@ -2447,6 +2459,70 @@ static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M, int base)
 #undef RT
 }
 
+#define HF_FUSED_PAIRS 64 /* the fused pass's robot pairs at most (a stack buffer) */
+
+/* The certificate store's columns (CSpaceCache.certs, the full arrays): rows
+ * [0, cap); Mm the moving obstacles' slots of d_moving and ref (at least 1). */
+typedef struct {
+    double *S, *D, *DS, *RXY, *DM, *REF, *T0;
+    int64_t *hits, *born;
+    Py_ssize_t cap, nb, P, Mm;
+} HfCertStore;
+
+/* Row `row` of the store: the certificate add_certificates makes of configuration q at
+ * time t with clearance bounds env (nb,), moving (M, nb) (M = 0: none; then d_moving is
+ * +inf) and self_ (P,) and the moving obstacles' positions ref (M, 3): D = env - margin,
+ * d_moving = moving - margin, d_self = self_ - margin, r_xy their minimum over D and
+ * d_moving (every value > 0 when proved, so the order does not matter), t0 = t, hits 0,
+ * born as given. The one writer of append_certificates and the fused edge pass. */
+static void hf_cert_row(const HfCertStore *C, Py_ssize_t row, const double *q, double t,
+                        const double *env, Py_ssize_t M, const double *moving,
+                        const double *self_, const double *ref, double margin, int64_t born)
+{
+    const Py_ssize_t nb = C->nb, P = C->P, Mm = C->Mm;
+    memcpy(C->S + row * 7, q, 7 * sizeof(double));
+    double r = INFINITY;
+    for (Py_ssize_t b = 0; b < nb; b++) {
+        C->D[row * nb + b] = env[b] - margin;
+        r = hf_min(r, C->D[row * nb + b]);
+    }
+    for (Py_ssize_t mm = 0; mm < Mm; mm++)
+        for (Py_ssize_t b = 0; b < nb; b++) {
+            double v = M ? moving[mm * nb + b] - margin : INFINITY;
+            C->DM[(row * Mm + mm) * nb + b] = v;
+            if (M)
+                r = hf_min(r, v);
+        }
+    for (Py_ssize_t a = 0; a < P; a++)
+        C->DS[row * P + a] = self_[a] - margin;
+    C->RXY[row] = r;
+    for (Py_ssize_t mm = 0; mm < Mm; mm++)
+        for (int a = 0; a < 3; a++)
+            C->REF[(row * Mm + mm) * 3 + a] = M ? ref[mm * 3 + a] : 0.0;
+    C->T0[row] = t;
+    C->hits[row] = 0;
+    C->born[row] = born;
+}
+
+/* The clearance bounds of one configuration q with no moving obstacles (hf_probe's
+ * static and self bounds, certify_bounds' values) into env (nb,) and self_ (P,);
+ * whether every bound exceeds the margin. */
+static int hf_static_bounds(const HfEdgePass *X, const double *q, double *env, double *self_)
+{
+    double P0[18], P1[18];
+    hf_capsule_segments(1, q, X->l0, X->dh_d, X->dh_off, X->dh_r, X->dh_alpha, X->dh_joint,
+                        P0, P1);
+    hf_env_bounds(1, X->nb, X->K, P0, P1, X->cap, X->kinds, X->centers, 0, X->rot, X->size,
+                  X->ext, X->influence, X->chunks, env);
+    hf_self_bounds(1, X->nb, X->P, P0, P1, X->cap, X->pairs, X->influence, self_);
+    int ok = 1;
+    for (Py_ssize_t j = 0; j < X->nb; j++)
+        ok &= env[j] > X->margin;
+    for (Py_ssize_t j = 0; j < X->P; j++)
+        ok &= self_[j] > X->margin;
+    return ok;
+}
+
 static PyObject *py_edge_pass(PyObject *self, PyObject *args)
 {
     PyObject *o[EP_NBUF];
@@ -2459,10 +2535,11 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     HfEdgePass X;
     double *scratch = NULL;
     int64_t *und = NULL;
+    PyObject *fused = Py_None;
     if (!PyArg_ParseTuple(
             args,
             "OOOOOOdOO" "OOOOOOOOO" "OOO" "dOOOOOO" "OOOOO" "OOOOO" "dLd" "OOOOOOOOOO"
-            "OOOOOOO" "OOOOOOOOO" "LpOO" ":edge_pass",
+            "OOOOOOO" "OOOOOOOOO" "LpOO" "|O" ":edge_pass",
             &o[EP_A], &o[EP_B], &o[EP_TA], &o[EP_TB], &o[EP_W], &o[EP_SCONT], &step, &o[EP_CA],
             &o[EP_CB], &o[EP_S], &o[EP_D], &o[EP_DS], &o[EP_RXY], &o[EP_DM], &o[EP_REF],
             &o[EP_LEVER], &o[EP_PAIRW], &o[EP_CONT], &o[EP_WPT], &o[EP_WPX], &o[EP_WPN], &l0,
@@ -2474,7 +2551,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             &o[EP_GF], &o[EP_GI], &o[EP_GM], &o[EP_STARTS], &o[EP_SOFF], &o[EP_ENTS],
             &o[EP_EOFF], &o[EP_RS], &o[EP_RTAU], &o[EP_RA], &o[EP_RB], &o[EP_RC], &o[EP_RTLO],
             &o[EP_RTHI], &o[EP_RREF], &o[EP_RBOX], &rstride, &march, &o[EP_EHIT],
-            &o[EP_HITPT]))
+            &o[EP_HITPT], &fused))
         return NULL;
     HfRegions R;
     double *A, *Bq, *ta, *tb, *w, *S, *D, *DS, *RXY, *DM, *REF, *lever, *pair_w;
@@ -2566,9 +2643,68 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
                      rstride);
         goto fail;
     }
-    if (indices_ok(&B, ca, E, 1, INT64_MIN, nC, "cert_a", "a certificate row or < 0")
-        || indices_ok(&B, cb, E, 1, INT64_MIN, nC, "cert_b", "a certificate row or < 0")
-        || !scene_values_ok(&B, &sc))
+    /* fused (edge_pass_fused): the ends' certificates and the appends here, into the store */
+    HfNodeMap *nmap = NULL;
+    HfCertStore C;
+    int64_t *ends = NULL;
+    Py_ssize_t n0 = 0, limit = 0;
+    long long clock = 0;
+    if (fused != Py_None) {
+        PyObject *f[11];
+        if (!PyTuple_Check(fused)
+            || !PyArg_ParseTuple(fused, "OOOOOOOOOOOnnL:edge_pass(fused)", &f[0], &f[1],
+                                 &f[2], &f[3], &f[4], &f[5], &f[6], &f[7], &f[8], &f[9],
+                                 &f[10], &n0, &limit, &clock)) {
+            if (!PyErr_Occurred())
+                PyErr_SetString(PyExc_TypeError, "edge_pass(): fused must be a tuple");
+            goto fail;
+        }
+        if (!(nmap = hf_node_map_of(f[0], B.fn)))
+            goto fail;
+        const int fb = B.n; /* the store's buffers: fb .. fb + 8, then ends */
+        TAKE(C.S, f[2], "store s", 'd', 2, 1);
+        TAKE(C.D, f[3], "store d", 'd', 2, 1);
+        TAKE(C.DS, f[4], "store d_self", 'd', 2, 1);
+        TAKE(C.RXY, f[5], "store r_xy", 'd', 1, 1);
+        TAKE(C.DM, f[6], "store d_moving", 'd', 3, 1);
+        TAKE(C.REF, f[7], "store ref", 'd', 3, 1);
+        TAKE(C.T0, f[8], "store t0", 'd', 1, 1);
+        TAKE(C.hits, f[9], "store hits", 'q', 1, 1);
+        TAKE(C.born, f[10], "store born", 'q', 1, 1);
+        TAKE(ends, f[1], "ends", 'q', 1, 1);
+        C.cap = dim(&B, fb, 0), C.nb = nb, C.P = P, C.Mm = dim(&B, fb + 4, 1);
+        const Py_ssize_t cap = C.cap;
+        if (SHAPE(fb, "store s", "(cap, 7)", cap, 7)
+            || SHAPE(fb + 1, "store d", "(cap, 6)", cap, nb)
+            || SHAPE(fb + 2, "store d_self", "(cap, P)", cap, P)
+            || SHAPE(fb + 3, "store r_xy", "(cap,)", cap)
+            || SHAPE(fb + 4, "store d_moving", "(cap, Mm, 6)", cap, -1, nb)
+            || SHAPE(fb + 5, "store ref", "(cap, Mm, 3)", cap, C.Mm, 3)
+            || SHAPE(fb + 6, "store t0", "(cap,)", cap) || SHAPE(fb + 7, "store hits", "(cap,)", cap)
+            || SHAPE(fb + 8, "store born", "(cap,)", cap) || SHAPE(fb + 9, "ends", "(2 E,)", 2 * E))
+            goto fail;
+        if (M != 0 || P > HF_FUSED_PAIRS) {
+            PyErr_Format(PyExc_ValueError, "edge_pass(): the fused pass takes no moving "
+                         "obstacles and at most %d robot pairs (the scene has %zd and %zd)",
+                         HF_FUSED_PAIRS, M, P);
+            goto fail;
+        }
+        if (C.Mm < 1 || nC != cap || S != C.S || D != C.D || RXY != C.RXY
+            || (P && DS != C.DS)) {
+            PyErr_SetString(PyExc_ValueError, "edge_pass(): fused: S, D, DS and RXY must be "
+                            "the store's columns (their full arrays)");
+            goto fail;
+        }
+        if (n0 < 0 || n0 > cap || limit < 0) {
+            PyErr_Format(PyExc_ValueError, "edge_pass(): fused: n = %zd is not in [0, %zd] "
+                         "or limit %zd < 0", n0, cap, limit);
+            goto fail;
+        }
+    } else if (indices_ok(&B, ca, E, 1, INT64_MIN, nC, "cert_a", "a certificate row or < 0")
+               || indices_ok(&B, cb, E, 1, INT64_MIN, nC, "cert_b",
+                             "a certificate row or < 0"))
+        goto fail;
+    if (!scene_values_ok(&B, &sc))
         goto fail;
     if (stride < 0) {
         PyErr_Format(PyExc_ValueError, "edge_pass(): stride must be >= 0 (0: no probes), got %lld",
@@ -2622,6 +2758,76 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     X.rstride = (int64_t)rstride;
     X.march = march && stride > 0;
     X.edge_hit = edge_hit, X.hit_point = hit_point;
+    Py_ssize_t row = n0, certified = 0, ends_proved = 0;
+    int probes_appended = 0;
+    if (nmap) {
+        /* the ends, A's rows then B's, keyed by their 7 coordinates and time: the keys not
+         * in the map, each once in order of first appearance, are bounded; when their
+         * proved rows fit the store and the limit they are appended and every key is
+         * stored (CachedChecker._end_ids and certify's append); otherwise nothing is
+         * written and the call returns how many rows they need */
+        X.S = C.S, X.D = C.D, X.DS = C.DS, X.RXY = C.RXY;
+        X.cert_a = ends, X.cert_b = ends + E;
+        double *keys = PyMem_Malloc(((size_t)2 * E * (8 + nb + P) + 1) * sizeof(double));
+        int64_t *first = PyMem_Malloc(((size_t)2 * E + 1) * sizeof(int64_t));
+        unsigned char *ok = PyMem_Malloc((size_t)2 * E + 1);
+        if (!keys || !first || !ok) {
+            PyMem_Free(keys);
+            PyMem_Free(first);
+            PyMem_Free(ok);
+            PyErr_NoMemory();
+            goto fail_big;
+        }
+        double *eb = keys + (size_t)2 * E * 8; /* (r, nb + P): env then self_ per missing end */
+        for (Py_ssize_t i = 0; i < 2 * E; i++) {
+            memcpy(keys + i * 8, i < E ? A + i * 7 : Bq + (i - E) * 7, 7 * sizeof(double));
+            keys[i * 8 + 7] = i < E ? ta[i] : tb[i - E];
+        }
+        const Py_ssize_t r = hf_map_lookup_rows(nmap, keys, 2 * E, ends, first);
+        int stop = r < 0;
+        for (Py_ssize_t j = 0; !stop && j < r; j++) {
+            double *e = eb + j * (nb + P);
+            ok[j] = (unsigned char)hf_static_bounds(&X, keys + first[j] * 8, e, e + nb);
+            ends_proved += ok[j];
+        }
+        certified = r;
+        if (!stop && (n0 + ends_proved > limit || n0 + ends_proved > C.cap)) {
+            PyMem_Free(keys);
+            PyMem_Free(first);
+            PyMem_Free(ok);
+            PyMem_Free(big);
+            PyMem_Free(und);
+            PyMem_Free(scratch);
+            bufs_release(&B);
+            return PyLong_FromSsize_t(ends_proved); /* nothing written */
+        }
+        for (Py_ssize_t j = 0; !stop && j < r; j++) {
+            const double *q = keys + first[j] * 8, *e = eb + j * (nb + P);
+            int64_t id = -1;
+            if (ok[j]) {
+                hf_cert_row(&C, row, q, q[7], e, 0, NULL, e + nb, NULL, margin,
+                            (int64_t)clock + 1 + (row - n0));
+                id = row++;
+            }
+            if (hf_node_map_put(nmap, (const uint64_t *)q, id) < 0)
+                stop = 1;
+        }
+        /* every end again: the missing ones (and their copies) are in the map now */
+        for (Py_ssize_t i = 0; !stop && i < 2 * E; i++)
+            if (ends[i] == HF_NODE_MISSING)
+                ends[i] = nmap->vals[hf_node_slot(nmap, (const uint64_t *)(keys + i * 8))];
+        PyMem_Free(keys);
+        PyMem_Free(first);
+        PyMem_Free(ok);
+        if (stop) {
+            /* out of memory: forget every key (the caller's count of rows is unchanged, so
+             * no key may name a row past it) */
+            memset(nmap->used, 0, (size_t)nmap->cap);
+            nmap->n = 0;
+            goto fail_big;
+        }
+        X.nC = row; /* the rows the pass may name */
+    }
     Py_ssize_t nprobes = hf_edge_pass(&X);
     /* the points of the edges no region decided: known free, and the residue (the rest) */
     Py_ssize_t free_known = 0, residue = 0, nproved = 0;
@@ -2632,17 +2838,40 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
         }
     for (Py_ssize_t j = 0; j < nprobes; j++) /* the proved probes (what the append adds) */
         nproved += proved[probe[j]] != 0;
+    if (nmap && !bad_table && row + nproved <= limit && row + nproved <= C.cap) {
+        /* the proved probes as certificates, in probe order (append_certificates' rows);
+         * when they do not fit, the caller appends them as append_proved_probes does
+         * (growing the store, or evicting first) */
+        probes_appended = 1;
+        for (Py_ssize_t j = 0; j < nprobes; j++) {
+            const Py_ssize_t i = probe[j];
+            if (!proved[i])
+                continue;
+            hf_cert_row(&C, row, points + i * 7, times[i], env + j * nb, 0, NULL,
+                        self_ + j * P, NULL, margin, (int64_t)clock + 1 + (row - n0));
+            row++;
+        }
+    }
     PyMem_Free(big);
     PyMem_Free(und);
     PyMem_Free(scratch);
     bufs_release(&B);
     if (bad_table) {
+        if (nmap) { /* the ends' rows are not counted: forget the keys that name them */
+            memset(nmap->used, 0, (size_t)nmap->cap);
+            nmap->n = 0;
+        }
         PyErr_SetString(PyExc_ValueError, "edge_pass(): the region tables are inconsistent: "
                         "starts decrease or point past the entries, or an entry is not a "
                         "region row (the outputs are not valid)");
         return NULL;
     }
+    if (nmap)
+        return Py_BuildValue("nnnnnnnni", m, nprobes, free_known, residue, nproved, row,
+                             certified, ends_proved, probes_appended);
     return Py_BuildValue("nnnnn", m, nprobes, free_known, residue, nproved);
+fail_big:
+    PyMem_Free(big);
 fail:
     PyMem_Free(und);
     PyMem_Free(scratch);
@@ -2895,33 +3124,15 @@ static PyObject *py_append_certificates(PyObject *self, PyObject *args)
         bufs_release(&B);
         return PyLong_FromSsize_t(-1);
     }
+    const HfCertStore C = {S, D, DS, RXY, DM, REF, T0, hits, born, cap, nb, P, Mm};
     Py_ssize_t row = n;
     for (Py_ssize_t j = 0; j < k; j++) {
         Py_ssize_t i = probe[j];
         if (!proved[i])
             continue;
-        memcpy(S + row * 7, points + i * 7, 7 * sizeof(double));
-        double r = INFINITY;
-        for (Py_ssize_t b = 0; b < nb; b++) {
-            D[row * nb + b] = env[j * nb + b] - margin;
-            r = hf_min(r, D[row * nb + b]);
-        }
-        for (Py_ssize_t mm = 0; mm < Mm; mm++)
-            for (Py_ssize_t b = 0; b < nb; b++) {
-                double v = M ? moving[(j * M + mm) * nb + b] - margin : INFINITY;
-                DM[(row * Mm + mm) * nb + b] = v;
-                if (M)
-                    r = hf_min(r, v);
-            }
-        for (Py_ssize_t a = 0; a < P; a++)
-            DS[row * P + a] = self_[j * P + a] - margin;
-        RXY[row] = r;
-        for (Py_ssize_t mm = 0; mm < Mm; mm++)
-            for (int a = 0; a < 3; a++)
-                REF[(row * Mm + mm) * 3 + a] = M ? ref[(j * M + mm) * 3 + a] : 0.0;
-        T0[row] = times[i];
-        hits[row] = 0;
-        born[row] = (int64_t)clock + 1 + (row - n);
+        hf_cert_row(&C, row, points + i * 7, times[i], env + j * nb, M,
+                    moving + j * M * nb, self_ + j * P, ref + j * M * 3, margin,
+                    (int64_t)clock + 1 + (row - n));
         row++;
     }
     bufs_release(&B);

@@ -723,7 +723,12 @@ class CachedChecker:
 
         n = len(A)
         ta = per_row(t_a, n)
-        tb = ta if t_b is None else per_row(t_b, n)
+        tb = ta if t_b is None or t_b is t_a else per_row(t_b, n)
+        if (not obstacles_only and self.C_FUSED and self.C_APPEND and not self.cache.moving
+                and self.cache.robot_pairs):
+            got = self._edges_fused_c(A, B, ta, tb)
+            if got is not None:
+                return got
         start = time.perf_counter()
         if obstacles_only:
             ends = np.full(2 * n, -1, dtype=np.int64)
@@ -743,19 +748,7 @@ class CachedChecker:
         free = r.edge_hit < 0
         if not free.all():
             # one hit per edge decided by a region (the first found)
-            which = r.edge_hit[~free]
-            self._hits += len(which)
-            cols = self.cache.regions.cols
-            if len(which) <= self.SMALL_HITS:
-                # np.add.at's counts from a loop (a few us less per call on a planner's
-                # batch)
-                hits, body, by_body = cols["hits"], cols["body"], self._hits_by_body
-                for w in which.tolist():
-                    hits[w] += 1
-                    by_body[body[w]] += 1
-            else:
-                np.add.at(cols["hits"], which, 1)
-                np.add.at(self._hits_by_body, cols["body"][which], 1)
+            self._count_hits(r.edge_hit[~free])
         if len(r.probe):
             if (not self.C_APPEND or self.cache.append_proved_probes(
                     r.points, r.times, r.probe, r.proved, r.env, r.moving, r.self_,
@@ -770,6 +763,73 @@ class CachedChecker:
             self._free_hits += r.free_known
             return free
         return self._exact_step(r.points, r.edge_index, r.times, free, r.known_free)
+
+    def _edges_fused_c(self, A, B, ta, tb) -> np.ndarray | None:
+        """:meth:`_edges_fused` in one compiled call (``ckernels.edge_pass_fused``): the
+        ends' certificates (the map and ``certify``, as :meth:`_end_ids`), the pass and
+        the appends of ``append_proved_probes``, for a scene without moving obstacles;
+        then the region hits and Drake's step as there. The store grows, and evicts, when
+        the separate calls would: the call writes only rows that fit; new ends that do
+        not make the store grow first (or, over ``max_certificates``, this returns None
+        with nothing done, and the path that evicts first runs), probes that do not are
+        appended here as :meth:`_edges_fused` appends them."""
+        from highfive.collision import _ckernels as ck
+        from highfive.collision import ckernels
+
+        cache = self.cache
+        C = cache.certs
+        start = time.perf_counter()
+        if self._node_cert is None:
+            self._node_cert = ck.node_map()
+        if cache.cert_epoch != self._node_epoch:
+            ck.node_map_clear(self._node_cert)
+            self._node_epoch = cache.cert_epoch
+        scene, tables = self._pass_scene(), cache.region_tables()
+        while True:
+            c = C.cols
+            got = ckernels.edge_pass_fused(
+                scene, A, B, ta, tb, self._node_cert,
+                (c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
+                 c["hits"], c["born"]), C.n, cache.max_certificates, cache._clock,
+                self.advance_stride, tables, self.REGION_STRIDE, self.MARCH)
+            if type(got) is not int:
+                break
+            if C.n + got > cache.max_certificates:
+                self._cache_time += time.perf_counter() - start
+                return None  # the ends' certificates evict first: the separate calls
+            C.reserve(got)  # the growth certify's append makes
+        r = got.result
+        cache._clock += got.rows - C.n
+        C.n = got.rows
+        self._bound_queries += got.certified + len(r.probe)
+        if len(r.probe) and not got.probes_appended and cache.append_proved_probes(
+                r.points, r.times, r.probe, r.proved, r.env, r.moving, r.self_,
+                r.proved_count) is None:
+            self._add_certificates(r.points[r.probe], r.proved[r.probe], r.env,
+                                   r.times[r.probe], d_self=r.self_)
+        free = r.edge_hit < 0
+        if not free.all():
+            self._count_hits(r.edge_hit[~free])
+        self._cache_time += time.perf_counter() - start
+        self._queries += len(r.points)
+        if r.residue == 0:
+            self._free_hits += r.free_known
+            return free
+        return self._exact_step(r.points, r.edge_index, r.times, free, r.known_free)
+
+    def _count_hits(self, which) -> None:
+        """One hit for each region that decided an edge (``which``: their rows)."""
+        self._hits += len(which)
+        cols = self.cache.regions.cols
+        if len(which) <= self.SMALL_HITS:
+            # np.add.at's counts from a loop (a few us less per call on a planner's batch)
+            hits, body, by_body = cols["hits"], cols["body"], self._hits_by_body
+            for w in which.tolist():
+                hits[w] += 1
+                by_body[body[w]] += 1
+        else:
+            np.add.at(cols["hits"], which, 1)
+            np.add.at(self._hits_by_body, cols["body"][which], 1)
 
     def _check_points(self, points, edge_index, times, num_edges, ends=None) -> np.ndarray:
         """Decide edges from their interpolated points: cache first, Drake for the rest.
@@ -1022,6 +1082,10 @@ class CachedChecker:
     # the edge pass's proved probes become certificates in one compiled call
     # (CSpaceCache.append_proved_probes); False: through _add_certificates (the same rows)
     C_APPEND = True
+    # with C_APPEND, in a scene without moving obstacles: the ends' certificates, the edge
+    # pass and the appends in one compiled call (ckernels.edge_pass_fused; the same rows,
+    # ids and verdicts as the calls it replaces)
+    C_FUSED = True
     # configuration batches below this size are not looked up in the certificate index
     # (_lookup)
     CERT_INDEX_MIN_BATCH = 64

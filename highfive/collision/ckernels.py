@@ -221,6 +221,15 @@ _NO_REGIONS = (np.zeros((0, 3)), np.zeros((0, 5), np.int64), np.zeros(0, np.int6
                np.zeros((0, 2)))
 
 
+def _pass_outputs(m: int, E: int, M: int, P: int) -> tuple:
+    """The output arrays of :func:`edge_pass` for E edges of m points (M moving obstacles,
+    P robot pairs): points, times, edge_index, known_free, is_probe, proved, probe, env,
+    moving, self_ (m rows each), edge_hit, hit_point (E)."""
+    return (_empty((m, 7)), _empty(m), _empty(m, _INT), _empty(m, _BOOL), _empty(m, _BOOL),
+            _empty(m, _BOOL), _empty(m, _INT), _empty((m, 6)), _empty((m, M, 6)),
+            _empty((m, P)), _empty(E, _INT), _empty(E, _INT))
+
+
 def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, stride,
               regions=None, region_stride: int = 4, march: bool = False) -> EdgePass:
     """The cached-free edge check of a batch of edges up to Drake's step, in one call.
@@ -272,19 +281,8 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     cert_a = np.ascontiguousarray(cert_a, dtype=np.int64)
     cert_b = np.ascontiguousarray(cert_b, dtype=np.int64)
     m = _c.edge_point_counts(A, B, scene.weights, scene.space_continuous, scene.step, None)
-    M, P = scene.wp_t.shape[0], scene.pairs.shape[0]
-    points = _empty((m, 7))
-    times = _empty(m)
-    edge_index = _empty(m, _INT)
-    known_free = _empty(m, _BOOL)
-    is_probe = _empty(m, _BOOL)
-    proved = _empty(m, _BOOL)
-    probe = _empty(m, _INT)
-    env = _empty((m, 6))
-    moving = _empty((m, M, 6))
-    self_ = _empty((m, P))
-    edge_hit = _empty(E, _INT)
-    hit_point = _empty(E, _INT)
+    (points, times, edge_index, known_free, is_probe, proved, probe, env, moving, self_,
+     edge_hit, hit_point) = _pass_outputs(m, E, scene.wp_t.shape[0], scene.pairs.shape[0])
     _, k, free_known, residue, nproved = _c.edge_pass(
                         A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step,
                         cert_a, cert_b, *certs, scene.lever, scene.pair_w, scene.continuous,
@@ -296,6 +294,72 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     return EdgePass(points, times, edge_index, known_free, is_probe, proved, probe[:k],
                     env[:k], moving[:k], self_[:k], edge_hit, hit_point, free_known, residue,
                     nproved)
+
+
+class FusedPass(NamedTuple):
+    """What :func:`edge_pass_fused` found and wrote besides the pass's own outputs."""
+
+    result: EdgePass
+    rows: int  # the store's rows after the call (its ``n``)
+    certified: int  # the ends certified here (bound queries; the others were in the map)
+    ends: np.ndarray  # (2E,) int64 the ends' certificate ids, A's then B's (-1: none)
+    probes_appended: bool  # False: the proved probes did not fit; the caller appends them
+
+
+def edge_pass_fused(scene: EdgePassScene, A, B, t_a, t_b, node_map, store, n: int,
+                    limit: int, clock: int, stride, regions=None, region_stride: int = 4,
+                    march: bool = False) -> FusedPass | int:
+    """:func:`edge_pass` with the ends' certificates and the appends in the same call.
+
+    What ``CachedChecker._edges_fused`` does around :func:`edge_pass` with ``C_APPEND``,
+    for a scene without moving obstacles: each end (A's rows, then B's) is looked up in
+    ``node_map`` by its 7 coordinates and time; an end not in it is bounded
+    (:func:`certify_bounds`' values), its certificate appended to ``store`` where
+    proved, and its id stored in the map (-1 where not proved), in order of first
+    appearance (``CachedChecker._end_ids``); then the pass runs on those ids; then its
+    proved probes are appended in probe order (``CSpaceCache.append_proved_probes``),
+    the same rows ``add_certificates`` would write.
+
+    The rows are written only where they fit the columns and ``limit``, checked as the
+    separate appends check them: when the new ends' proved rows do not fit, nothing is
+    written and the call returns how many rows they need (an int: the caller grows the
+    store as ``append_proved_probes`` would, or takes the path that evicts first);
+    when the proved probes do not fit, they are left to the caller
+    (``probes_appended`` False).
+
+    Args:
+        store: the certificate store's full columns (``s``, ``d``, ``d_self``, ``r_xy``,
+            ``d_moving``, ``ref``, ``t0``, ``hits``, ``born``), written from row ``n``.
+        n: the store's rows so far; limit: its ``max_certificates``; clock: the
+            cache's clock (row r gets ``born = clock + 1 + r - n``).
+    """
+    A = np.ascontiguousarray(A, dtype=float)
+    B = np.ascontiguousarray(B, dtype=float)
+    E = A.shape[0]
+    t_a = _per_edge(t_a, E)
+    t_b = _per_edge(t_b, E)
+    m = _c.edge_point_counts(A, B, scene.weights, scene.space_continuous, scene.step, None)
+    s, d, d_self, r_xy = store[:4]
+    cap = s.shape[0]
+    ends = _empty(2 * E, _INT)
+    (points, times, edge_index, known_free, is_probe, proved, probe, env, moving, self_,
+     edge_hit, hit_point) = _pass_outputs(m, E, 0, scene.pairs.shape[0])
+    got = _c.edge_pass(
+        A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step, ends[:E], ends[E:],
+        s, d, d_self, r_xy, _empty((cap, 0, 6)), _empty((cap, 0, 3)), scene.lever,
+        scene.pair_w, scene.continuous, scene.wp_t, scene.wp_x, scene.wp_n, scene.l0,
+        *scene.dh, scene.cap, *scene.static, *scene.moving, scene.pairs, scene.influence,
+        int(stride), scene.margin, points, times, edge_index, known_free, is_probe, proved,
+        probe, env, moving, self_, *(_NO_REGIONS if regions is None else regions),
+        int(region_stride), bool(march), edge_hit, hit_point,
+        (node_map, ends, *store, int(n), int(limit), int(clock)))
+    if type(got) is int:
+        return got
+    _, k, free_known, residue, nproved, rows, certified, _, appended = got
+    return FusedPass(EdgePass(points, times, edge_index, known_free, is_probe, proved,
+                              probe[:k], env[:k], moving[:k], self_[:k], edge_hit, hit_point,
+                              free_known, residue, nproved), rows, certified, ends,
+                     bool(appended))
 
 
 def certify_bounds(scene: EdgePassScene, Q, times):
