@@ -18,8 +18,10 @@ REGIONS_SHA = hashlib.sha256((Path(__file__).parent / REGIONS_SOURCE).read_bytes
 setup(ext_modules=[Extension(
     "highfive.collision._ckernels", sources=[SOURCE],
     define_macros=[("HF_SOURCE_SHA256", f'"{SHA}"')],
-    # no -ffast-math: it breaks the soundness arguments (see the source's header)
-    extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno"],
+    # no -ffast-math: it breaks the soundness arguments (see the source's header);
+    # -fno-strict-aliasing: the node map compares and hashes keys of doubles as 64-bit words
+    extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno",
+                        "-fno-strict-aliasing"],
 ), Extension(
     "highfive.planning._cnear", sources=[NEAR_SOURCE],
     define_macros=[("HF_SOURCE_SHA256", f'"{NEAR_SHA}"')],

@@ -597,8 +597,8 @@ def test_fused_call_gives_the_same_cache_and_verdicts(scenarios, name):
     the pass and the appends in one call) against the calls it replaces, over RRT-like
     batches with repeated ends (the new sample shared by several edges, tree nodes
     asked again): the same verdicts, certificate and region rows, node-map ids and
-    counts. On missions (a moving obstacle) the fused call is not taken, and the two
-    checkers are the same code."""
+    counts; on missions with a moving obstacle (the rows' positions of it at their
+    times) and t_a != t_b."""
     checkers = []
     for fused in (False, True):
         checker = CachedChecker(scenarios[name], free_space=True)
@@ -627,7 +627,7 @@ def test_fused_call_gives_the_same_cache_and_verdicts(scenarios, name):
             identical(free[1], free[0], "edge verdicts, a shared end")
     finally:
         ckernels.edge_pass_fused = original
-    assert (len(calls) > 0) == (name != "missions")
+    assert len(calls) > 0
     old, new = (c.cache for c in checkers)
     _stores_equal(new, old, name)
     s_old, s_new = (c.stats for c in checkers)
@@ -696,3 +696,28 @@ def test_fused_call_writes_only_rows_that_fit(box_scenario):
     assert sorted(ids.tolist()) == list(range(C.n, C.n + need))
     identical(c["s"][ids], np.concatenate([A, B])[got.ends >= 0], "the ends' rows")
     identical(c["born"][C.n:C.n + need], 7 + 1 + np.arange(need), "born")
+
+
+def test_fused_call_refuses_a_map_of_another_store(box_scenario):
+    """A node map naming rows past the store's (another store's map, or one kept across
+    an eviction) is refused with an IndexError before anything is written, as the
+    separate pass refuses such ids; it never reads past the store."""
+    checker = CachedChecker(box_scenario, free_space=True)
+    checker.are_edges_free(np.zeros((1, 7)), np.full((1, 7), 0.3))
+    cache, scene = checker.cache, checker._pass_scene()
+    C = cache.certs
+    c = C.cols
+    store = (c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
+             c["hits"], c["born"])
+    A = np.zeros((1, 7))
+    B = np.full((1, 7), 0.5)
+    t = np.zeros(1)
+    for row in (C.n, C.cap, 10**7):
+        stale = _ckernels.node_map()
+        _ckernels.node_map_store(stale, np.concatenate([A, t[:, None]], axis=1),
+                                 np.zeros(1, np.int64), np.array([row], np.int64))
+        before = {k: v.copy() for k, v in c.items()}
+        with pytest.raises(IndexError, match="past the store"):
+            ckernels.edge_pass_fused(scene, A, B, t, t, stale, store, C.n, 10**9, 0, 5)
+        for k, v in c.items():
+            identical(v, before[k], f"column {k} untouched")

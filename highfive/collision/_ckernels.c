@@ -2459,8 +2459,6 @@ static int region_tables(Bufs *B, HfRegions *R, Py_ssize_t M, int base)
 #undef RT
 }
 
-#define HF_FUSED_PAIRS 64 /* the fused pass's robot pairs at most (a stack buffer) */
-
 /* The certificate store's columns (CSpaceCache.certs, the full arrays): rows
  * [0, cap); Mm the moving obstacles' slots of d_moving and ref (at least 1). */
 typedef struct {
@@ -2504,20 +2502,33 @@ static void hf_cert_row(const HfCertStore *C, Py_ssize_t row, const double *q, d
     C->born[row] = born;
 }
 
-/* The clearance bounds of one configuration q with no moving obstacles (hf_probe's
- * static and self bounds, certify_bounds' values) into env (nb,) and self_ (P,);
- * whether every bound exceeds the margin. */
-static int hf_static_bounds(const HfEdgePass *X, const double *q, double *env, double *self_)
+/* The clearance bounds of one configuration q at time t (hf_probe's and certify_bounds'
+ * values): the moving obstacles' positions at t into pos (M, 3), as certify_bounds
+ * interpolates them; the bounds into env (nb,), moving (M, nb) and self_ (P,); whether
+ * every bound exceeds the margin. */
+static int hf_config_bounds(const HfEdgePass *X, const double *q, double t, double *pos,
+                            double *env, double *moving, double *self_)
 {
+    const Py_ssize_t nb = X->nb, M = X->M;
     double P0[18], P1[18];
+    for (Py_ssize_t m = 0; m < M; m++)
+        for (int c = 0; c < 3; c++)
+            pos[m * 3 + c] = hf_interp(t, X->wp_t + m * X->W, X->wp_x + m * X->W * 3 + c, 3,
+                                       (Py_ssize_t)X->wp_n[m]);
     hf_capsule_segments(1, q, X->l0, X->dh_d, X->dh_off, X->dh_r, X->dh_alpha, X->dh_joint,
                         P0, P1);
-    hf_env_bounds(1, X->nb, X->K, P0, P1, X->cap, X->kinds, X->centers, 0, X->rot, X->size,
+    hf_env_bounds(1, nb, X->K, P0, P1, X->cap, X->kinds, X->centers, 0, X->rot, X->size,
                   X->ext, X->influence, X->chunks, env);
-    hf_self_bounds(1, X->nb, X->P, P0, P1, X->cap, X->pairs, X->influence, self_);
+    for (Py_ssize_t m = 0; m < M; m++)
+        hf_env_bounds(1, nb, 1, P0, P1, X->cap, X->mkinds + m, pos + m * 3, 0,
+                      X->mrot + m * 9, X->msize + m * 3, X->mext + m * 3, X->influence,
+                      NULL, moving + m * nb);
+    hf_self_bounds(1, nb, X->P, P0, P1, X->cap, X->pairs, X->influence, self_);
     int ok = 1;
-    for (Py_ssize_t j = 0; j < X->nb; j++)
+    for (Py_ssize_t j = 0; j < nb; j++)
         ok &= env[j] > X->margin;
+    for (Py_ssize_t j = 0; j < M * nb; j++)
+        ok &= moving[j] > X->margin;
     for (Py_ssize_t j = 0; j < X->P; j++)
         ok &= self_[j] > X->margin;
     return ok;
@@ -2683,16 +2694,16 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             || SHAPE(fb + 6, "store t0", "(cap,)", cap) || SHAPE(fb + 7, "store hits", "(cap,)", cap)
             || SHAPE(fb + 8, "store born", "(cap,)", cap) || SHAPE(fb + 9, "ends", "(2 E,)", 2 * E))
             goto fail;
-        if (M != 0 || P > HF_FUSED_PAIRS) {
-            PyErr_Format(PyExc_ValueError, "edge_pass(): the fused pass takes no moving "
-                         "obstacles and at most %d robot pairs (the scene has %zd and %zd)",
-                         HF_FUSED_PAIRS, M, P);
+        if (C.Mm != (M ? M : 1)) {
+            PyErr_Format(PyExc_ValueError, "edge_pass(): fused: the store keeps %zd moving "
+                         "obstacles, the scene has %zd", C.Mm, M);
             goto fail;
         }
-        if (C.Mm < 1 || nC != cap || S != C.S || D != C.D || RXY != C.RXY
-            || (P && DS != C.DS)) {
-            PyErr_SetString(PyExc_ValueError, "edge_pass(): fused: S, D, DS and RXY must be "
-                            "the store's columns (their full arrays)");
+        if (nC != cap || S != C.S || D != C.D || RXY != C.RXY || (P && DS != C.DS)
+            || (M && (DM != C.DM || REF != C.REF))) {
+            PyErr_SetString(PyExc_ValueError, "edge_pass(): fused: S, D, DS, RXY (and DM, REF "
+                            "with moving obstacles) must be the store's columns (their "
+                            "full arrays)");
             goto fail;
         }
         if (n0 < 0 || n0 > cap || limit < 0) {
@@ -2767,8 +2778,11 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
          * stored (CachedChecker._end_ids and certify's append); otherwise nothing is
          * written and the call returns how many rows they need */
         X.S = C.S, X.D = C.D, X.DS = C.DS, X.RXY = C.RXY;
+        if (M)
+            X.DM = C.DM, X.REF = C.REF;
         X.cert_a = ends, X.cert_b = ends + E;
-        double *keys = PyMem_Malloc(((size_t)2 * E * (8 + nb + P) + 1) * sizeof(double));
+        const size_t per_end = (size_t)(nb + M * nb + P + M * 3); /* env, moving, self, pos */
+        double *keys = PyMem_Malloc(((size_t)2 * E * (8 + per_end) + 1) * sizeof(double));
         int64_t *first = PyMem_Malloc(((size_t)2 * E + 1) * sizeof(int64_t));
         unsigned char *ok = PyMem_Malloc((size_t)2 * E + 1);
         if (!keys || !first || !ok) {
@@ -2778,16 +2792,29 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             PyErr_NoMemory();
             goto fail_big;
         }
-        double *eb = keys + (size_t)2 * E * 8; /* (r, nb + P): env then self_ per missing end */
+        double *eb = keys + (size_t)2 * E * 8; /* (r, per_end) per missing end */
         for (Py_ssize_t i = 0; i < 2 * E; i++) {
             memcpy(keys + i * 8, i < E ? A + i * 7 : Bq + (i - E) * 7, 7 * sizeof(double));
             keys[i * 8 + 7] = i < E ? ta[i] : tb[i - E];
         }
         const Py_ssize_t r = hf_map_lookup_rows(nmap, keys, 2 * E, ends, first);
         int stop = r < 0;
+        /* the ids the map holds name rows of the store (as edge_pass checks cert_a and
+         * cert_b): a map of another store, or stale, is refused before anything is written */
+        for (Py_ssize_t i = 0; !stop && i < 2 * E; i++)
+            if (ends[i] != HF_NODE_MISSING && ends[i] >= n0) {
+                PyErr_Format(PyExc_IndexError, "edge_pass(): fused: the map names row %lld "
+                             "for end %zd, past the store's %zd rows (a map of another or "
+                             "an evicted store)", (long long)ends[i], i, n0);
+                PyMem_Free(keys);
+                PyMem_Free(first);
+                PyMem_Free(ok);
+                goto fail_big;
+            }
         for (Py_ssize_t j = 0; !stop && j < r; j++) {
-            double *e = eb + j * (nb + P);
-            ok[j] = (unsigned char)hf_static_bounds(&X, keys + first[j] * 8, e, e + nb);
+            double *e = eb + j * per_end, *q = keys + first[j] * 8;
+            ok[j] = (unsigned char)hf_config_bounds(&X, q, q[7], e + nb + M * nb + P, e,
+                                                    e + nb, e + nb + M * nb);
             ends_proved += ok[j];
         }
         certified = r;
@@ -2802,11 +2829,11 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             return PyLong_FromSsize_t(ends_proved); /* nothing written */
         }
         for (Py_ssize_t j = 0; !stop && j < r; j++) {
-            const double *q = keys + first[j] * 8, *e = eb + j * (nb + P);
+            const double *q = keys + first[j] * 8, *e = eb + j * per_end;
             int64_t id = -1;
             if (ok[j]) {
-                hf_cert_row(&C, row, q, q[7], e, 0, NULL, e + nb, NULL, margin,
-                            (int64_t)clock + 1 + (row - n0));
+                hf_cert_row(&C, row, q, q[7], e, M, e + nb, e + nb + M * nb,
+                            e + nb + M * nb + P, margin, (int64_t)clock + 1 + (row - n0));
                 id = row++;
             }
             if (hf_node_map_put(nmap, (const uint64_t *)q, id) < 0)
@@ -2847,8 +2874,11 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             const Py_ssize_t i = probe[j];
             if (!proved[i])
                 continue;
-            hf_cert_row(&C, row, points + i * 7, times[i], env + j * nb, 0, NULL,
-                        self_ + j * P, NULL, margin, (int64_t)clock + 1 + (row - n0));
+            /* ref: the pass's positions at the probe's time (append_proved_probes' are
+             * np.interp's of the same waypoints, which hf_interp reproduces) */
+            hf_cert_row(&C, row, points + i * 7, times[i], env + j * nb, M,
+                        moving + j * M * nb, self_ + j * P, X.pos + i * M * 3, margin,
+                        (int64_t)clock + 1 + (row - n0));
             row++;
         }
     }

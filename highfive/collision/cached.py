@@ -724,8 +724,7 @@ class CachedChecker:
         n = len(A)
         ta = per_row(t_a, n)
         tb = ta if t_b is None or t_b is t_a else per_row(t_b, n)
-        if (not obstacles_only and self.C_FUSED and self.C_APPEND and not self.cache.moving
-                and self.cache.robot_pairs):
+        if not obstacles_only and self.C_FUSED and self.C_APPEND and self.cache.robot_pairs:
             got = self._edges_fused_c(A, B, ta, tb)
             if got is not None:
                 return got
@@ -767,8 +766,8 @@ class CachedChecker:
     def _edges_fused_c(self, A, B, ta, tb) -> np.ndarray | None:
         """:meth:`_edges_fused` in one compiled call (``ckernels.edge_pass_fused``): the
         ends' certificates (the map and ``certify``, as :meth:`_end_ids`), the pass and
-        the appends of ``append_proved_probes``, for a scene without moving obstacles;
-        then the region hits and Drake's step as there. The store grows, and evicts, when
+        the appends of ``append_proved_probes``; then the region hits and Drake's step as
+        there. The store grows, and evicts, when
         the separate calls would: the call writes only rows that fit; new ends that do
         not make the store grow first (or, over ``max_certificates``, this returns None
         with nothing done, and the path that evicts first runs), probes that do not are
@@ -806,7 +805,8 @@ class CachedChecker:
                 r.points, r.times, r.probe, r.proved, r.env, r.moving, r.self_,
                 r.proved_count) is None:
             self._add_certificates(r.points[r.probe], r.proved[r.probe], r.env,
-                                   r.times[r.probe], d_self=r.self_)
+                                   r.times[r.probe], d_self=r.self_,
+                                   d_moving=r.moving if r.moving.shape[1] else None)
         free = r.edge_hit < 0
         if not free.all():
             self._count_hits(r.edge_hit[~free])
@@ -1082,9 +1082,9 @@ class CachedChecker:
     # the edge pass's proved probes become certificates in one compiled call
     # (CSpaceCache.append_proved_probes); False: through _add_certificates (the same rows)
     C_APPEND = True
-    # with C_APPEND, in a scene without moving obstacles: the ends' certificates, the edge
-    # pass and the appends in one compiled call (ckernels.edge_pass_fused; the same rows,
-    # ids and verdicts as the calls it replaces)
+    # with C_APPEND (and robot pairs): the ends' certificates, the edge pass and the
+    # appends in one compiled call (ckernels.edge_pass_fused; the same rows, ids and
+    # verdicts as the calls it replaces)
     C_FUSED = True
     # configuration batches below this size are not looked up in the certificate index
     # (_lookup)

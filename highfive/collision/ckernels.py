@@ -311,14 +311,16 @@ def edge_pass_fused(scene: EdgePassScene, A, B, t_a, t_b, node_map, store, n: in
                     march: bool = False) -> FusedPass | int:
     """:func:`edge_pass` with the ends' certificates and the appends in the same call.
 
-    What ``CachedChecker._edges_fused`` does around :func:`edge_pass` with ``C_APPEND``,
-    for a scene without moving obstacles: each end (A's rows, then B's) is looked up in
+    What ``CachedChecker._edges_fused`` does around :func:`edge_pass` with ``C_APPEND``:
+    each end (A's rows, then B's) is looked up in
     ``node_map`` by its 7 coordinates and time; an end not in it is bounded
     (:func:`certify_bounds`' values), its certificate appended to ``store`` where
     proved, and its id stored in the map (-1 where not proved), in order of first
     appearance (``CachedChecker._end_ids``); then the pass runs on those ids; then its
     proved probes are appended in probe order (``CSpaceCache.append_proved_probes``),
-    the same rows ``add_certificates`` would write.
+    the same rows ``add_certificates`` would write (a row's moving obstacles' positions
+    are the pass's, interpolated at its time as ``np.interp`` does, which the cache's
+    ``position`` is; see :func:`edge_pass_scene`).
 
     The rows are written only where they fit the columns and ``limit``, checked as the
     separate appends check them: when the new ends' proved rows do not fit, nothing is
@@ -339,14 +341,16 @@ def edge_pass_fused(scene: EdgePassScene, A, B, t_a, t_b, node_map, store, n: in
     t_a = _per_edge(t_a, E)
     t_b = _per_edge(t_b, E)
     m = _c.edge_point_counts(A, B, scene.weights, scene.space_continuous, scene.step, None)
-    s, d, d_self, r_xy = store[:4]
-    cap = s.shape[0]
+    M = scene.wp_t.shape[0]
+    s, d, d_self, r_xy, d_moving, ref = store[:6]
+    if not M:  # the pass's view of the store: no moving obstacles' columns
+        d_moving, ref = _empty((s.shape[0], 0, 6)), _empty((s.shape[0], 0, 3))
     ends = _empty(2 * E, _INT)
     (points, times, edge_index, known_free, is_probe, proved, probe, env, moving, self_,
-     edge_hit, hit_point) = _pass_outputs(m, E, 0, scene.pairs.shape[0])
+     edge_hit, hit_point) = _pass_outputs(m, E, M, scene.pairs.shape[0])
     got = _c.edge_pass(
         A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step, ends[:E], ends[E:],
-        s, d, d_self, r_xy, _empty((cap, 0, 6)), _empty((cap, 0, 3)), scene.lever,
+        s, d, d_self, r_xy, d_moving, ref, scene.lever,
         scene.pair_w, scene.continuous, scene.wp_t, scene.wp_x, scene.wp_n, scene.l0,
         *scene.dh, scene.cap, *scene.static, *scene.moving, scene.pairs, scene.influence,
         int(stride), scene.margin, points, times, edge_index, known_free, is_probe, proved,

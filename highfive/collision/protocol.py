@@ -59,7 +59,9 @@ class CheckerStats(Mapping):
         regions_built: regions built.
         clearance_queries: Drake clearance (or padded) queries for certificates.
         bound_queries: analytic clearance bounds computed.
-        bound_time_s: seconds in the analytic bounds.
+        bound_time_s: seconds in the analytic bounds outside the edge pass (the bounds
+            of its probes, and of the edges' ends where it certifies them, count as
+            cache time).
         cache_time_s: seconds in cache lookups.
         hits_by_body: collision hits per robot body name.
     """
