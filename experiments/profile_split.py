@@ -53,6 +53,8 @@ _ON = [True]  # the wrappers time only while on
 STEPS = [  # (owner, attribute, label)
     (cached.CachedChecker, "are_edges_free", "edge check glue"),
     (ckernels, "edge_pass", "C edge pass (with its wrapper)"),
+    (ckernels, "edge_pass_fused", "C edge pass, fused: the ends' certificates, the pass, "
+                                  "the appends (with its wrapper)"),
     (cached.CachedChecker, "_end_ids", "end certificates: keys"),
     (cached.CachedChecker, "certify", "end certificates: certify"),
     (cached.CachedChecker, "_add_certificates", "appending certificates"),

@@ -84,7 +84,7 @@ def per_row(t, n: int) -> np.ndarray:
     without its cost when t is a scalar or already such an array."""
     if type(t) is np.ndarray and t.dtype == np.float64 and t.shape == (n,):
         return t
-    if np.ndim(t) == 0:
+    if type(t) is float or np.ndim(t) == 0:  # (np.ndim of a float costs a few us)
         return np.full(n, float(t))
     return np.broadcast_to(np.asarray(t, dtype=float), (n,))
 

@@ -182,6 +182,9 @@ class CachedChecker:
         self._node_cert = None  # _ckernels.node_map of the edge ends' ids, made on first use
         self._node_epoch = 0
         self._edge_scene = None  # the fused edge pass's constant arrays, built on first use
+        self._fused_fn = None  # ckernels.edge_pass_fused, imported on first use
+        # (the certificate store's buffers number, its columns in the fused call's order)
+        self._store_cols = None
         self._proof_rows = None  # prove_collisions' obstacle rows, built on first use
         self.reset_stats()
 
@@ -772,25 +775,34 @@ class CachedChecker:
         not make the store grow first (or, over ``max_certificates``, this returns None
         with nothing done, and the path that evicts first runs), probes that do not are
         appended here as :meth:`_edges_fused` appends them."""
-        from highfive.collision import _ckernels as ck
-        from highfive.collision import ckernels
-
         cache = self.cache
         C = cache.certs
         start = time.perf_counter()
         if self._node_cert is None:
+            from highfive.collision import _ckernels as ck
+
             self._node_cert = ck.node_map()
         if cache.cert_epoch != self._node_epoch:
+            from highfive.collision import _ckernels as ck
+
             ck.node_map_clear(self._node_cert)
             self._node_epoch = cache.cert_epoch
         scene, tables = self._pass_scene(), cache.region_tables()
+        fused = self._fused_fn
+        if fused is None:
+            from highfive.collision import ckernels
+
+            fused = self._fused_fn = ckernels.edge_pass_fused
         while True:
-            c = C.cols
-            got = ckernels.edge_pass_fused(
-                scene, A, B, ta, tb, self._node_cert,
-                (c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
-                 c["hits"], c["born"]), C.n, cache.max_certificates, cache._clock,
-                self.advance_stride, tables, self.REGION_STRIDE, self.MARCH)
+            store = self._store_cols
+            if store is None or store[0] != C.buffers:  # new arrays (growth, another store)
+                c = C.cols
+                store = self._store_cols = (C.buffers, (c["s"], c["d"], c["d_self"], c["r_xy"],
+                                                        c["d_moving"], c["ref"], c["t0"],
+                                                        c["hits"], c["born"]))
+            got = fused(scene, A, B, ta, tb, self._node_cert, store[1], C.n,
+                        cache.max_certificates, cache._clock, self.advance_stride, tables,
+                        self.REGION_STRIDE, self.MARCH)
             if type(got) is not int:
                 break
             if C.n + got > cache.max_certificates:
