@@ -656,18 +656,24 @@ def test_fused_call_declines_near_the_certificate_cap(box_scenario):
     _stores_equal(new, old, "box, capped")
 
 
+def _fused_fixture(scenario):
+    """A box-scene checker after one edge check; its pass scene, certificate store, the
+    store's columns and their tuple in the fused call's order."""
+    checker = CachedChecker(scenario, free_space=True)
+    checker.are_edges_free(np.zeros((1, 7)), np.full((1, 7), 0.3))
+    C = checker.cache.certs
+    c = C.cols
+    store = (c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
+             c["hits"], c["born"])
+    return checker, checker._pass_scene(), C, c, store
+
+
 def test_fused_call_writes_only_rows_that_fit(box_scenario):
     """The fused call writes the store it reads, and only rows that fit: new ends whose
     rows exceed the capacity or the limit make it return the rows they need with
     nothing written; probes that do not fit are left to the caller; columns of
     different lengths, a bad row count or a map that is not one are refused."""
-    checker = CachedChecker(box_scenario, free_space=True)
-    checker.are_edges_free(np.zeros((1, 7)), np.full((1, 7), 0.3))
-    cache, scene = checker.cache, checker._pass_scene()
-    C = cache.certs
-    c = C.cols
-    store = (c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
-             c["hits"], c["born"])
+    checker, scene, C, c, store = _fused_fixture(box_scenario)
     A = np.zeros((2, 7))
     A[:, 0] = [-0.5, 0.5]
     B = A + 0.6
@@ -702,13 +708,7 @@ def test_fused_call_refuses_a_map_of_another_store(box_scenario):
     """A node map naming rows past the store's (another store's map, or one kept across
     an eviction) is refused with an IndexError before anything is written, as the
     separate pass refuses such ids; it never reads past the store."""
-    checker = CachedChecker(box_scenario, free_space=True)
-    checker.are_edges_free(np.zeros((1, 7)), np.full((1, 7), 0.3))
-    cache, scene = checker.cache, checker._pass_scene()
-    C = cache.certs
-    c = C.cols
-    store = (c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
-             c["hits"], c["born"])
+    checker, scene, C, c, store = _fused_fixture(box_scenario)
     A = np.zeros((1, 7))
     B = np.full((1, 7), 0.5)
     t = np.zeros(1)
