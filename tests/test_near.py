@@ -146,6 +146,41 @@ def test_steer_is_clip_of_interpolate():
                 assert bits(out) == bits(want), (k, s)
 
 
+def test_duration_is_segment_durations():
+    """``cnear.duration`` (the node times of insert, rewire and the goals) against
+    ``path.segment_durations`` bit for bit: wrapped angles at and beyond +-pi, -0.0,
+    subnormal, huge, infinite and NaN coordinates, strided rows, other speed limits."""
+    from highfive.planning.path import segment_durations
+
+    rng = np.random.default_rng(9)
+    specials = [0.0, -0.0, PI, -PI, 3 * PI, np.nextafter(PI, 0.0), 5e-324, 1e300, -1e300,
+                np.inf, -np.inf, np.nan]
+    for space in SPACES.values():
+        continuous = np.flatnonzero(space.continuous).astype(np.int64)
+        for vmax in (np.array([0.5, 0.5, 1.0, 1.0, 1.0, 1.5, 2.0]), rng.uniform(0.1, 3.0, 7)):
+            storage = np.empty((400, 7), order="F")  # strided rows, as the tree's
+            storage[:] = rng.uniform(-5, 5, (400, 7))
+            for k in range(0, 400, 3):
+                storage[k, rng.integers(7, size=2)] = rng.choice(specials, 2)
+            for k in range(399):
+                a, b = storage[k], storage[k + 1]
+                with np.errstate(invalid="ignore", over="ignore"):
+                    want = float(segment_durations(space, a, b, vmax)[0])
+                got = cnear.duration(a, b, vmax, continuous)
+                assert bits(np.array(got)) == bits(np.array(want)) or (
+                    np.isnan(got) and np.isnan(want)), (k, a, b, got, want)
+
+
+def test_duration_rejects_bad_arguments():
+    c = np.array([2, 6], np.int64)
+    with pytest.raises(ValueError, match="must all be"):
+        cnear.duration(np.zeros(7), np.zeros(6), np.ones(7), c)
+    with pytest.raises(IndexError, match="out of range"):
+        cnear.duration(np.zeros(7), np.zeros(7), np.ones(7), np.array([7], np.int64))
+    with pytest.raises(TypeError):
+        cnear.duration(np.zeros(7, np.float32), np.zeros(7), np.ones(7), c)
+
+
 def reference_near(sq, near, nearest, extra, cost, delayed, pb):
     """The planner's numpy near-set bookkeeping (before the C version)."""
     add = [nearest] if nearest >= 0 and not np.any(near == nearest) else []

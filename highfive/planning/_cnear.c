@@ -853,6 +853,48 @@ fail:
     return NULL;
 }
 
+/* duration(a (d,), b (d,), vmax (d,), continuous (c,)) -> seconds:
+ * path.segment_durations(space, a, b, vmax) for one segment, the same value: the
+ * difference b - a wrapped on the continuous joints as space.difference does, then
+ * max_j |d_j| / vmax_j (NaN when any term is, as np.max propagates it). */
+static PyObject *py_duration(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    Bufs B;
+    B.fn = "duration";
+    B.n = 0;
+    int ia, ib, iv, ic, wrap[HF_MAXDIM];
+    if (nargs_is(B.fn, nargs, 4) < 0)
+        return NULL;
+    TAKE(ia, 0, "a", 'd', 1, 0, 1);
+    TAKE(ib, 1, "b", 'd', 1, 0, 1);
+    TAKE(iv, 2, "vmax", 'd', 1, 0, 0);
+    TAKE(ic, 3, "continuous", 'q', 1, 0, 0);
+    int d = (int)len0(&B, ia);
+    if (d < 1 || d > HF_MAXDIM || len0(&B, ib) != d || len0(&B, iv) != d)
+        FAIL(PyExc_ValueError, "duration(): a, b and vmax must all be (d,), d >= 1");
+    if (wrap_flags(&B, ic, d, wrap) < 0)
+        goto fail;
+    double m = 0.0;
+    {
+        const char *a = data(&B, ia), *b = data(&B, ib);
+        Py_ssize_t sa = stride(&B, ia, 0), sb = stride(&B, ib, 0);
+        const double *v = data(&B, iv);
+        for (int j = 0; j < d; j++) {
+            double dj = *(const double *)(b + j * sb) - *(const double *)(a + j * sa);
+            if (wrap[j])
+                dj = hf_wrap(dj);
+            const double x = fabs(dj) / v[j];
+            if (j == 0 || isnan(x) || x > m) /* NaN, once met, stays */
+                m = isnan(m) && j > 0 ? m : x;
+        }
+    }
+    release(&B);
+    return PyFloat_FromDouble(m);
+fail:
+    release(&B);
+    return NULL;
+}
+
 /* near_prepare(sq (n,), near (k,), extra_nearest, extra (e,), cost (>= n,), delayed,
  *              parent_batch, near_out, d_out, cost_out, via_out, order_out, ask_out)
  *   -> (m, a): the near set near_out[:m] (near, then extra_nearest if >= 0 and not in
@@ -1134,6 +1176,8 @@ static PyMethodDef methods[] = {
     {"sq_dist", (PyCFunction)(void (*)(void))py_sq_dist, METH_FASTCALL,
      "sq_dist(nodes, q, continuous, w2, order, start, out) -> (argmin and min of "
      "out[start:], min of out[:start]): the squared metric in a dgemv_n summation order"},
+    {"duration", (PyCFunction)(void (*)(void))py_duration, METH_FASTCALL,
+     "duration(a, b, vmax, continuous) -> segment_durations(space, a, b, vmax)[0]"},
     {"steer", (PyCFunction)(void (*)(void))py_steer, METH_FASTCALL,
      "steer(a, b, s, lower, upper, continuous, out): space.clip(space.interpolate(a, b, s))"},
     {"near_prepare", (PyCFunction)(void (*)(void))py_near_prepare, METH_FASTCALL,

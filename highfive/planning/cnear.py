@@ -40,6 +40,7 @@ except ImportError as exc:  # pragma: no cover - depends on the installation
 
 wrapped_squares = _c.wrapped_squares
 steer = _c.steer
+duration = _c.duration
 near_prepare = _c.near_prepare
 improving = _c.improving
 gather_edges = _c.gather_edges

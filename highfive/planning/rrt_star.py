@@ -517,6 +517,8 @@ class RRTStar:
                 self.velocity_limits.shape != (space.dimension,)
                 or np.any(self.velocity_limits <= 0)):
             raise ValueError("velocity_limits must be 7 positive speeds")
+        self._checked_limits = self.velocity_limits  # what _duration1 may use as it is
+        self._continuous_cols = np.flatnonzero(space.continuous).astype(np.int64)
         self.range = float(self.options.range if self.options.range is not None
                            else default_steering_range(space))
         d = space.dimension
@@ -532,6 +534,16 @@ class RRTStar:
         if self.velocity_limits is None:
             return np.zeros(len(np.atleast_2d(B)))
         return segment_durations(self.space, A, B, self.velocity_limits)
+
+    def _duration1(self, a, b) -> float:
+        """``_durations(a, b)[0]`` for one segment a -> b ((7,) each), compiled
+        (``cnear.duration``: the same value; about 1 us instead of numpy's 10-50)."""
+        limits = self.velocity_limits
+        if limits is None:
+            return 0.0
+        if limits is not self._checked_limits:  # replaced since construction: numpy's checks
+            return float(segment_durations(self.space, a, b, limits)[0])
+        return cnear.duration(a, b, limits, self._continuous_cols)
 
     def _near(self, sq_new: np.ndarray, n: int) -> np.ndarray:
         """Indices of the near set among n nodes, given squared distances to the new node."""
@@ -1190,8 +1202,8 @@ class _PlanRun:
         tree = self.tree
         parent = int(step.near[step.j])
         step.new_cost = float(step.cost_via[step.j])
-        step.new_time = (float(tree._time[parent]
-                               + self.planner._durations(tree._nodes[parent], step.x_new)[0])
+        step.new_time = (float(tree._time[parent])
+                         + self.planner._duration1(tree._nodes[parent], step.x_new)
                          if self.timed else self.t_start)
         step.new = tree.add(step.x_new, parent, step.new_cost, step.new_time, step.new_goal)
         if step.new_goal >= 0:
@@ -1226,8 +1238,7 @@ class _PlanRun:
             i = int(step.near[k])
             c = step.new_cost + float(step.d_near[k])
             if c < tree._cost[i] - _IMPROVEMENT:  # re-check: costs may have moved
-                t_i = (step.new_time + float(self.planner._durations(step.x_new,
-                                                                     tree._nodes[i])[0])
+                t_i = (step.new_time + self.planner._duration1(step.x_new, tree._nodes[i])
                        if self.timed else self.t_start)
                 tree.reparent(i, step.new, c, t_i)
                 self.state.rewires += 1
@@ -1342,7 +1353,7 @@ class _PlanRun:
         tree, goals = self.tree, self.goals
         q = tree._nodes[node]
         for g in targets.tolist():
-            t_g = (float(tree._time[node] + self.planner._durations(q, goals[g])[0])
+            t_g = (float(tree._time[node]) + self.planner._duration1(q, goals[g])
                    if self.timed else float(tree._time[node]))
             self.goal_node[g] = tree.add(goals[g], node, float(tree._cost[node] + d_goals[g]),
                                          t_g, g)
