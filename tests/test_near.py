@@ -171,6 +171,21 @@ def test_duration_is_segment_durations():
                     np.isnan(got) and np.isnan(want)), (k, a, b, got, want)
 
 
+def test_planner_node_times_keep_their_checks():
+    """The planner's speed limits are read-only (its compiled node times use them
+    unchecked); limits replaced after construction go through numpy's checks."""
+    space = make_space()
+    planner = RRTStar(space, FreeChecker(space), options=RRTStarOptions(),
+                      velocity_limits=np.array([0.5, 0.5, 1.0, 1.0, 1.0, 1.5, 2.0]))
+    with pytest.raises(ValueError, match="read-only"):
+        planner.velocity_limits[:] = -1.0
+    a, b = np.zeros(7), np.full(7, 0.4)
+    assert planner._duration1(a, b) == 0.8  # 0.4 / 0.5
+    planner.velocity_limits = -np.ones(7)
+    with pytest.raises(ValueError, match="positive"):
+        planner._duration1(a, b)
+
+
 def test_duration_rejects_bad_arguments():
     c = np.array([2, 6], np.int64)
     with pytest.raises(ValueError, match="must all be"):

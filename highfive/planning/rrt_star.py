@@ -517,6 +517,9 @@ class RRTStar:
                 self.velocity_limits.shape != (space.dimension,)
                 or np.any(self.velocity_limits <= 0)):
             raise ValueError("velocity_limits must be 7 positive speeds")
+        if self.velocity_limits is not None:
+            # read-only: _duration1 uses these checked values without numpy's checks
+            self.velocity_limits.flags.writeable = False
         self._checked_limits = self.velocity_limits  # what _duration1 may use as it is
         self._continuous_cols = np.flatnonzero(space.continuous).astype(np.int64)
         self.range = float(self.options.range if self.options.range is not None
