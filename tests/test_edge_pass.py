@@ -516,17 +516,24 @@ if __name__ == "__main__":
             timing(scenario, near=near)
 
 
+def checker_pair(scenario, flag: str) -> list[CachedChecker]:
+    """Two free-space checkers of the scenario, the class attribute ``flag`` off in the
+    first and on in the second."""
+    checkers = []
+    for on in (False, True):
+        checker = CachedChecker(scenario, free_space=True)
+        setattr(checker, flag, on)
+        checkers.append(checker)
+    return checkers
+
+
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_compiled_certificate_appends_give_the_same_store(scenarios, name):
     """``CachedChecker.C_APPEND``: the edge pass's proved probes and the end certificates
     appended in C (``CSpaceCache.append_proved_probes``) leave the certificate store
     exactly as ``_add_certificates`` does (every column, the ids, the clock), and the
     verdicts are the same, over a run of RRT-like batches (moving obstacles on missions)."""
-    checkers = []
-    for compiled in (False, True):
-        checker = CachedChecker(scenarios[name], free_space=True)
-        checker.C_APPEND = compiled
-        checkers.append(checker)
+    checkers = checker_pair(scenarios[name], "C_APPEND")
     rng = np.random.default_rng(21)
     for A, B, t_a, t_b in batches(checkers[0].space, rng, not checkers[0].is_static, 30):
         free = [c.are_edges_free(A, B, t_a, t_b) for c in checkers]
@@ -599,11 +606,7 @@ def test_fused_call_gives_the_same_cache_and_verdicts(scenarios, name):
     asked again): the same verdicts, certificate and region rows, node-map ids and
     counts; on missions with a moving obstacle (the rows' positions of it at their
     times) and t_a != t_b."""
-    checkers = []
-    for fused in (False, True):
-        checker = CachedChecker(scenarios[name], free_space=True)
-        checker.C_FUSED = fused
-        checkers.append(checker)
+    checkers = checker_pair(scenarios[name], "C_FUSED")
     rng = np.random.default_rng(23)
     moving = not checkers[0].is_static
     calls = []
@@ -638,14 +641,12 @@ def test_fused_call_gives_the_same_cache_and_verdicts(scenarios, name):
 
 
 def test_fused_call_declines_near_the_certificate_cap(box_scenario):
-    """Near ``max_certificates`` the fused call is not made (its rows might not fit) and
-    the path that evicts first runs: the same cache and verdicts as without it."""
-    checkers = []
-    for fused in (False, True):
-        checker = CachedChecker(box_scenario, free_space=True)
+    """Near ``max_certificates`` the fused call writes only rows that fit, and where the
+    new ends' rows would pass the cap the path that evicts first runs: the same cache and
+    verdicts as without it."""
+    checkers = checker_pair(box_scenario, "C_FUSED")
+    for checker in checkers:
         checker.cache.max_certificates = 60
-        checker.C_FUSED = fused
-        checkers.append(checker)
     rng = np.random.default_rng(5)
     for A, B, t_a, t_b in batches(checkers[0].space, rng, False, 24):
         free = [c.are_edges_free(A, B, t_a, t_b) for c in checkers]
@@ -662,10 +663,7 @@ def _fused_fixture(scenario):
     checker = CachedChecker(scenario, free_space=True)
     checker.are_edges_free(np.zeros((1, 7)), np.full((1, 7), 0.3))
     C = checker.cache.certs
-    c = C.cols
-    store = (c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
-             c["hits"], c["born"])
-    return checker, checker._pass_scene(), C, c, store
+    return checker, checker._pass_scene(), C, C.cols, checker.cache.cert_columns()
 
 
 def test_fused_call_writes_only_rows_that_fit(box_scenario):

@@ -17,6 +17,7 @@ independent) with ``contains``.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -607,6 +608,24 @@ def test_point_scan_at_the_q4_boundaries(request, name):
     assert checked > 1000
 
 
+def _reloaded(cache, monkeypatch, *counters):
+    """The cache pickled and loaded as another process would load it: the module's
+    ``counters`` restarted in between (its position function, a closure, is handed over
+    as it is)."""
+    import pickle
+
+    position, cache.position = cache.position, None
+    try:
+        blob = pickle.dumps(cache)
+    finally:
+        cache.position = position
+    for name in counters:
+        monkeypatch.setattr(cache_module, name, itertools.count(1))
+    twin = pickle.loads(blob)
+    twin.position = position
+    return twin
+
+
 def test_an_unpickled_cache_derives_its_tables_anew(rooms_scenario, monkeypatch):
     """A cache pickled in one process and loaded in another (simulated: the counters of
     buffer numbers and grid versions start again, as in a new process) does not trust what
@@ -614,8 +633,6 @@ def test_an_unpickled_cache_derives_its_tables_anew(rooms_scenario, monkeypatch)
     until its old number comes round again, the q4 intervals are still those of its rows
     and the compiled scan still finds what the reference finds. (Before, the intervals
     made under the old number were kept and the scan missed regions.)"""
-    import itertools
-    import pickle
 
     checker = learned(rooms_scenario, 3, 40)
     cache = checker.cache
@@ -626,15 +643,7 @@ def test_an_unpickled_cache_derives_its_tables_anew(rooms_scenario, monkeypatch)
     cache.region_tables()
     ckernels.cert_store(cache)
     old_number = cache.regions.buffers
-    position, cache.position = cache.position, None
-    try:
-        blob = pickle.dumps(cache)
-    finally:
-        cache.position = position
-    monkeypatch.setattr(cache_module, "_STORE_BUFFERS", itertools.count(1))
-    monkeypatch.setattr(cache_module, "_GRID_VERSIONS", itertools.count(1))
-    twin = pickle.loads(blob)
-    twin.position = position
+    twin = _reloaded(cache, monkeypatch, "_STORE_BUFFERS", "_GRID_VERSIONS")
     assert not set(cache_module.CSpaceCache._DERIVED) & set(twin.__dict__)
     R = twin.regions
     obstacle = twin.obstacles[int(np.bincount(R["obstacle"]).argmax())]
@@ -756,9 +765,6 @@ def test_an_unpickled_grid_makes_its_tables_anew(rooms_scenario, monkeypatch):
     then changes until the version equals the one the tables were kept under, the region
     tables are still the index's (as numpy counts them from the keys) and the scan finds
     what the reference finds."""
-    import itertools
-    import pickle
-
     checker = learned(rooms_scenario, 3, 30)
     cache = checker.cache
     # a version well above what the restarted counter draws at loading, tables kept under it
@@ -766,14 +772,7 @@ def test_an_unpickled_grid_makes_its_tables_anew(rooms_scenario, monkeypatch):
     cache._grid._append_pending(np.zeros(0, np.int64), np.zeros(0, np.int64))
     cache.region_tables()
     kept_under = cache._grid._tables[0]
-    position, cache.position = cache.position, None
-    try:
-        blob = pickle.dumps(cache)
-    finally:
-        cache.position = position
-    monkeypatch.setattr(cache_module, "_GRID_VERSIONS", itertools.count(1))
-    twin = pickle.loads(blob)
-    twin.position = position
+    twin = _reloaded(cache, monkeypatch, "_GRID_VERSIONS")
     original = checker.cache
     checker.cache = twin
     try:

@@ -904,10 +904,20 @@ typedef struct {
 static Py_ssize_t hf_edge_probes(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes);
 static Py_ssize_t hf_edge_march(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes);
 
+/* Each moving obstacle's position at time t into pos (M, 3): np.interp over its
+ * waypoints, per coordinate (hf_interp). */
+static inline void hf_positions_at(const HfEdgePass *X, double t, double *pos)
+{
+    for (Py_ssize_t m = 0; m < X->M; m++)
+        for (int c = 0; c < 3; c++)
+            pos[m * 3 + c] = hf_interp(t, X->wp_t + m * X->W, X->wp_x + m * X->W * 3 + c, 3,
+                                       (Py_ssize_t)X->wp_n[m]);
+}
+
 /* The pass over every edge; returns the number of probes. */
 static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
 {
-    const Py_ssize_t nb = X->nb, P = X->P, M = X->M, W = X->W;
+    const Py_ssize_t nb = X->nb, P = X->P, M = X->M;
     double v;
     /* edge_samples: times = t_a exactly when t_a == t_b for ALL edges */
     int same_time = 1;
@@ -938,11 +948,7 @@ static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
                 /* the same time (bit for bit) as the previous point: the same positions */
                 memcpy(pi, pi - M * 3, (size_t)M * 3 * sizeof(double));
             } else {
-                for (Py_ssize_t m = 0; m < M; m++)
-                    for (int c = 0; c < 3; c++)
-                        pi[m * 3 + c] = hf_interp(t, X->wp_t + m * W,
-                                                  X->wp_x + m * W * 3 + c, 3,
-                                                  (Py_ssize_t)X->wp_n[m]);
+                hf_positions_at(X, t, pi);
             }
             /* the edge's end certificates: a, then b for the points not inside a */
             hf_cert_slack(1, nb, P, M, q, X->cert_a + e, X->S, X->D, X->DS, X->RXY, X->DM,
@@ -1010,23 +1016,24 @@ static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
  * moving obstacles at its time (= pos of its row), t0 = its time) is kept in the
  * per-point scratch cD, cDM, cDS, cRXY. Every value is > 0 there (Sterbenz), so the
  * minimum is exact in any order, as numpy's. Returns whether it was proved. */
-static int hf_probe(const HfEdgePass *X, Py_ssize_t i, Py_ssize_t k)
+/* The clearance bounds of configuration q with the moving obstacles at pos (M, 3)
+ * (ClearanceBound.compiled's values: the capsules, the static bound with its chunks,
+ * each moving obstacle, the robot pairs) into env (nb,), mov (M, nb) and sb (P,);
+ * whether every bound exceeds the margin (_proved_free). */
+static int hf_bounds_at(const HfEdgePass *X, const double *q, const double *pos,
+                        double *env, double *mov, double *sb)
 {
     const Py_ssize_t nb = X->nb, P = X->P, M = X->M;
     double P0[18], P1[18];
-    X->is_probe[i] = 1;
-    X->probe[k] = i;
-    hf_capsule_segments(1, X->points + i * 7, X->l0, X->dh_d, X->dh_off, X->dh_r, X->dh_alpha,
-                        X->dh_joint, P0, P1);
-    double *env = X->env + k * nb, *mov = X->moving + k * M * nb, *sb = X->self_ + k * P;
+    hf_capsule_segments(1, q, X->l0, X->dh_d, X->dh_off, X->dh_r, X->dh_alpha, X->dh_joint,
+                        P0, P1);
     hf_env_bounds(1, nb, X->K, P0, P1, X->cap, X->kinds, X->centers, 0, X->rot, X->size,
                   X->ext, X->influence, X->chunks, env);
     for (Py_ssize_t m = 0; m < M; m++)
-        hf_env_bounds(1, nb, 1, P0, P1, X->cap, X->mkinds + m, X->pos + (i * M + m) * 3, 0,
+        hf_env_bounds(1, nb, 1, P0, P1, X->cap, X->mkinds + m, pos + m * 3, 0,
                       X->mrot + m * 9, X->msize + m * 3, X->mext + m * 3, X->influence,
                       NULL, mov + m * nb);
     hf_self_bounds(1, nb, P, P0, P1, X->cap, X->pairs, X->influence, sb);
-    /* _proved_free: every bound above the margin */
     int ok = 1;
     for (Py_ssize_t j = 0; j < nb; j++)
         ok &= env[j] > X->margin;
@@ -1034,7 +1041,16 @@ static int hf_probe(const HfEdgePass *X, Py_ssize_t i, Py_ssize_t k)
         ok &= mov[j] > X->margin;
     for (Py_ssize_t j = 0; j < P; j++)
         ok &= sb[j] > X->margin;
-    if (!ok)
+    return ok;
+}
+
+static int hf_probe(const HfEdgePass *X, Py_ssize_t i, Py_ssize_t k)
+{
+    const Py_ssize_t nb = X->nb, P = X->P, M = X->M;
+    X->is_probe[i] = 1;
+    X->probe[k] = i;
+    double *env = X->env + k * nb, *mov = X->moving + k * M * nb, *sb = X->self_ + k * P;
+    if (!hf_bounds_at(X, X->points + i * 7, X->pos + i * M * 3, env, mov, sb))
         return 0;
     X->proved[i] = 1;
     X->known_free[i] = 1;
@@ -2502,38 +2518,6 @@ static void hf_cert_row(const HfCertStore *C, Py_ssize_t row, const double *q, d
     C->born[row] = born;
 }
 
-/* The clearance bounds of one configuration q at time t (hf_probe's and certify_bounds'
- * values): the moving obstacles' positions at t into pos (M, 3), as certify_bounds
- * interpolates them; the bounds into env (nb,), moving (M, nb) and self_ (P,); whether
- * every bound exceeds the margin. */
-static int hf_config_bounds(const HfEdgePass *X, const double *q, double t, double *pos,
-                            double *env, double *moving, double *self_)
-{
-    const Py_ssize_t nb = X->nb, M = X->M;
-    double P0[18], P1[18];
-    for (Py_ssize_t m = 0; m < M; m++)
-        for (int c = 0; c < 3; c++)
-            pos[m * 3 + c] = hf_interp(t, X->wp_t + m * X->W, X->wp_x + m * X->W * 3 + c, 3,
-                                       (Py_ssize_t)X->wp_n[m]);
-    hf_capsule_segments(1, q, X->l0, X->dh_d, X->dh_off, X->dh_r, X->dh_alpha, X->dh_joint,
-                        P0, P1);
-    hf_env_bounds(1, nb, X->K, P0, P1, X->cap, X->kinds, X->centers, 0, X->rot, X->size,
-                  X->ext, X->influence, X->chunks, env);
-    for (Py_ssize_t m = 0; m < M; m++)
-        hf_env_bounds(1, nb, 1, P0, P1, X->cap, X->mkinds + m, pos + m * 3, 0,
-                      X->mrot + m * 9, X->msize + m * 3, X->mext + m * 3, X->influence,
-                      NULL, moving + m * nb);
-    hf_self_bounds(1, nb, X->P, P0, P1, X->cap, X->pairs, X->influence, self_);
-    int ok = 1;
-    for (Py_ssize_t j = 0; j < nb; j++)
-        ok &= env[j] > X->margin;
-    for (Py_ssize_t j = 0; j < M * nb; j++)
-        ok &= moving[j] > X->margin;
-    for (Py_ssize_t j = 0; j < X->P; j++)
-        ok &= self_[j] > X->margin;
-    return ok;
-}
-
 static PyObject *py_edge_pass(PyObject *self, PyObject *args)
 {
     PyObject *o[EP_NBUF];
@@ -2813,8 +2797,9 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             }
         for (Py_ssize_t j = 0; !stop && j < r; j++) {
             double *e = eb + j * per_end, *q = keys + first[j] * 8;
-            ok[j] = (unsigned char)hf_config_bounds(&X, q, q[7], e + nb + M * nb + P, e,
-                                                    e + nb, e + nb + M * nb);
+            double *pos = e + nb + M * nb + P;
+            hf_positions_at(&X, q[7], pos);
+            ok[j] = (unsigned char)hf_bounds_at(&X, q, pos, e, e + nb, e + nb + M * nb);
             ends_proved += ok[j];
         }
         certified = r;
@@ -2897,8 +2882,8 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
         return NULL;
     }
     if (nmap)
-        return Py_BuildValue("nnnnnnnni", m, nprobes, free_known, residue, nproved, row,
-                             certified, ends_proved, probes_appended);
+        return Py_BuildValue("nnnnnnni", m, nprobes, free_known, residue, nproved, row,
+                             certified, probes_appended);
     return Py_BuildValue("nnnnn", m, nprobes, free_known, residue, nproved);
 fail_big:
     PyMem_Free(big);
@@ -3050,11 +3035,7 @@ static PyObject *py_certify_bounds(PyObject *self, PyObject *args)
     X.known_free = X.is_probe + n + 1;
     Py_ssize_t count = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
-        double *pi = X.pos + i * M * 3;
-        for (Py_ssize_t m = 0; m < M; m++)
-            for (int c = 0; c < 3; c++)
-                pi[m * 3 + c] = hf_interp(T[i], sc.wp_t + m * sc.W, sc.wp_x + m * sc.W * 3 + c,
-                                          3, (Py_ssize_t)sc.wp_n[m]);
+        hf_positions_at(&X, T[i], X.pos + i * M * 3);
         proved[i] = 0;
         count += hf_probe(&X, i, i);
     }

@@ -1016,6 +1016,14 @@ class CSpaceCache:
         # indexed lazily, when certified_free needs the index (edges test known ids)
         return ids
 
+    def cert_columns(self) -> tuple:
+        """The certificate store's full columns in the compiled appends' order (s, d,
+        d_self, r_xy, d_moving, ref, t0, hits, born): ``append_certificates`` and
+        ``ckernels.edge_pass_fused`` write rows into them."""
+        c = self.certs.cols
+        return (c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
+                c["hits"], c["born"])
+
     def append_proved_probes(self, points, times, probe, proved, env, moving, self_,
                              count: int | None = None) -> int | None:
         """The proved probes of an edge pass as certificates, appended in C.
@@ -1042,10 +1050,8 @@ class CSpaceCache:
             C.reserve(count)  # the growth add_certificates' extend makes
         ref = (self._reference_positions(times[probe]) if moving.shape[1]
                else np.zeros((k, 0, 3)))
-        c = C.cols
         added = _ckernels.append_certificates(
-            c["s"], c["d"], c["d_self"], c["r_xy"], c["d_moving"], c["ref"], c["t0"],
-            c["hits"], c["born"], C.n, self.max_certificates, self._clock, points, times,
+            *self.cert_columns(), C.n, self.max_certificates, self._clock, points, times,
             probe, proved, env, moving, self_, ref, CERT_MARGIN)
         if added != count:  # C.n + count fits both the cap and the rows: cannot happen
             raise RuntimeError(f"append_certificates appended {added} of {count} rows")

@@ -182,9 +182,6 @@ class CachedChecker:
         self._node_cert = None  # _ckernels.node_map of the edge ends' ids, made on first use
         self._node_epoch = 0
         self._edge_scene = None  # the fused edge pass's constant arrays, built on first use
-        self._fused_fn = None  # ckernels.edge_pass_fused, imported on first use
-        # (the certificate store's buffers number, its columns in the fused call's order)
-        self._store_cols = None
         self._proof_rows = None  # prove_collisions' obstacle rows, built on first use
         self.reset_stats()
 
@@ -583,17 +580,24 @@ class CachedChecker:
         X[:, 7] = t
         return self._end_ids(X)
 
+    def _node_map(self):
+        """The compiled map of the edge ends' certificate ids (made on first use), emptied
+        when the certificates' ids changed (an eviction) since it was last used."""
+        from highfive.collision import _ckernels as ck
+
+        if self._node_cert is None:
+            self._node_cert = ck.node_map()
+        if self.cache.cert_epoch != self._node_epoch:
+            ck.node_map_clear(self._node_cert)
+            self._node_epoch = self.cache.cert_epoch
+        return self._node_cert
+
     def _end_ids(self, X) -> np.ndarray:
         """:meth:`_end_certificates` of the ends ``X`` (k, 8): each row an end's 7
         coordinates and its time."""
         from highfive.collision import _ckernels as ck
 
-        if self._node_cert is None:
-            self._node_cert = ck.node_map()
-        node_map = self._node_cert
-        if self.cache.cert_epoch != self._node_epoch:
-            ck.node_map_clear(node_map)
-            self._node_epoch = self.cache.cert_epoch
+        node_map = self._node_map()
         k = len(X)
         ids = np.empty(k, dtype=np.int64)
         first = np.empty(k, dtype=np.int64)
@@ -747,18 +751,24 @@ class CachedChecker:
         r = ckernels.edge_pass(self._pass_scene(), A, B, ta, tb, ends[:n], ends[n:],
                                ckernels.cert_store(self.cache), stride,
                                self.cache.region_tables(), self.REGION_STRIDE, march)
-        free = r.edge_hit < 0
-        if not free.all():
-            # one hit per edge decided by a region (the first found)
-            self._count_hits(r.edge_hit[~free])
+        return self._after_pass(r, start)
+
+    def _after_pass(self, r, start: float, appended: bool = False) -> np.ndarray:
+        """After an edge pass ``r`` (begun at ``start``): its proved probes appended as
+        certificates (unless the pass did, ``appended``), its region hits counted, and
+        Drake's step for the residue; the edges' verdicts."""
         if len(r.probe):
-            if (not self.C_APPEND or self.cache.append_proved_probes(
+            if not appended and (not self.C_APPEND or self.cache.append_proved_probes(
                     r.points, r.times, r.probe, r.proved, r.env, r.moving, r.self_,
                     r.proved_count) is None):
                 self._add_certificates(r.points[r.probe], r.proved[r.probe], r.env,
                                        r.times[r.probe], d_self=r.self_,
                                        d_moving=r.moving if r.moving.shape[1] else None)
             self._bound_queries += len(r.probe)
+        free = r.edge_hit < 0
+        if not free.all():
+            # one hit per edge decided by a region (the first found)
+            self._count_hits(r.edge_hit[~free])
         self._cache_time += time.perf_counter() - start
         self._queries += len(r.points)
         if r.residue == 0:  # _exact_step's counts from the pass: nothing left for Drake
@@ -769,65 +779,33 @@ class CachedChecker:
     def _edges_fused_c(self, A, B, ta, tb) -> np.ndarray | None:
         """:meth:`_edges_fused` in one compiled call (``ckernels.edge_pass_fused``): the
         ends' certificates (the map and ``certify``, as :meth:`_end_ids`), the pass and
-        the appends of ``append_proved_probes``; then the region hits and Drake's step as
-        there. The store grows, and evicts, when
-        the separate calls would: the call writes only rows that fit; new ends that do
-        not make the store grow first (or, over ``max_certificates``, this returns None
-        with nothing done, and the path that evicts first runs), probes that do not are
-        appended here as :meth:`_edges_fused` appends them."""
+        the appends of ``append_proved_probes``; then :meth:`_after_pass`. The store
+        grows, and evicts, when the separate calls would: the call writes only rows that
+        fit; new ends that do not make the store grow first (or, over
+        ``max_certificates``, this returns None with nothing done, and the path that
+        evicts first runs); probes that do not are appended by :meth:`_after_pass`."""
+        from highfive.collision import ckernels
+
         cache = self.cache
         C = cache.certs
         start = time.perf_counter()
-        if self._node_cert is None:
-            from highfive.collision import _ckernels as ck
-
-            self._node_cert = ck.node_map()
-        if cache.cert_epoch != self._node_epoch:
-            from highfive.collision import _ckernels as ck
-
-            ck.node_map_clear(self._node_cert)
-            self._node_epoch = cache.cert_epoch
+        node_map = self._node_map()
         scene, tables = self._pass_scene(), cache.region_tables()
-        fused = self._fused_fn
-        if fused is None:
-            from highfive.collision import ckernels
-
-            fused = self._fused_fn = ckernels.edge_pass_fused
         while True:
-            store = self._store_cols
-            if store is None or store[0] != C.buffers:  # new arrays (growth, another store)
-                c = C.cols
-                store = self._store_cols = (C.buffers, (c["s"], c["d"], c["d_self"], c["r_xy"],
-                                                        c["d_moving"], c["ref"], c["t0"],
-                                                        c["hits"], c["born"]))
-            got = fused(scene, A, B, ta, tb, self._node_cert, store[1], C.n,
-                        cache.max_certificates, cache._clock, self.advance_stride, tables,
-                        self.REGION_STRIDE, self.MARCH)
+            got = ckernels.edge_pass_fused(
+                scene, A, B, ta, tb, node_map, cache.cert_columns(), C.n,
+                cache.max_certificates, cache._clock, self.advance_stride, tables,
+                self.REGION_STRIDE, self.MARCH)
             if type(got) is not int:
                 break
             if C.n + got > cache.max_certificates:
                 self._cache_time += time.perf_counter() - start
                 return None  # the ends' certificates evict first: the separate calls
             C.reserve(got)  # the growth certify's append makes
-        r = got.result
         cache._clock += got.rows - C.n
         C.n = got.rows
-        self._bound_queries += got.certified + len(r.probe)
-        if len(r.probe) and not got.probes_appended and cache.append_proved_probes(
-                r.points, r.times, r.probe, r.proved, r.env, r.moving, r.self_,
-                r.proved_count) is None:
-            self._add_certificates(r.points[r.probe], r.proved[r.probe], r.env,
-                                   r.times[r.probe], d_self=r.self_,
-                                   d_moving=r.moving if r.moving.shape[1] else None)
-        free = r.edge_hit < 0
-        if not free.all():
-            self._count_hits(r.edge_hit[~free])
-        self._cache_time += time.perf_counter() - start
-        self._queries += len(r.points)
-        if r.residue == 0:
-            self._free_hits += r.free_known
-            return free
-        return self._exact_step(r.points, r.edge_index, r.times, free, r.known_free)
+        self._bound_queries += got.certified
+        return self._after_pass(got.result, start, got.probes_appended)
 
     def _count_hits(self, which) -> None:
         """One hit for each region that decided an edge (``which``: their rows)."""

@@ -281,16 +281,27 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     cert_a = np.ascontiguousarray(cert_a, dtype=np.int64)
     cert_b = np.ascontiguousarray(cert_b, dtype=np.int64)
     m = _c.edge_point_counts(A, B, scene.weights, scene.space_continuous, scene.step, None)
-    (points, times, edge_index, known_free, is_probe, proved, probe, env, moving, self_,
-     edge_hit, hit_point) = _pass_outputs(m, E, scene.wp_t.shape[0], scene.pairs.shape[0])
-    _, k, free_known, residue, nproved = _c.edge_pass(
-                        A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step,
+    out = _pass_outputs(m, E, scene.wp_t.shape[0], scene.pairs.shape[0])
+    got = _run_pass(scene, A, B, t_a, t_b, cert_a, cert_b, certs, stride, regions,
+                    region_stride, march, out)
+    return _result(out, *got[1:])
+
+
+def _run_pass(scene, A, B, t_a, t_b, cert_a, cert_b, certs, stride, regions, region_stride,
+              march, out, *fused):
+    """The C ``edge_pass`` call, its outputs ``out`` (:func:`_pass_outputs`) written."""
+    return _c.edge_pass(A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step,
                         cert_a, cert_b, *certs, scene.lever, scene.pair_w, scene.continuous,
                         scene.wp_t, scene.wp_x, scene.wp_n, scene.l0, *scene.dh, scene.cap,
                         *scene.static, *scene.moving, scene.pairs, scene.influence, int(stride),
-                        scene.margin, points, times, edge_index, known_free, is_probe, proved,
-                        probe, env, moving, self_, *(_NO_REGIONS if regions is None else regions),
-                        int(region_stride), bool(march), edge_hit, hit_point)
+                        scene.margin, *out[:10], *(_NO_REGIONS if regions is None else regions),
+                        int(region_stride), bool(march), *out[10:], *fused)
+
+
+def _result(out, k, free_known, residue, nproved) -> EdgePass:
+    """The :class:`EdgePass` of outputs ``out`` with k probes."""
+    points, times, edge_index, known_free, is_probe, proved, probe, env, moving, self_, \
+        edge_hit, hit_point = out
     return EdgePass(points, times, edge_index, known_free, is_probe, proved, probe[:k],
                     env[:k], moving[:k], self_[:k], edge_hit, hit_point, free_known, residue,
                     nproved)
@@ -346,23 +357,14 @@ def edge_pass_fused(scene: EdgePassScene, A, B, t_a, t_b, node_map, store, n: in
     if not M:  # the pass's view of the store: no moving obstacles' columns
         d_moving, ref = _empty((s.shape[0], 0, 6)), _empty((s.shape[0], 0, 3))
     ends = _empty(2 * E, _INT)
-    (points, times, edge_index, known_free, is_probe, proved, probe, env, moving, self_,
-     edge_hit, hit_point) = _pass_outputs(m, E, M, scene.pairs.shape[0])
-    got = _c.edge_pass(
-        A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step, ends[:E], ends[E:],
-        s, d, d_self, r_xy, d_moving, ref, scene.lever,
-        scene.pair_w, scene.continuous, scene.wp_t, scene.wp_x, scene.wp_n, scene.l0,
-        *scene.dh, scene.cap, *scene.static, *scene.moving, scene.pairs, scene.influence,
-        int(stride), scene.margin, points, times, edge_index, known_free, is_probe, proved,
-        probe, env, moving, self_, *(_NO_REGIONS if regions is None else regions),
-        int(region_stride), bool(march), edge_hit, hit_point,
-        (node_map, ends, *store, int(n), int(limit), int(clock)))
+    out = _pass_outputs(m, E, M, scene.pairs.shape[0])
+    got = _run_pass(scene, A, B, t_a, t_b, ends[:E], ends[E:], (s, d, d_self, r_xy, d_moving, ref),
+                    stride, regions, region_stride, march, out,
+                    (node_map, ends, *store, int(n), int(limit), int(clock)))
     if type(got) is int:
         return got
-    _, k, free_known, residue, nproved, rows, certified, _, appended = got
-    return FusedPass(EdgePass(points, times, edge_index, known_free, is_probe, proved,
-                              probe[:k], env[:k], moving[:k], self_[:k], edge_hit, hit_point,
-                              free_known, residue, nproved), rows, certified, ends,
+    _, k, free_known, residue, nproved, rows, certified, appended = got
+    return FusedPass(_result(out, k, free_known, residue, nproved), rows, certified, ends,
                      bool(appended))
 
 

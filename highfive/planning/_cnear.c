@@ -884,8 +884,8 @@ static PyObject *py_duration(PyObject *self, PyObject *const *args, Py_ssize_t n
             if (wrap[j])
                 dj = hf_wrap(dj);
             const double x = fabs(dj) / v[j];
-            if (j == 0 || isnan(x) || x > m) /* NaN, once met, stays */
-                m = isnan(m) && j > 0 ? m : x;
+            if (j == 0 || (!isnan(m) && (isnan(x) || x > m))) /* a NaN, once met, stays */
+                m = x;
         }
     }
     release(&B);
