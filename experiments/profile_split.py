@@ -68,6 +68,7 @@ STEPS = [  # (owner, attribute, label)
     (classical.ClassicalChecker, "witnesses", "witness queries"),
     (cache_module.CSpaceCache, "add_region_arrays", "adding regions"),
     (cache_module._MultiGrid, "_refresh", "region index refresh"),
+    (cache_module._MultiGrid, "insert_rows", "region index insert"),
     (cache_module._MultiGrid, "insert_many", "region index insert"),
     (cache_module.CSpaceCache, "contains", "region lookups"),
     (classical.ClassicalChecker, "are_edges_free", "verification"),

@@ -389,6 +389,117 @@ def test_insert_many_takes_the_compiled_keys_and_numpy_for_inverted_boxes(monkey
     assert np.array_equal(grid._pend_keys[0], want[0]) and 1 not in grid._pend_ents[0]
 
 
+def store_columns(rng, n, cell):
+    """Region store columns (bbox, s, tau, ref) of n rows for insert_rows: random boxes
+    and, among them, box sizes at and next to powers of two cells (exact, 1-4 ulps and
+    2^-41 .. 2^-39 away) at every level's boundary, tiny and huge ones, boxes inverted by
+    less than a cell (an empty cell range, or none), q3 ranges past the circle (tau inf)
+    and shifted references."""
+    lo, hi, q_lo, q_hi = random_boxes(rng, n)
+    s = rng.uniform(-3.0, 3.0, (n, 7))
+    tau = rng.uniform(0.0, 2.0, (n, 7))
+    s[:, 2] = (q_lo + q_hi) / 2
+    tau[:, 2] = (q_hi - q_lo) / 2
+    near = [0.0, 1e-300, 1e6]
+    for k in range(0, 7):
+        two = cell * 2.0 ** k
+        for f in (1.0, 1 + 2**-52, 1 - 2**-53, 1 + 4 * 2**-52, 1 - 4 * 2**-53, 1 + 2**-41,
+                  1 - 2**-41, 1 + 2**-39, 1 - 2**-39, 1 + 1e-9, 1 - 1e-9):
+            near.append(two * f)
+    pick = rng.uniform(size=n) < 0.5
+    size = rng.choice(np.array(near), n)
+    hi[pick, 0] = lo[pick, 0] + size[pick]
+    hi[pick, 1] = lo[pick, 1] + rng.uniform(0.0, 1.0, int(pick.sum())) * size[pick]
+    inverted = rng.uniform(size=n) < 0.03
+    hi[inverted, 1] = lo[inverted, 1] - 0.2 * cell
+    tau[rng.uniform(size=n) < 0.05, 2] = np.inf
+    bbox = np.concatenate([lo, hi], axis=1)
+    ref = np.zeros((n, 3))
+    ref[:, :2] = rng.uniform(-2.0, 2.0, (n, 2))
+    return bbox, s, tau, ref
+
+
+def region_keys(grid, ids, bbox, s, tau, ref, room):
+    """_ckernels.region_keys on grid's tables: (count, keys, entries)."""
+    from highfive.collision import _ckernels
+
+    keys, ents = np.empty(room, np.int64), np.empty(room, np.int64)
+    count = _ckernels.region_keys(ids, bbox, s, tau, np.zeros((0, 3)) if ref is None else ref,
+                                  float(grid.cell), grid.lo, grid.sizes, grid.nx, grid.ny,
+                                  grid.base, grid.plain, int(grid.nb), keys, ents)
+    return count, keys[:max(count, 0)], ents[:max(count, 0)]
+
+
+@pytest.mark.parametrize("cell, bins", [(0.25, 8), (0.1, 16), (0.3, 8)])
+def test_insert_rows_keys_equal_insert_many(cell, bins, monkeypatch):
+    """_MultiGrid.insert_rows (_ckernels.region_keys: the box, q3 range, level and keys
+    of store rows in one call) appends the keys insert_many appends for the arrays
+    CSpaceCache._index_regions made of the same rows before (static, and shifted by a
+    reference); a batch with a level numpy's log2 must decide, or an inverted box, goes
+    to insert_many, and only such a batch."""
+    grid = _MultiGrid([-5.0, -4.0], [5.0, 4.0], cell, bins)
+    rng = np.random.default_rng(17)
+    fell_back = []
+    real = _MultiGrid.insert_many
+    monkeypatch.setattr(_MultiGrid, "insert_many",
+                        lambda self, *a: fell_back.append(len(a[0])) or real(self, *a))
+    compiled = total = 0
+    for n in [1, 1, 2, 3, 5, 16, 40, 300] * 8:
+        N = n + 7
+        bbox, s, tau, ref = store_columns(rng, N, cell)
+        ids = np.sort(rng.choice(N, n, replace=False)).astype(np.int64)
+        for shift in (None, ref):
+            box = bbox[ids]
+            half = np.minimum(tau[ids, 2], math.pi)
+            lo, hi = box[:, :2], box[:, 2:]
+            if shift is not None:
+                lo, hi = lo - shift[ids, :2], hi - shift[ids, :2]
+            old = _MultiGrid([-5.0, -4.0], [5.0, 4.0], cell, bins)
+            real(old, ids, lo, hi, s[ids, 2] - half, s[ids, 2] + half)
+            before = len(fell_back)
+            grid._pend_keys, grid._pend_ents = [], []
+            grid.insert_rows(ids, bbox, s, tau, shift)
+            assert np.array_equal(np.concatenate(grid._pend_keys), old._pend_keys[0])
+            assert np.array_equal(np.concatenate(grid._pend_ents), old._pend_ents[0])
+            count, keys, ents = region_keys(grid, ids, bbox, s, tau, shift,
+                                            len(old._pend_keys[0]) + 8)
+            if count >= 0:  # its keys, and no fallback
+                assert len(fell_back) == before
+                assert np.array_equal(keys, old._pend_keys[0])
+                assert np.array_equal(ents, old._pend_ents[0])
+                compiled += 1
+            else:
+                assert len(fell_back) == before + 1
+            total += 1
+    assert 0.2 * total < compiled < total, (compiled, total)  # both paths taken
+
+
+@pytest.mark.parametrize("cell", [0.25, 0.1])
+def test_region_keys_refuses_the_levels_numpy_decides(cell):
+    """region_keys' level by comparisons is refused (-2) within 2^-40 of 2^k cells for
+    1 <= k <= L - 2 and for sizes that are not finite, and taken elsewhere (at 1 cell,
+    the top level and beyond, 2^-39 away); rows outside the store are an IndexError."""
+    grid = _MultiGrid([-5.0, -4.0], [5.0, 4.0], cell, 8)
+    L = len(grid.sizes)
+    cases = [(1, 1.0, True), (2, 1 + 2**-52, True), (3, 1 - 2**-41, True),
+             (L - 2, 1 + 2**-41, True), (4, 1 + 2**-39, False), (0, 1.0, False),
+             (0, 1 + 2**-52, False), (L - 1, 1.0, False), (L, 1.0, False),
+             (2, 1 + 1e-9, False)]
+    for k, f, refused in cases:
+        for size in ([cell * 2.0 ** k * f, 0.01], [0.01, cell * 2.0 ** k * f]):
+            bbox = np.array([[0.0, 0.0, *size]])
+            count, _, _ = region_keys(grid, np.zeros(1, np.int64), bbox, np.zeros((1, 7)),
+                                      np.ones((1, 7)), None, 400)
+            assert (count == -2) == refused, (k, f, count)
+    for bad in (np.inf, np.nan):
+        bbox = np.array([[0.0, 0.0, bad, 0.01]])
+        assert region_keys(grid, np.zeros(1, np.int64), bbox, np.zeros((1, 7)),
+                           np.ones((1, 7)), None, 400)[0] == -2
+    with pytest.raises(IndexError):
+        region_keys(grid, np.array([3], np.int64), np.zeros((2, 4)), np.zeros((2, 7)),
+                    np.zeros((2, 7)), None, 8)
+
+
 def test_csr_build_is_a_stable_sort_with_key_starts():
     """_CSR.build's counting sort in C against np.argsort(stable) and bincount-cumsum,
     with repeated keys (their entries keep their order), empty tables, the first and the

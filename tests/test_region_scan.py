@@ -575,6 +575,32 @@ def test_q4_interval_holds_every_q4_the_box_test_accepts():
         assert not ((q < box[:, 0]) | (q > box[:, 1])).any()
 
 
+def test_region_box_rows_added_a_few_at_a_time_are_q4_interval(rooms_scenario):
+    """CSpaceCache._region_box computes the rows of a learning event's few new regions
+    with q4_interval's operations on Python floats, and larger batches with q4_interval:
+    both give q4_interval's bits, for the s4 and tau4 values of its own test (signed
+    zeros, subnormals, huge, infinite and NaN ones)."""
+    s_values = [0.0, -0.0, 1e-300, -1e-300, 5e-324, 0.7, -0.7, math.pi, 2.5, 1e5, -1e300,
+                np.nan]
+    t_values = [0.0, -0.0, 1e-300, 1e-12, 0.3, math.pi, 1e3, 1e300, np.inf, np.nan]
+    s4, tau4 = (a.ravel() for a in np.meshgrid(s_values, t_values))
+    cache = CachedChecker(rooms_scenario).cache
+    R = cache.regions
+    rng = np.random.default_rng(4)
+    at = 0
+    while at < len(s4):
+        k = min(int(rng.choice([1, 2, 3, 8, 9, 30])), len(s4) - at)
+        s = np.zeros((k, 7))
+        tau = np.ones((k, 7))
+        s[:, 3], tau[:, 3] = s4[at:at + k], tau4[at:at + k]
+        R.extend(k, s=s, tau=tau)
+        at += k
+        with np.errstate(invalid="ignore"):  # inf - inf, as q4_interval's
+            box = cache._region_box()
+            identical(box, q4_interval(R["s"][:, 3], R["tau"][:, 3]), "q4 intervals")
+    assert R.n == len(s4)
+
+
 @pytest.mark.parametrize("name", ["rooms", "missions"])
 def test_point_scan_at_the_q4_boundaries(request, name):
     """At configurations on the q4 boundaries of their regions (s4 +- tau4 and the

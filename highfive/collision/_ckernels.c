@@ -1813,6 +1813,61 @@ fail:
  * number of keys, and writes them (with their entries) only when keys_out and
  * entries_out have room for all; -1 (nothing written) when a box is inverted (a cell
  * range is empty: the numpy code's case). */
+/* grid_keys' expansion (the numpy code's operations, see grid_keys): the keys of n entries
+ * given by level, corners (xy_lo, xy_hi: row r's x at [2r], y at [2r + 1]) and q3 range;
+ * returns the number of keys, written (with their entries) only when room >= it; -1,
+ * nothing written, when a box is inverted. */
+static Py_ssize_t hf_grid_keys(Py_ssize_t n, const int64_t *ents, const int64_t *level,
+                               const double *xy_lo, const double *xy_hi,
+                               const double *q3_lo, const double *q3_hi, const double *lo,
+                               const double *sizes, const int64_t *nx, const int64_t *ny,
+                               const int64_t *base, const int64_t *plain, int64_t nb,
+                               Py_ssize_t room, int64_t *keys_out, int64_t *ents_out)
+{
+    const double whole = HF_TWO_PI - HF_TWO_PI / (double)nb;
+    for (int pass = 0; pass < 2; pass++) {
+        Py_ssize_t total = 0;
+        for (Py_ssize_t r = 0; r < n; r++) {
+            const int64_t lv = level[r];
+            const double size = sizes[lv];
+            const int64_t i0 = hf_cell(floor((xy_lo[2 * r] - lo[0]) / size), nx[lv] - 1);
+            const int64_t j0 = hf_cell(floor((xy_lo[2 * r + 1] - lo[1]) / size), ny[lv] - 1);
+            const int64_t i1 = hf_cell(floor((xy_hi[2 * r] - lo[0]) / size), nx[lv] - 1);
+            const int64_t j1 = hf_cell(floor((xy_hi[2 * r + 1] - lo[1]) / size), ny[lv] - 1);
+            if (i1 < i0 || j1 < j0)
+                return -1;
+            const int full = (q3_hi[r] - q3_lo[r]) >= whole;
+            const int64_t b0 = hf_yaw_bin(q3_lo[r], nb);
+            int64_t count = 1;
+            if (!full) {
+                int64_t d = (hf_yaw_bin(q3_hi[r], nb) - b0) % nb;
+                count = (d < 0 ? d + nb : d) + 1;
+            }
+            const int64_t per = (i1 - i0 + 1) * (j1 - j0 + 1) * count;
+            if (pass == 1) {
+                int64_t *k = keys_out + total, *e = ents_out + total;
+                for (int64_t i = i0; i <= i1; i++)
+                    for (int64_t j = j0; j <= j1; j++) {
+                        const int64_t flat = i * ny[lv] + j;
+                        if (full) {
+                            *k++ = base[lv] + flat;
+                            *e++ = ents[r];
+                        } else {
+                            for (int64_t b = 0; b < count; b++) {
+                                *k++ = base[lv] + plain[lv] + flat * nb + (b0 + b) % nb;
+                                *e++ = ents[r];
+                            }
+                        }
+                    }
+            }
+            total += per;
+        }
+        if (pass == 1 || total > room)
+            return total;
+    }
+    return 0; /* not reached */
+}
+
 static PyObject *py_grid_keys(PyObject *self, PyObject *args)
 {
     PyObject *o[15];
@@ -1855,56 +1910,140 @@ static PyObject *py_grid_keys(PyObject *self, PyObject *args)
     }
     if (indices_ok(&B, level, n, 1, 0, L, "level", "a level 0 .. L - 1"))
         goto fail;
-    const double whole = HF_TWO_PI - HF_TWO_PI / (double)nb;
-    for (int pass = 0; pass < 2; pass++) {
-        Py_ssize_t total = 0;
-        for (Py_ssize_t r = 0; r < n; r++) {
-            const int64_t lv = level[r];
-            const double size = sizes[lv];
-            const int64_t i0 = hf_cell(floor((xy_lo[2 * r] - lo[0]) / size), nx[lv] - 1);
-            const int64_t j0 = hf_cell(floor((xy_lo[2 * r + 1] - lo[1]) / size), ny[lv] - 1);
-            const int64_t i1 = hf_cell(floor((xy_hi[2 * r] - lo[0]) / size), nx[lv] - 1);
-            const int64_t j1 = hf_cell(floor((xy_hi[2 * r + 1] - lo[1]) / size), ny[lv] - 1);
-            if (i1 < i0 || j1 < j0) {
-                bufs_release(&B);
-                return PyLong_FromLong(-1);
-            }
-            const int full = (q3_hi[r] - q3_lo[r]) >= whole;
-            const int64_t b0 = hf_yaw_bin(q3_lo[r], nb);
-            int64_t count = 1;
-            if (!full) {
-                int64_t d = (hf_yaw_bin(q3_hi[r], nb) - b0) % nb;
-                count = (d < 0 ? d + nb : d) + 1;
-            }
-            const int64_t per = (i1 - i0 + 1) * (j1 - j0 + 1) * count;
-            if (pass == 1) {
-                int64_t *k = keys_out + total, *e = ents_out + total;
-                for (int64_t i = i0; i <= i1; i++)
-                    for (int64_t j = j0; j <= j1; j++) {
-                        const int64_t flat = i * ny[lv] + j;
-                        if (full) {
-                            *k++ = base[lv] + flat;
-                            *e++ = ents[r];
-                        } else {
-                            for (int64_t b = 0; b < count; b++) {
-                                *k++ = base[lv] + plain[lv] + flat * nb + (b0 + b) % nb;
-                                *e++ = ents[r];
-                            }
-                        }
-                    }
-            }
-            total += per;
-        }
-        if (pass == 0 && total > room) {
-            bufs_release(&B);
-            return PyLong_FromSsize_t(total);
-        }
-        if (pass == 1) {
-            bufs_release(&B);
-            return PyLong_FromSsize_t(total);
-        }
-    }
+    const Py_ssize_t total = hf_grid_keys(n, ents, level, xy_lo, xy_hi, q3_lo, q3_hi, lo, sizes,
+                                          nx, ny, base, plain, nb, room, keys_out, ents_out);
+    bufs_release(&B);
+    return PyLong_FromSsize_t(total);
 fail:
+    bufs_release(&B);
+    return NULL;
+}
+
+/* region_keys(ids, bbox, s, tau, ref, cell, lo, sizes, nx, ny, base, plain, nb, keys_out,
+ * entries_out) -> count: CSpaceCache._index_regions' keys of the regions ids (n,) of the
+ * region store's columns bbox (N, 4), s, tau (N, 7) and ref (N, 3) (or (0, 3): boxes not
+ * shifted), in one call: each region's (q1, q2) box (bbox[:2] - ref[:2], bbox[2:] -
+ * ref[:2] with ref), its q3 range s[2] -/+ min(tau[2], pi), its level as
+ * _MultiGrid.insert_many computes it (ceil(log2(max(max(box size) / cell, 1))), clipped to
+ * [0, L - 1]), then grid_keys' expansion. The level is found by exact comparisons with
+ * the powers of two, which is what numpy's log2 gives wherever the value is not within
+ * 2^-40 (relative) of a power 2^k, 1 <= k <= L - 2, or not finite: there it returns -2
+ * (nothing written) and the caller takes numpy's path; -1: an inverted box (as
+ * grid_keys). At 1 the exact comparison gives level 0 iff the value is 1, as any log2
+ * with log2(1) = 0 and positive values above it does (the caller checks numpy's). */
+static PyObject *py_region_keys(PyObject *self, PyObject *args)
+{
+    PyObject *o[15];
+    Bufs B;
+    B.fn = "region_keys";
+    B.n = 0;
+    int64_t *ids, *nx, *ny, *base, *plain, *keys_out, *ents_out;
+    double *bbox, *s, *tau, *ref, *lo, *sizes, cell;
+    long long nb;
+    int64_t *level = NULL, *ents = NULL;
+    double *xy = NULL, *q3 = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOdOOOOOOLOO:region_keys", &o[0], &o[1], &o[2], &o[3],
+                          &o[4], &cell, &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &nb,
+                          &o[13], &o[14]))
+        return NULL;
+    TAKE(ids, o[0], "ids", 'q', 1, 0);
+    TAKE(bbox, o[1], "bbox", 'd', 2, 0);
+    TAKE(s, o[2], "s", 'd', 2, 0);
+    TAKE(tau, o[3], "tau", 'd', 2, 0);
+    TAKE(ref, o[4], "ref", 'd', 2, 0);
+    /* cell is a float, not a buffer: lo is buffer 5, ..., plain buffer 10 */
+    TAKE(lo, o[6], "lo", 'd', 1, 0);
+    TAKE(sizes, o[7], "sizes", 'd', 1, 0);
+    TAKE(nx, o[8], "nx", 'q', 1, 0);
+    TAKE(ny, o[9], "ny", 'q', 1, 0);
+    TAKE(base, o[10], "base", 'q', 1, 0);
+    TAKE(plain, o[11], "plain", 'q', 1, 0);
+    TAKE(keys_out, o[13], "keys_out", 'q', 1, 1);
+    TAKE(ents_out, o[14], "entries_out", 'q', 1, 1);
+    const Py_ssize_t n = dim(&B, 0, 0), N = dim(&B, 1, 0), L = dim(&B, 6, 0);
+    const Py_ssize_t room = dim(&B, 11, 0), nref = dim(&B, 4, 0);
+    if (SHAPE(1, "bbox", "(N, 4)", -1, 4) || SHAPE(2, "s", "(N, 7)", N, 7)
+        || SHAPE(3, "tau", "(N, 7)", N, 7) || SHAPE(5, "lo", "(2,)", 2)
+        || SHAPE(7, "nx", "(L,)", L) || SHAPE(8, "ny", "(L,)", L)
+        || SHAPE(9, "base", "(L,)", L) || SHAPE(10, "plain", "(L,)", L)
+        || SHAPE(12, "entries_out", "(k,) as keys_out", room))
+        goto fail;
+    if (nref != 0 && SHAPE(4, "ref", "(N, 3) or (0, 3)", N, 3))
+        goto fail;
+    if (nref == 0 && SHAPE(4, "ref", "(N, 3) or (0, 3)", 0, 3))
+        goto fail;
+    if (nb < 1 || L < 1 || !(cell > 0.0)) {
+        PyErr_Format(PyExc_ValueError, "region_keys(): nb and L must be >= 1 and cell > 0, "
+                     "got nb %lld, L %zd, cell %g", nb, L, cell);
+        goto fail;
+    }
+    if (indices_ok(&B, ids, n, 1, 0, N, "ids", "a row of the store"))
+        goto fail;
+    level = malloc((size_t)(n ? n : 1) * sizeof(int64_t));
+    ents = malloc((size_t)(n ? n : 1) * sizeof(int64_t));
+    xy = malloc((size_t)(n ? n : 1) * 4 * sizeof(double));
+    q3 = malloc((size_t)(n ? n : 1) * 2 * sizeof(double));
+    if (!level || !ents || !xy || !q3) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    /* rows [0, n) of xy: the low corners (x, y); rows [n, 2n): the high ones */
+    double *xy_lo = xy, *xy_hi = xy + 2 * n, *q3_lo = q3, *q3_hi = q3 + n;
+    Py_ssize_t total = -2;
+    for (Py_ssize_t k = 0; k < n; k++) {
+        const int64_t r = ids[k];
+        const double *bx = bbox + r * 4;
+        double x0 = bx[0], y0 = bx[1], x1 = bx[2], y1 = bx[3];
+        if (nref) {
+            const double *rf = ref + r * 3;
+            x0 = x0 - rf[0];
+            y0 = y0 - rf[1];
+            x1 = x1 - rf[0];
+            y1 = y1 - rf[1];
+        }
+        xy_lo[2 * k] = x0;
+        xy_lo[2 * k + 1] = y0;
+        xy_hi[2 * k] = x1;
+        xy_hi[2 * k + 1] = y1;
+        const double t3 = tau[r * 7 + 2], s3 = s[r * 7 + 2];
+        /* np.minimum(tau3, pi): NaN propagates */
+        const double half = isnan(t3) ? t3 : (t3 < HF_PI ? t3 : HF_PI);
+        q3_lo[k] = s3 - half;
+        q3_hi[k] = s3 + half;
+        ents[k] = r;
+        const double dx = x1 - x0, dy = y1 - y0;
+        if (!isfinite(dx) || !isfinite(dy))
+            goto numpy_level;
+        const double size = dx > dy ? dx : dy;
+        double v = size / cell;
+        if (!(v >= 1.0))
+            v = 1.0; /* np.maximum(v, 1.0), v not NaN here */
+        if (!isfinite(v))
+            goto numpy_level;
+        for (Py_ssize_t p = 1; p <= L - 2; p++) {
+            const double two = ldexp(1.0, (int)p);
+            if (fabs(v - two) <= two * 0x1p-40)
+                goto numpy_level;
+        }
+        int64_t lv = 0;
+        while (lv < L - 1 && v > ldexp(1.0, (int)lv))
+            lv++;
+        level[k] = lv;
+    }
+    total = hf_grid_keys(n, ents, level, xy_lo, xy_hi, q3_lo, q3_hi, lo, sizes, nx, ny, base,
+                         plain, nb, room, keys_out, ents_out);
+numpy_level:
+    free(level);
+    free(ents);
+    free(xy);
+    free(q3);
+    bufs_release(&B);
+    return PyLong_FromSsize_t(total);
+fail:
+    free(level);
+    free(ents);
+    free(xy);
+    free(q3);
     bufs_release(&B);
     return NULL;
 }
@@ -3186,6 +3325,11 @@ static PyMethodDef methods[] = {
      "grid_keys(entries, level, xy_lo, xy_hi, q3_lo, q3_hi, lo, sizes, nx, ny, base, plain, "
      "nb, keys_out, entries_out) -> count (-1: an inverted box): _MultiGrid.insert_many's "
      "keys, written when the outputs have room for all"},
+    {"region_keys", py_region_keys, METH_VARARGS,
+     "region_keys(ids, bbox, s, tau, ref, cell, lo, sizes, nx, ny, base, plain, nb, "
+     "keys_out, entries_out) -> count (-1: an inverted box, -2: a level for numpy): "
+     "CSpaceCache._index_regions' keys of store rows ids, written when the outputs have "
+     "room for all"},
     {"node_map", py_node_map, METH_NOARGS,
      "node_map() -> an empty map from an edge end's key (8 float64: q, t; bit for bit) "
      "to its certificate id"},

@@ -252,6 +252,14 @@ class _CSR:
 
 
 _GRID_VERSIONS = itertools.count(1)
+_NO_REF = np.zeros((0, 3))  # _MultiGrid.insert_rows without a reference position
+
+
+@functools.cache
+def _log2_exact_at_one() -> bool:
+    """Whether numpy's log2 gives exactly 0 at 1 (in its vector loops and their tails):
+    what ``_ckernels.region_keys``' level, found by comparisons, assumes there."""
+    return all(not np.log2(np.ones(n)).any() for n in (1, 3, 8, 17, 64))
 
 
 class _MultiGrid:
@@ -394,6 +402,42 @@ class _MultiGrid:
                         self.base[lv] + self.plain[lv] + flat * self.nb
                         + (b0[owner] + b) % self.nb)
         self._append_pending(keys.astype(np.int64), entries[owner].astype(np.int64))
+
+    def insert_rows(self, ids: np.ndarray, bbox, s, tau, ref=None) -> None:
+        """:meth:`insert_many` of region store rows ``ids`` (ascending int64), given by
+        the store's full columns ``bbox`` (N, 4), ``s``, ``tau`` (N, 7) and, for a moving
+        obstacle's grid, ``ref`` (N, 3): each row's box ``bbox[:2], bbox[2:]`` (less
+        ``ref[:2]``), its q3 range ``s[2] -/+ min(tau[2], pi)``.
+
+        One compiled call (``_ckernels.region_keys``: the box, range, level and keys of
+        each row with insert_many's operations) where it can; a batch with an inverted
+        box, or a level numpy's log2 must decide (a box size within 2^-40 of a power of
+        two cells, or not finite), takes the arrays to :meth:`insert_many`
+        (``tests/test_learning.py`` holds both to the reference)."""
+        if len(ids) == 0:
+            return
+        if _log2_exact_at_one():
+            from highfive.collision import _ckernels
+
+            args = (ids, bbox, s, tau, _NO_REF if ref is None else ref, float(self.cell),
+                    self.lo, self.sizes, self.nx, self.ny, self.base, self.plain, int(self.nb))
+            keys = np.empty(4 * self.nb * len(ids), np.int64)
+            ents = np.empty_like(keys)
+            count = _ckernels.region_keys(*args, keys, ents)
+            if count > len(keys):  # more keys than the first guess: the exact room
+                keys, ents = np.empty(count, np.int64), np.empty(count, np.int64)
+                count = _ckernels.region_keys(*args, keys, ents)
+            if count >= 0:
+                self._append_pending(keys[:count], ents[:count])
+                return
+        box = bbox[ids]
+        half = np.minimum(tau[ids, 2], math.pi)
+        s3 = s[ids, 2]
+        lo, hi = box[:, :2], box[:, 2:]
+        if ref is not None:
+            shift = ref[ids, :2]
+            lo, hi = lo - shift, hi - shift
+        self.insert_many(ids, lo, hi, s3 - half, s3 + half)
 
     def _append_pending(self, keys: np.ndarray, ents: np.ndarray) -> None:
         self._pend_keys.append(keys)
@@ -674,30 +718,24 @@ class CSpaceCache:
     def _index_regions(self, ids: np.ndarray) -> None:
         """Index regions ``ids`` (ascending): one insert into the static grid and one into
         each moving obstacle's grid (made in the order their first region comes), the
-        keys in the order of one :meth:`_index_region` per region."""
+        keys in the order of one :meth:`_index_region` per region
+        (:meth:`_MultiGrid.insert_rows` of the store's columns)."""
         R = self.regions
-        moving = R["moving"][ids]
+        cols = R.cols
+        ids = np.asarray(ids, dtype=np.int64)
+        moving = cols["moving"][ids]
         if moving.any():
             mids = ids[moving]
-            obst = R["obstacle"][mids]
+            obst = cols["obstacle"][mids]
             for oid in dict.fromkeys(obst.tolist()):
-                grid = self._moving_grid(oid)
-                sel = mids[obst == oid]
-                bbox = R["bbox"][sel]
                 # indexed relative to the obstacle's position when the region was learned
-                ref = R["ref"][sel, :2]
-                half = np.minimum(R["tau"][sel, 2], math.pi)
-                s3 = R["s"][sel, 2]
-                grid.insert_many(sel, bbox[:, :2] - ref, bbox[:, 2:] - ref, s3 - half,
-                                 s3 + half)
+                self._moving_grid(oid).insert_rows(mids[obst == oid], cols["bbox"],
+                                                   cols["s"], cols["tau"], cols["ref"])
             static = ids[~moving]
         else:
             static = ids
         if len(static):
-            bbox = R["bbox"][static]
-            half = np.minimum(R["tau"][static, 2], math.pi)
-            s3 = R["s"][static, 2]
-            self._grid.insert_many(static, bbox[:, :2], bbox[:, 2:], s3 - half, s3 + half)
+            self._grid.insert_rows(static, cols["bbox"], cols["s"], cols["tau"])
 
     def _moving_grid(self, oid: int) -> _MultiGrid:
         """The index of a moving obstacle's regions, in coordinates relative to it."""
@@ -878,7 +916,14 @@ class CSpaceCache:
             made = (R.buffers, np.empty((R.cap, 2)), 0)
         buffers, box, done = made
         if done < n:
-            box[done:n] = q4_interval(R.cols["s"][done:n, 3], R.cols["tau"][done:n, 3])
+            if n - done <= 8:  # a learning event's few rows: q4_interval's operations on floats
+                s4, tau4 = R.cols["s"][done:n, 3].tolist(), R.cols["tau"][done:n, 3].tolist()
+                for r, (s, t) in enumerate(zip(s4, tau4, strict=True), start=done):
+                    pad = Q4_PAD * (1.0 + abs(s) + t)
+                    box[r, 0] = (s - t) - pad
+                    box[r, 1] = (s + t) + pad
+            else:
+                box[done:n] = q4_interval(R.cols["s"][done:n, 3], R.cols["tau"][done:n, 3])
             made = (buffers, box, n)
         self.__dict__["_box"] = made
         return box[:n]
