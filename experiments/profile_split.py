@@ -4,6 +4,8 @@
     python experiments/profile_split.py --bounds [SCENARIO]  (the static bound alone)
     python experiments/profile_split.py --learning [SCENARIO] [EDGES] [alone]
                                                          (default: rooms 500, interleaved)
+    python experiments/profile_split.py --obstacle-only [SCENARIO] [EDGES] [alone]
+                                      (the same for the obstacle-only ``cached`` checker)
     python experiments/profile_split.py --scan [SCENARIO]  (the region scan alone)
 
 Plans mission 0 of SCENARIO (seed 0) PLANS times with ``cached-free`` (planner seeds
@@ -21,9 +23,11 @@ developer's tool for the README's profile table, not part of the package.
 checkers --free-space`` (seed 0): a fresh ``cached-free`` checker warmed as the benchmark
 warms it (20 000 configurations, 500 RRT-like edges, batches of 100 and 20), then EDGES
 fresh RRT-like edges between free training configurations in batches of 20, learning on,
-each batch after the exact checker's check of the same batch (the benchmark's
-interleaving; the exact checker's time is not in the table; ``alone``: without it). Per
-edge.
+each batch after the exact checker's check of the same batch and of its free edges
+alone (the benchmark's interleaving; the exact checker's times are not in the table, but
+printed above it, with the ratio, the obstacle-only ceiling and its share as ``bench
+checkers`` defines them; ``alone``: without them). Per edge. ``--obstacle-only``: the same
+for the obstacle-only ``cached`` checker (learning on, as in the benchmark).
 
 ``--scan``: the compiled region scan (``CSpaceCache.contains``) alone, best of 20, over the
 points of 500 fresh RRT-like edges, in an obstacle-only ``cached`` checker warmed as the
@@ -161,26 +165,42 @@ def scan_timing(scenario: str, edges: int = 500, repeats: int = 20) -> None:
           f"them outside their q4 bound; the scan {best / len(P) * 1e6:.2f} us per point")
 
 
-def learning_split(scenario: str, edges: int = 500, alone: bool = False) -> None:
-    """The step split of ``--learning`` (see the module docstring)."""
+def learning_split(scenario: str, edges: int = 500, alone: bool = False,
+                   name: str = "cached-free") -> None:
+    """The step split of ``--learning`` and ``--obstacle-only`` (see the module
+    docstring)."""
     from highfive.bench.common import batches
 
-    checker, exact, A, B = _warmed(scenario, "cached-free", edges)
+    checker, exact, A, B = _warmed(scenario, name, edges)
+    free = exact.are_edges_free(A, B)
     TIME.clear()
     CALLS.clear()
-    total = 0.0
+    total = exact_total = exact_free = 0.0
     for sl in batches(edges, 20):
         if not alone:
             _ON[0] = False
+            start = time.perf_counter()
             exact.are_edges_free(A[sl], B[sl])
+            exact_total += time.perf_counter() - start
+            keep = np.flatnonzero(free[sl]) + sl.start
+            start = time.perf_counter()
+            if len(keep):
+                exact.are_edges_free(A[keep], B[keep])
+            exact_free += time.perf_counter() - start
         _ON[0] = True
         start = time.perf_counter()
         checker.are_edges_free(A[sl], B[sl])
         total += time.perf_counter() - start
     steps = sum(TIME.values())
-    print(f"{scenario}: {edges} fresh edges with learning"
+    what = "with learning" if name == "cached-free" else f"with the {name!r} checker"
+    print(f"{scenario}: {edges} fresh edges {what}"
           f"{' (alone)' if alone else ' (after the exact check of each batch)'}, "
           f"{total / edges * 1e6:.1f} us per edge")
+    if not alone:
+        print(f"the exact checker on the same batches: {exact_total / edges * 1e6:.1f} us per "
+              f"edge, {exact_free / edges * 1e6:.1f} on their free edges alone (ratio "
+              f"{total / exact_total:.3f}, ceiling {1 - exact_free / exact_total:.3f}, share "
+              f"of the ceiling {(1 - total / exact_total) / (1 - exact_free / exact_total):.3f})")
     print(f"| step | share | us per edge | calls |\n|---|---|---|---|\n"
           f"| the rest (checker glue) | {100 * (total - steps) / total:.1f} % "
           f"| {(total - steps) / edges * 1e6:.1f} | |")
@@ -196,12 +216,13 @@ def main(argv: list[str]) -> int:
     if argv and argv[0] == "--scan":
         scan_timing(argv[1] if len(argv) > 1 else "rooms")
         return 0
-    if argv and argv[0] == "--learning":
+    if argv and argv[0] in ("--learning", "--obstacle-only"):
         for owner, name, label in STEPS:
             _wrap(owner, name, label)
         learning_split(argv[1] if len(argv) > 1 else "rooms",
                        int(argv[2]) if len(argv) > 2 else 500,
-                       len(argv) > 3 and argv[3] == "alone")
+                       len(argv) > 3 and argv[3] == "alone",
+                       "cached-free" if argv[0] == "--learning" else "cached")
         return 0
     scenario = argv[0] if argv else "rooms"
     plans = int(argv[1]) if len(argv) > 1 else 10
