@@ -997,3 +997,79 @@ def test_learning_goes_on_where_proofs_cannot_run(options, rooms_scenario, monke
     checker.are_configs_free(checker.space.sample(np.random.default_rng(2), 60))
     assert checker.stats["collision_proofs"] == 0 and checker._witnesses > 0
     assert after_edges > 0 and checker.cache.num_regions > after_edges
+
+
+def _rounds_reference(todo, edge_index, free, rounds, verdicts):
+    """_residue_rounds' point selection as it was written in numpy: the residue's ranks
+    and sizes, each round's points (pending, edge still free, the round's rank rule),
+    then the pending rest of the edges still free; ``verdicts(pick)`` marks edges
+    colliding between rounds."""
+    from highfive.collision.classical import run_starts
+
+    idx = np.flatnonzero(todo)
+    e = edge_index[idx]
+    group = np.flatnonzero(run_starts(e))
+    counts = np.diff(np.r_[group, len(idx)])
+    rank = np.arange(len(idx)) - np.repeat(group, counts)
+    size = np.repeat(counts, counts)
+    pending = np.ones(len(idx), dtype=bool)
+    out = []
+    for r in rounds:
+        sel = pending & free[e] & ((rank == size // 2) if r == "middle" else (rank % r == 0))
+        pick = idx[sel]
+        pending[sel] = False
+        verdicts(pick, free)
+        out.append((pick, idx[pending & free[e]]))
+    return out
+
+
+def test_residue_rounds_pick_the_points_of_the_numpy_rule():
+    """_ckernels.residue_ranks and residue_pick (CachedChecker._residue_rounds' point
+    selection) against the numpy rule they replace: random residues (empty, one point,
+    one edge, many edges of 1-30 points) with edges turning colliding between rounds;
+    edges out of order or out of range are refused."""
+    from highfive.collision import _ckernels as ck
+
+    rng = np.random.default_rng(5)
+    rounds = CachedChecker.RESIDUE_ROUNDS
+    compared = 0
+    for trial in range(400):
+        E = int(rng.integers(1, 12))
+        per = rng.integers(0, 31, E)
+        edge_index = np.repeat(np.arange(E), per).astype(np.int64)
+        m = len(edge_index)
+        todo = rng.uniform(size=m) < rng.choice([0.0, 0.2, 0.7, 1.0])
+        free0 = rng.uniform(size=E) < 0.8
+        kill = rng.integers(0, 1 << 30)
+
+        def verdicts(pick, free, kill=kill, edge_index=edge_index):
+            # a deterministic colliding verdict for some picked points' edges
+            for p in pick.tolist():
+                if (p * 2654435761 + kill) % 5 == 0:
+                    free[edge_index[p]] = False
+
+        free = free0.copy()
+        want = _rounds_reference(todo, edge_index, free, rounds, verdicts)
+        free = free0.copy()
+        buf = np.empty((4, m), dtype=np.int64)
+        k = ck.residue_ranks(todo, edge_index, buf[0], buf[1], buf[2])
+        assert k == int(todo.sum())
+        idx, rank, size, out = buf[0, :k], buf[1, :k], buf[2, :k], buf[3, :k]
+        pending = np.ones(k, dtype=bool)
+        for r, (w_pick, w_rest) in zip(rounds, want, strict=True):
+            c = ck.residue_pick(idx, rank, size, edge_index, free, pending,
+                                0 if r == "middle" else r, out)
+            pick = out[:c].copy()
+            assert np.array_equal(pick, w_pick), (trial, r)
+            verdicts(pick, free)
+            c = ck.residue_pick(idx, rank, size, edge_index, free, pending, -1, out)
+            assert np.array_equal(out[:c], w_rest), (trial, r)
+            compared += len(w_pick) + len(w_rest)
+    assert compared > 5000
+    buf = np.empty((4, 3), dtype=np.int64)
+    with pytest.raises(ValueError, match="non-decreasing"):
+        ck.residue_ranks(np.ones(3, bool), np.array([0, 2, 1]), buf[0], buf[1], buf[2])
+    k = ck.residue_ranks(np.ones(3, bool), np.array([0, 1, 5]), buf[0], buf[1], buf[2])
+    with pytest.raises(IndexError):
+        ck.residue_pick(buf[0, :k], buf[1, :k], buf[2, :k], np.array([0, 1, 5]),
+                        np.ones(2, bool), np.ones(k, bool), 1, buf[3, :k])

@@ -2048,6 +2048,112 @@ fail:
     return NULL;
 }
 
+/* residue_ranks(todo, edge_index, out_idx, out_rank, out_size) -> k: the residue of
+ * CachedChecker._residue_rounds: idx = the points where todo (m,) is set, in order;
+ * per point, its rank within its edge's residue (the run of equal edge_index[idx]) and
+ * that run's size. edge_index (m,) must be non-decreasing where todo is set (the points
+ * come edge after edge); the outputs have room for m. */
+static PyObject *py_residue_ranks(PyObject *self, PyObject *args)
+{
+    PyObject *o[5];
+    Bufs B;
+    B.fn = "residue_ranks";
+    B.n = 0;
+    if (!PyArg_ParseTuple(args, "OOOOO:residue_ranks", &o[0], &o[1], &o[2], &o[3], &o[4]))
+        return NULL;
+    const unsigned char *todo;
+    int64_t *edge_index, *idx, *rank, *size;
+    TAKE(todo, o[0], "todo", '?', 1, 0);
+    TAKE(edge_index, o[1], "edge_index", 'q', 1, 0);
+    TAKE(idx, o[2], "out_idx", 'q', 1, 1);
+    TAKE(rank, o[3], "out_rank", 'q', 1, 1);
+    TAKE(size, o[4], "out_size", 'q', 1, 1);
+    const Py_ssize_t m = dim(&B, 0, 0);
+    if (SHAPE(1, "edge_index", "(m,)", m) || SHAPE(2, "out_idx", "(m,)", m)
+        || SHAPE(3, "out_rank", "(m,)", m) || SHAPE(4, "out_size", "(m,)", m))
+        goto fail;
+    Py_ssize_t k = 0, start = 0;
+    for (Py_ssize_t i = 0; i < m; i++) {
+        if (!todo[i])
+            continue;
+        if (k > 0 && edge_index[i] != edge_index[idx[k - 1]]) {
+            if (edge_index[i] < edge_index[idx[k - 1]]) {
+                PyErr_SetString(PyExc_ValueError, "residue_ranks(): edge_index must be "
+                                "non-decreasing over the residue");
+                goto fail;
+            }
+            for (Py_ssize_t j = start; j < k; j++)
+                size[j] = k - start;
+            start = k;
+        }
+        idx[k] = i;
+        rank[k] = k - start;
+        k++;
+    }
+    for (Py_ssize_t j = start; j < k; j++)
+        size[j] = k - start;
+    bufs_release(&B);
+    return PyLong_FromSsize_t(k);
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
+/* residue_pick(idx, rank, size, edge_index, free, pending, every, out_pick) -> count: one
+ * round of CachedChecker._residue_rounds: the residue points (idx, rank, size (k,) of
+ * residue_ranks) still pending whose edge is still free (free[edge_index[idx]]) and that
+ * the round takes (every = 0: the middle one, rank == size // 2; else rank % every == 0),
+ * in order, written to out_pick (room for k) and no longer pending. every < 0: the
+ * pending points of the edges still free, not taken (the lookups after a round). */
+static PyObject *py_residue_pick(PyObject *self, PyObject *args)
+{
+    PyObject *o[8];
+    long long every;
+    Bufs B;
+    B.fn = "residue_pick";
+    B.n = 0;
+    if (!PyArg_ParseTuple(args, "OOOOOOLO:residue_pick", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &every, &o[7]))
+        return NULL;
+    int64_t *idx, *rank, *size, *edge_index, *pick;
+    const unsigned char *free_;
+    unsigned char *pending;
+    TAKE(idx, o[0], "idx", 'q', 1, 0);
+    TAKE(rank, o[1], "rank", 'q', 1, 0);
+    TAKE(size, o[2], "size", 'q', 1, 0);
+    TAKE(edge_index, o[3], "edge_index", 'q', 1, 0);
+    TAKE(free_, o[4], "free", '?', 1, 0);
+    TAKE(pending, o[5], "pending", '?', 1, every >= 0);
+    TAKE(pick, o[7], "out_pick", 'q', 1, 1);
+    const Py_ssize_t k = dim(&B, 0, 0), m = dim(&B, 3, 0), E = dim(&B, 4, 0);
+    if (SHAPE(1, "rank", "(k,)", k) || SHAPE(2, "size", "(k,)", k)
+        || SHAPE(5, "pending", "(k,)", k) || SHAPE(6, "out_pick", "(k,)", k))
+        goto fail;
+    if (indices_ok(&B, idx, k, 1, 0, m, "idx", "a point"))
+        goto fail;
+    Py_ssize_t count = 0;
+    for (Py_ssize_t j = 0; j < k; j++) {
+        const int64_t e = edge_index[idx[j]];
+        if (e < 0 || e >= E) {
+            PyErr_Format(PyExc_IndexError, "residue_pick(): edge %lld is out of range (0 .. "
+                         "%zd)", (long long)e, E - 1);
+            goto fail;
+        }
+        if (!pending[j] || !free_[e])
+            continue;
+        if (every == 0 ? rank[j] != size[j] / 2 : (every > 0 && rank[j] % every != 0))
+            continue;
+        pick[count++] = idx[j];
+        if (every >= 0)
+            pending[j] = 0;
+    }
+    bufs_release(&B);
+    return PyLong_FromSsize_t(count);
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
 /* ------------------------------------------------------------------------------------ */
 /* The edge ends' certificates by key (CachedChecker._end_certificates)                  */
 /* ------------------------------------------------------------------------------------ */
@@ -3330,6 +3436,12 @@ static PyMethodDef methods[] = {
      "keys_out, entries_out) -> count (-1: an inverted box, -2: a level for numpy): "
      "CSpaceCache._index_regions' keys of store rows ids, written when the outputs have "
      "room for all"},
+    {"residue_ranks", py_residue_ranks, METH_VARARGS,
+     "residue_ranks(todo, edge_index, out_idx, out_rank, out_size) -> k: the residue's "
+     "points, their ranks within their edge's residue and its size"},
+    {"residue_pick", py_residue_pick, METH_VARARGS,
+     "residue_pick(idx, rank, size, edge_index, free, pending, every, out_pick) -> count: "
+     "one residue round's points (every 0: the middle ones; < 0: the pending rest)"},
     {"node_map", py_node_map, METH_NOARGS,
      "node_map() -> an empty map from an edge end's key (8 float64: q, t; bit for bit) "
      "to its certificate id"},

@@ -1001,23 +1001,26 @@ class CachedChecker:
         decides such an edge without Drake. Verdicts are exact either way: a point in a
         region collides, and a free edge has every residue point checked by Drake.
         """
-        idx = np.flatnonzero(todo)
-        e = edge_index[idx]
-        group = np.flatnonzero(run_starts(e))
-        counts = np.empty(len(group), dtype=np.int64)  # np.diff(np.r_[group, len(idx)])
-        counts[:-1] = group[1:] - group[:-1]
-        counts[-1:] = len(idx) - group[-1:]
-        rank = np.arange(len(idx)) - np.repeat(group, counts)
-        size = np.repeat(counts, counts)
-        pending = np.ones(len(idx), dtype=bool)
+        from highfive.collision import _ckernels as ck
+
+        # the residue's points (idx), each one's rank in its edge's residue and that
+        # residue's size; a round's points are those pending of the edges still free that
+        # its rank rule takes, in order (_ckernels.residue_pick; tests/test_cached.py holds
+        # both to the numpy of the rule)
+        edge_index = np.ascontiguousarray(edge_index, dtype=np.int64)
+        buf = np.empty((4, len(todo)), dtype=np.int64)
+        k = ck.residue_ranks(np.ascontiguousarray(todo, dtype=bool), edge_index, buf[0],
+                             buf[1], buf[2])
+        idx, rank, size, out = buf[0, :k], buf[1, :k], buf[2, :k], buf[3, :k]
+        pending = np.ones(k, dtype=bool)
         proving = self.proves
         exact = self.exact
         for r in self.RESIDUE_ROUNDS:
-            sel = pending & free[e] & ((rank == size // 2) if r == "middle" else (rank % r == 0))
-            if not sel.any():
+            count = ck.residue_pick(idx, rank, size, edge_index, free, pending,
+                                    0 if r == "middle" else r, out)
+            if not count:
                 continue
-            pick = idx[sel]
-            pending[sel] = False
+            pick = out[:count].copy()
             if proving:
                 # proofs first (a region built at the point contains it); Drake decides
                 # the rest, and its collisions are not asked for witnesses: their regions
@@ -1043,10 +1046,10 @@ class CachedChecker:
                 first_bad = np.flatnonzero(run_starts(edge_index[bad]))
                 free[edge_index[bad]] = False
                 added = self.learn_collisions(points[bad[first_bad]], times[bad[first_bad]])
-            rest = pending & free[e]
-            if added and rest.any():
+            if added and (count := ck.residue_pick(idx, rank, size, edge_index, free, pending,
+                                                   -1, out)):
                 start = time.perf_counter()
-                look = idx[rest]
+                look = out[:count].copy()
                 hit, which = self.cache.contains(points[look], times[look], return_region=True)
                 if hit.any():
                     # one hit decides its edge (the first found, as in the edge pass);
