@@ -438,3 +438,95 @@ def test_own_member_is_the_region_test_at_the_witness(witnesses):
             assert got[linear].all()  # the witness is depth / 2 inside its own rows
         assert (got & out.planar).any() and (~got & out.planar & out.ok).any()
 
+
+
+def _prove_reference(checker, Q, t=0.0):
+    """prove_collisions' build and proof as they were written before prove_rows: the
+    gathered rows to build_rows, own_member, the first containing candidate of each
+    configuration, and the kept rows."""
+    from highfive.collision.cached import DEPTH_SHARE
+    from highfive.collision.classical import run_starts
+
+    qi, bi, ki, where, _ = checker.collision_candidates(Q, t)
+    rows = checker._obstacle_rows()
+    out = cregions.build_rows(bi, rows.kind[ki], rows.size[ki], rows.rpy[ki], where, Q[qi],
+                              mode=checker.mode, depth_share=DEPTH_SHARE)
+    inside = cregions.own_member(out)
+    hit = np.flatnonzero(inside)
+    first = np.zeros(len(qi), dtype=bool)
+    proved = np.zeros(len(Q), dtype=bool)
+    if len(hit):
+        first[hit[run_starts(qi[hit])]] = True
+        proved[qi[first]] = True
+    return (qi, bi, ki, where, rows), out, first | (out.ok & out.planar), proved
+
+
+@pytest.mark.parametrize("name", ["rooms", "arch", "missions"])
+def test_prove_rows_is_build_rows_then_own_member(request, name):
+    """cregions.prove_rows (CachedChecker.prove_collisions' build and proofs in one call)
+    gives the outputs, kept rows and proved configurations of build_rows of the gathered
+    rows, own_member and the first containing candidate per configuration, bit for bit:
+    on configurations near and in the scene's obstacles (at several times on missions,
+    whose obstacle moves), planar and linearised regions, proved and unproved ones."""
+    from highfive.collision.cached import DEPTH_SHARE, CachedChecker
+
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = CachedChecker(scenario, free_space=True)
+    rng = np.random.default_rng(3)
+    Q = checker.space.sample(rng, 4000)
+    Q = Q[~checker.exact.are_configs_free(Q)][:600]
+    kept = proved_total = 0
+    for t in ([0.0, 4.0, 11.5] if name == "missions" else [0.0]):
+        for sl in [slice(0, 1), slice(1, 4), slice(4, 60), slice(60, 600)]:
+            X = np.ascontiguousarray(Q[sl])
+            (qi, bi, ki, where, rows), want, want_keep, want_proved = _prove_reference(
+                checker, X, t)
+            got, keep, proved = cregions.prove_rows(qi, bi, ki, rows.kind, rows.size,
+                                                    rows.rpy, where, X, mode=checker.mode,
+                                                    depth_share=DEPTH_SHARE)
+            for field in cregions.Outputs.__slots__:
+                a, b = getattr(got, field), getattr(want, field)
+                ok = want.ok
+                if field in ("ok", "s"):
+                    np.testing.assert_array_equal(a, b, err_msg=field)
+                else:  # written only where a region was built, as build_regions writes
+                    assert np.array_equal(a[ok].view(np.uint8), b[ok].view(np.uint8)), field
+            np.testing.assert_array_equal(keep, want_keep)
+            np.testing.assert_array_equal(proved, want_proved)
+            kept += int(keep.sum())
+            proved_total += int(proved.sum())
+    assert kept > 20 and 0 < proved_total < len(Q) * (3 if name == "missions" else 1)
+
+
+def test_prove_rows_refuses_bad_rows(rooms_scenario):
+    """prove_rows refuses candidates out of order or range, obstacle rows without a shape
+    and non-finite inputs, as build_regions refuses its rows."""
+    from highfive.collision.cached import CachedChecker
+
+    checker = CachedChecker(rooms_scenario, free_space=True)
+    rows = checker._obstacle_rows()
+    Q = np.zeros((2, 7))
+    where = np.zeros((2, 3))
+    ki = np.array([int(np.flatnonzero(rows.kind >= 0)[0])] * 2)
+
+    bodies = np.zeros(2, np.int64)
+
+    def call(qi, ki=ki, kind=rows.kind, Q=Q, where=where):
+        return cregions.prove_rows(np.asarray(qi, np.int64), bodies, np.asarray(ki, np.int64),
+                                   kind, rows.size, rows.rpy, where, Q)
+
+    call([0, 1])
+    with pytest.raises(IndexError, match="out of order"):
+        call([1, 0])
+    with pytest.raises(IndexError, match="out of range"):
+        call([0, 2])
+    with pytest.raises(IndexError, match="ki"):
+        call([0, 1], ki=[0, len(rows.kind)])
+    bad_kind = rows.kind.copy()
+    bad_kind[ki[0]] = -1
+    with pytest.raises(ValueError, match="not a shape"):
+        call([0, 1], kind=bad_kind)
+    with pytest.raises(ValueError, match="finite"):
+        call([0, 1], Q=np.full((2, 7), np.nan))
+    with pytest.raises(ValueError, match="finite"):
+        call([0, 1], where=np.full((2, 3), np.inf))

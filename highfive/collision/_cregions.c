@@ -871,6 +871,36 @@ fail:
     return NULL;
 }
 
+/* own_member's test of one region (ok: it was built) */
+static int hf_own_member(int ok, const double *tau, const double *b, const double *c,
+                         double t_lo, double t_hi)
+{
+    int in = ok;
+    for (int j = 0; in && j < 7; j++)
+        in = 0.0 <= tau[j];
+    double lo = -INFINITY, hi = INFINITY;
+    for (int r = 0; in && r < HF_MAX_ROWS; r++) {
+        double br = b[r], cr = c[r];
+        if (br > 1e-12) {
+            double v = cr / br;
+            if (v < hi)
+                hi = v;
+        } else if (br < -1e-12) {
+            double v = cr / br;
+            if (v > lo)
+                lo = v;
+        } else if (!(cr >= 0.0)) {
+            in = 0;
+        }
+    }
+    if (in) {
+        lo = lo > t_lo ? lo : t_lo;
+        hi = hi < t_hi ? hi : t_hi;
+        in = lo <= hi;
+    }
+    return in;
+}
+
 /* own_member: out[i] = ok[i] and region i contains its own witness (dq = 0): every |0| <=
  * tau_j, and some t in [t_lo, t_hi] has b t <= c row-wise (regions.region_test at dq = 0:
  * the same bounds c / b on the rows with |b| > 1e-12, c >= 0 on the others). */
@@ -899,34 +929,139 @@ static PyObject *py_own_member(PyObject *self, PyObject *args)
         || SHAPE(4, "t_hi", "(n,)", n) || SHAPE(5, "ok", "(n,)", n)
         || SHAPE(6, "out", "(n,)", n))
         goto fail;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        int in = ok[i] != 0;
-        for (int j = 0; in && j < 7; j++)
-            in = 0.0 <= tau[7 * i + j];
-        double lo = -INFINITY, hi = INFINITY;
-        for (int r = 0; in && r < HF_MAX_ROWS; r++) {
-            double br = b[HF_MAX_ROWS * i + r], cr = c[HF_MAX_ROWS * i + r];
-            if (br > 1e-12) {
-                double v = cr / br;
-                if (v < hi)
-                    hi = v;
-            } else if (br < -1e-12) {
-                double v = cr / br;
-                if (v > lo)
-                    lo = v;
-            } else if (!(cr >= 0.0)) {
-                in = 0;
-            }
-        }
-        if (in) {
-            lo = lo > t_lo[i] ? lo : t_lo[i];
-            hi = hi < t_hi[i] ? hi : t_hi[i];
-            in = lo <= hi;
-        }
-        out[i] = (char)in;
-    }
+    for (Py_ssize_t i = 0; i < n; i++)
+        out[i] = (char)hf_own_member(ok[i] != 0, tau + 7 * i, b + HF_MAX_ROWS * i,
+                                     c + HF_MAX_ROWS * i, t_lo[i], t_hi[i]);
     bufs_release(&B);
     Py_RETURN_NONE;
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
+/* prove_rows(model, qi, bi, ki, kind, size, rpy, where, Q, mode, depth_share, out_s, ...,
+ * out_ok, out_keep, out_proved) -> the number of configurations proved:
+ * CachedChecker.prove_collisions' build of its candidates' regions and their proofs in one
+ * call. Candidate j is configuration qi[j] of Q (n, 7), body bi[j] and obstacle ki[j] of
+ * the obstacle rows kind (K,), size, rpy (K, 3), centred at where[j]: build_regions of
+ * the rows (body bi[j], kind[ki[j]], size[ki[j]], rpy[ki[j]], where[j], Q[qi[j]]) into the
+ * outputs (the same values and checks); then own_member of each; out_proved[q] (n,) is
+ * set where a candidate of configuration q contains its witness, and out_keep[j] where j
+ * is the first such of its configuration or a planar region built. The candidates of a
+ * configuration must be consecutive (qi non-decreasing). */
+static PyObject *py_prove_rows(PyObject *self, PyObject *args)
+{
+    PyObject *o[24];
+    int mode;
+    double depth_share;
+    Bufs B;
+    B.fn = "prove_rows";
+    B.n = 0;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOidOOOOOOOOOOOOO:prove_rows", &o[0], &o[1], &o[2],
+                          &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &mode, &depth_share,
+                          &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15], &o[16],
+                          &o[17], &o[18], &o[19], &o[20], &o[21]))
+        return NULL;
+    const double *model, *ksize, *krpy, *where, *Q;
+    const int64_t *qi, *bi, *ki, *kkind;
+    double *s, *tau, *A, *b, *c, *t_lo, *t_hi, *bbox;
+    int64_t *null_dim;
+    char *planar, *ok, *keep, *proved;
+    TAKE(model, o[0], "model", 'd', 1, 0);
+    TAKE(qi, o[1], "qi", 'q', 1, 0);
+    TAKE(bi, o[2], "bi", 'q', 1, 0);
+    TAKE(ki, o[3], "ki", 'q', 1, 0);
+    TAKE(kkind, o[4], "kind", 'q', 1, 0);
+    TAKE(ksize, o[5], "size", 'd', 2, 0);
+    TAKE(krpy, o[6], "rpy", 'd', 2, 0);
+    TAKE(where, o[7], "where", 'd', 2, 0);
+    TAKE(Q, o[8], "Q", 'd', 2, 0);
+    TAKE(s, o[9], "out_s", 'd', 2, 1);
+    TAKE(tau, o[10], "out_tau", 'd', 2, 1);
+    TAKE(A, o[11], "out_A", 'd', 3, 1);
+    TAKE(b, o[12], "out_b", 'd', 2, 1);
+    TAKE(c, o[13], "out_c", 'd', 2, 1);
+    TAKE(t_lo, o[14], "out_t_lo", 'd', 1, 1);
+    TAKE(t_hi, o[15], "out_t_hi", 'd', 1, 1);
+    TAKE(null_dim, o[16], "out_null_dim", 'q', 1, 1);
+    TAKE(bbox, o[17], "out_bbox", 'd', 2, 1);
+    TAKE(planar, o[18], "out_planar", '?', 1, 1);
+    TAKE(ok, o[19], "out_ok", '?', 1, 1);
+    TAKE(keep, o[20], "out_keep", '?', 1, 1);
+    TAKE(proved, o[21], "out_proved", '?', 1, 1);
+    const Py_ssize_t n = dim(&B, 1, 0), K = dim(&B, 4, 0), nq = dim(&B, 8, 0);
+    if (SHAPE(0, "model", "(HF_MODEL_LEN,)", HF_MODEL_LEN) || SHAPE(2, "bi", "(n,)", n)
+        || SHAPE(3, "ki", "(n,)", n) || SHAPE(5, "size", "(K, 3)", K, 3)
+        || SHAPE(6, "rpy", "(K, 3)", K, 3) || SHAPE(7, "where", "(n, 3)", n, 3)
+        || SHAPE(8, "Q", "(nq, 7)", -1, 7) || SHAPE(9, "out_s", "(n, 7)", n, 7)
+        || SHAPE(10, "out_tau", "(n, 7)", n, 7)
+        || SHAPE(11, "out_A", "(n, MAX_ROWS, 7)", n, HF_MAX_ROWS, 7)
+        || SHAPE(12, "out_b", "(n, MAX_ROWS)", n, HF_MAX_ROWS)
+        || SHAPE(13, "out_c", "(n, MAX_ROWS)", n, HF_MAX_ROWS)
+        || SHAPE(14, "out_t_lo", "(n,)", n) || SHAPE(15, "out_t_hi", "(n,)", n)
+        || SHAPE(16, "out_null_dim", "(n,)", n) || SHAPE(17, "out_bbox", "(n, 4)", n, 4)
+        || SHAPE(18, "out_planar", "(n,)", n) || SHAPE(19, "out_ok", "(n,)", n)
+        || SHAPE(20, "out_keep", "(n,)", n) || SHAPE(21, "out_proved", "(nq,)", nq))
+        goto fail;
+    if (mode != HF_CERTIFIED && mode != HF_SEED) {
+        PyErr_Format(PyExc_ValueError, "prove_rows(): mode must be %d (certified) or %d "
+                     "(seed), got %d", HF_CERTIFIED, HF_SEED, mode);
+        goto fail;
+    }
+    if (!(depth_share > 0.0 && depth_share <= 1.0)) {
+        PyErr_Format(PyExc_ValueError, "prove_rows(): depth_share must be in (0, 1]");
+        goto fail;
+    }
+    if (model_ok(&B, model) || finite_ok(&B, where, 3 * n, "where"))
+        goto fail;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        if (qi[j] < 0 || qi[j] >= nq || (j && qi[j] < qi[j - 1])) {
+            PyErr_Format(PyExc_IndexError, "prove_rows(): qi[%zd] = %lld is out of range or "
+                         "out of order (0 <= qi < %zd, non-decreasing)", j, (long long)qi[j],
+                         nq);
+            goto fail;
+        }
+        if (bi[j] < 0 || bi[j] >= HF_NBODIES || ki[j] < 0 || ki[j] >= K) {
+            PyErr_Format(PyExc_IndexError, "prove_rows(): bi[%zd] = %lld or ki[%zd] = %lld "
+                         "is out of range (0 <= bi < %d, 0 <= ki < %zd)", j,
+                         (long long)bi[j], j, (long long)ki[j], HF_NBODIES, K);
+            goto fail;
+        }
+        const int64_t kd = kkind[ki[j]];
+        if (kd != HF_BOX && kd != HF_SPHERE && kd != HF_CYLINDER) {
+            PyErr_Format(PyExc_ValueError, "prove_rows(): kind[%lld] = %lld is not a shape "
+                         "(%d box, %d sphere, %d cylinder)", (long long)ki[j], (long long)kd,
+                         HF_BOX, HF_SPHERE, HF_CYLINDER);
+            goto fail;
+        }
+        /* build_regions' checks of the rows it would be given */
+        if (finite_ok(&B, ksize + 3 * ki[j], 3, "size")
+            || finite_ok(&B, krpy + 3 * ki[j], 3, "rpy")
+            || finite_ok(&B, Q + 7 * qi[j], 7, "S"))
+            goto fail;
+    }
+    memset(proved, 0, (size_t)nq);
+    Py_ssize_t nproved = 0;
+    int64_t last_proved = -1;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        Out out = {s + 7 * j, tau + 7 * j, A + HF_MAX_ROWS * 7 * j, b + HF_MAX_ROWS * j,
+                   c + HF_MAX_ROWS * j, t_lo + j, t_hi + j, bbox + 4 * j, null_dim + j,
+                   planar + j};
+        const int64_t k = ki[j];
+        ok[j] = (char)hf_build(model, (int)bi[j], (int)kkind[k], ksize + 3 * k, krpy + 3 * k,
+                               where + 3 * j, Q + 7 * qi[j], mode, depth_share, &out);
+        const int in = hf_own_member(ok[j] != 0, tau + 7 * j, b + HF_MAX_ROWS * j,
+                                     c + HF_MAX_ROWS * j, t_lo[j], t_hi[j]);
+        const int first = in && qi[j] != last_proved;
+        if (first) {
+            last_proved = qi[j];
+            proved[qi[j]] = 1;
+            nproved++;
+        }
+        keep[j] = (char)(first || (ok[j] && planar[j]));
+    }
+    bufs_release(&B);
+    return PyLong_FromSsize_t(nproved);
 fail:
     bufs_release(&B);
     return NULL;
@@ -936,6 +1071,11 @@ static PyMethodDef methods[] = {
     {"own_member", py_own_member, METH_VARARGS,
      "own_member(tau, b, c, t_lo, t_hi, ok, out): out[i] = ok[i] and region i contains its "
      "witness"},
+    {"prove_rows", py_prove_rows, METH_VARARGS,
+     "prove_rows(model, qi, bi, ki, kind, size, rpy, where, Q, mode, depth_share, out_s, "
+     "out_tau, out_A, out_b, out_c, out_t_lo, out_t_hi, out_null_dim, out_bbox, out_planar, "
+     "out_ok, out_keep, out_proved) -> configurations proved: the candidates' regions and "
+     "their collision proofs (see CachedChecker.prove_collisions)"},
     {"build_regions", py_build_regions, METH_VARARGS,
      "build_regions(model, body, kind, size, rpy, pos, S, mode, depth_share, out_s, out_tau, "
      "out_A, out_b, out_c, out_t_lo, out_t_hi, out_null_dim, out_bbox, out_planar, out_ok) "

@@ -425,20 +425,15 @@ class CachedChecker:
         start = time.perf_counter()
         rows = self._obstacle_rows()
         K = len(self.bound.static)
-        arrays = cregions.build_rows(bi, rows.kind[ki], rows.size[ki], rows.rpy[ki], where,
-                                     Q[qi], mode=self.mode, depth_share=DEPTH_SHARE)
-        inside = cregions.own_member(arrays)
-        # the first containing candidate of each configuration
-        hit = np.flatnonzero(inside)
-        first = np.zeros(len(qi), dtype=bool)
+        # the candidates' regions, and per configuration the first that contains it
+        # (candidates come smallest capsule bound first); kept: each proved
+        # configuration's region, and every planar region built (the polygon does not
+        # depend on its witness: the one a Drake witness of that pair would give, once
+        # per (body, obstacle), whether or not it contains q)
+        arrays, keep, proved = cregions.prove_rows(qi, bi, ki, rows.kind, rows.size, rows.rpy,
+                                                   where, Q, mode=self.mode,
+                                                   depth_share=DEPTH_SHARE)
         added = 0
-        if len(hit):
-            first[hit[run_starts(qi[hit])]] = True
-            proved[qi[first]] = True
-        # kept: each proved configuration's region, and every planar region built (the
-        # polygon does not depend on its witness: the one a Drake witness of that pair
-        # would give, once per (body, obstacle), whether or not it contains q)
-        keep = first | (arrays.ok & arrays.planar)
         if self.learn and keep.any():
             arrays.ok[:] = keep
             obstacle = [rows.names[k] for k in ki.tolist()]

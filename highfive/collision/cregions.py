@@ -208,6 +208,25 @@ def build_rows(body, kind, size, rpy, pos, S, *, mode: str = "certified",
     return out
 
 
+def prove_rows(qi, bi, ki, kind, size, rpy, where, Q, *, mode: str = "certified",
+               depth_share: float = 0.5) -> tuple[Outputs, np.ndarray, np.ndarray]:
+    """The regions of candidates j = (configuration ``qi[j]`` of Q, body ``bi[j]``,
+    obstacle row ``ki[j]`` of ``kind``, ``size``, ``rpy``, centred at ``where[j]``) and
+    their collision proofs, in one call: :func:`build_rows` of the gathered rows, then
+    :func:`own_member`. Returns the outputs, ``keep`` (n,): j is the first candidate of its
+    configuration whose region contains it, or a planar region built; and ``proved``
+    (len(Q),): a configuration some candidate's region contains. The candidates of a
+    configuration must be consecutive (``qi`` non-decreasing); all arrays C-contiguous,
+    int64 / float64."""
+    n = len(qi)
+    out = Outputs(n)
+    keep = _empty(n, _BOOL)
+    proved = _empty(len(Q), _BOOL)
+    _c.prove_rows(_MODEL, qi, bi, ki, kind, size, rpy, where, Q, _mode(mode),
+                  float(depth_share), *out.args(), keep, proved)
+    return out, keep, proved
+
+
 def own_member(out: Outputs) -> np.ndarray:
     """(n,) bool: region i is built (``ok``) and contains its own witness (the membership
     test of :func:`regions.region_test` at dq = 0)."""
