@@ -197,10 +197,12 @@ def learning_split(scenario: str, edges: int = 500, alone: bool = False,
           f"{' (alone)' if alone else ' (after the exact check of each batch)'}, "
           f"{total / edges * 1e6:.1f} us per edge")
     if not alone:
+        ceiling = 1 - exact_free / exact_total
+        share = (f", share of the ceiling {(1 - total / exact_total) / ceiling:.3f}"
+                 if name == "cached" else "")
         print(f"the exact checker on the same batches: {exact_total / edges * 1e6:.1f} us per "
               f"edge, {exact_free / edges * 1e6:.1f} on their free edges alone (ratio "
-              f"{total / exact_total:.3f}, ceiling {1 - exact_free / exact_total:.3f}, share "
-              f"of the ceiling {(1 - total / exact_total) / (1 - exact_free / exact_total):.3f})")
+              f"{total / exact_total:.3f}, ceiling {ceiling:.3f}{share})")
     print(f"| step | share | us per edge | calls |\n|---|---|---|---|\n"
           f"| the rest (checker glue) | {100 * (total - steps) / total:.1f} % "
           f"| {(total - steps) / edges * 1e6:.1f} | |")
