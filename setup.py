@@ -3,6 +3,7 @@
 import hashlib
 from pathlib import Path
 
+import numpy
 from setuptools import Extension, setup
 
 SOURCE = "highfive/collision/_ckernels.c"
@@ -18,6 +19,7 @@ REGIONS_SHA = hashlib.sha256((Path(__file__).parent / REGIONS_SOURCE).read_bytes
 setup(ext_modules=[Extension(
     "highfive.collision._ckernels", sources=[SOURCE],
     define_macros=[("HF_SOURCE_SHA256", f'"{SHA}"')],
+    include_dirs=[numpy.get_include()],
     # no -ffast-math: it breaks the soundness arguments (see the source's header);
     # -fno-strict-aliasing: the node map compares and hashes keys of doubles as 64-bit words
     extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno",
@@ -25,11 +27,13 @@ setup(ext_modules=[Extension(
 ), Extension(
     "highfive.planning._cnear", sources=[NEAR_SOURCE],
     define_macros=[("HF_SOURCE_SHA256", f'"{NEAR_SHA}"')],
+    include_dirs=[numpy.get_include()],
     # no -ffast-math: the planner's distances must keep numpy's bits (see the source)
     extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno"],
 ), Extension(
     "highfive.collision._cregions", sources=[REGIONS_SOURCE],
     define_macros=[("HF_SOURCE_SHA256", f'"{REGIONS_SHA}"')],
+    include_dirs=[numpy.get_include()],
     # no -ffast-math: the regions must keep the Python code's bits (see the source)
     extra_compile_args=["-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno"],
 )])

@@ -875,3 +875,54 @@ def test_node_map_is_a_dict_of_the_keys_bytes():
         _ckernels.node_map_lookup(m, np.zeros((2, 7)), ids[:2], first[:2])
     with pytest.raises(IndexError, match="rows"):
         _ckernels.node_map_store(m, X[:2], np.array([2]), np.array([0]))
+
+
+def test_numpy_arrays_and_other_buffers_are_read_alike():
+    """The extensions read numpy arrays through numpy's C API and any other buffer through
+    the buffer protocol: the same results for an array and a memoryview of the same data
+    (env_bounds, csr_build with its writable outputs, _cregions' own_member; _cnear's
+    strided rows are held to numpy in tests/test_near.py); what the protocol refuses is
+    still refused with its message (a byte-swapped, strided, read-only output, other-dtype
+    or other-rank array)."""
+    from highfive.collision import _cregions, cregions
+
+    args = _env_args()
+    want = ckernels.env_bounds(*args)
+    viewed = [memoryview(a) if isinstance(a, np.ndarray) else a for a in args]
+    out = np.empty_like(want)
+    _ckernels.env_bounds(*viewed, memoryview(out))
+    identical(out, want, "env_bounds through memoryviews")
+    rng = np.random.default_rng(3)
+    keys = rng.integers(0, 50, 200)
+    ents = np.arange(200)
+    start, k_out, e_out = np.zeros(51, np.int64), np.empty(200, np.int64), np.empty(200, np.int64)
+    _ckernels.csr_build(keys, ents, start, k_out, e_out)
+    start2, k2, e2 = np.zeros(51, np.int64), np.empty(200, np.int64), np.empty(200, np.int64)
+    _ckernels.csr_build(memoryview(keys), memoryview(ents), memoryview(start2), memoryview(k2),
+                        memoryview(e2))
+    for a, b in ((start, start2), (k_out, k2), (e_out, e2)):
+        identical(a, b, "csr_build through memoryviews")
+    # _cregions: own_member of the same outputs, as arrays and as memoryviews
+    out = cregions.Outputs(3)
+    out.tau[:] = rng.uniform(0, 1, (3, 7))
+    out.b[:], out.c[:] = rng.normal(size=out.b.shape), rng.uniform(0, 1, out.c.shape)
+    out.t_lo[:], out.t_hi[:], out.ok[:] = -1.0, 1.0, True
+    inside = cregions.own_member(out)
+    got = np.empty(3, bool)
+    _cregions.own_member(*(memoryview(a) for a in (out.tau, out.b, out.c, out.t_lo, out.t_hi,
+                                                   out.ok)), memoryview(got))
+    identical(got, inside, "own_member through memoryviews")
+    # refused as before
+    swapped = args[0].astype(">f8")
+    with pytest.raises(TypeError, match="P0 must have dtype float64"):
+        _ckernels.env_bounds(swapped, *args[1:], np.empty_like(want))
+    readonly = np.empty_like(want)
+    readonly.setflags(write=False)
+    with pytest.raises(ValueError, match="out must be a C-contiguous, writable float64"):
+        _ckernels.env_bounds(*args, readonly)
+    with pytest.raises(ValueError, match="must be a C-contiguous"):
+        _ckernels.env_bounds(*args, np.empty((want.shape[0], 2 * want.shape[1]))[:, ::2])
+    with pytest.raises(TypeError, match="must have dtype float64"):
+        _ckernels.env_bounds(*args, np.empty(want.shape, np.float32))
+    with pytest.raises(ValueError, match="must be 2-dimensional"):
+        _ckernels.env_bounds(*args, np.empty(want.size))

@@ -63,6 +63,10 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
+/* take() hands numpy's dimensions and strides out as Py_ssize_t */
+typedef char hf_npy_intp_is_py_ssize_t[sizeof(npy_intp) == sizeof(Py_ssize_t) ? 1 : -1];
 
 #include <math.h>
 #include <stdint.h>
@@ -662,6 +666,34 @@ static void *take(Bufs *B, PyObject *obj, const char *name, char kind, int ndim,
         return NULL;
     }
     Py_buffer *v = &B->v[B->n];
+    if (PyArray_Check(obj)) {
+        /* a numpy array that is what the buffer protocol would accept, read through
+         * numpy's C API: a few nanoseconds instead of the ~70 of a buffer request and
+         * release. Any other array or object takes the buffer protocol, with its checks
+         * and messages. */
+        PyArrayObject *a = (PyArrayObject *)obj;
+        const int t = PyArray_TYPE(a);
+        const int type_ok = kind == 'd' ? t == NPY_DOUBLE
+                            : kind == 'q' ? (t == NPY_LONG || t == NPY_LONGLONG)
+                                                && PyArray_ITEMSIZE(a) == 8
+                                          : t == NPY_BOOL;
+        if (type_ok && PyArray_ISNOTSWAPPED(a) && PyArray_IS_C_CONTIGUOUS(a)
+            && (!writable || PyArray_ISWRITEABLE(a)) && PyArray_NDIM(a) == ndim) {
+            v->buf = PyArray_DATA(a);
+            v->obj = NULL; /* nothing to release */
+            v->len = PyArray_NBYTES(a);
+            v->itemsize = PyArray_ITEMSIZE(a);
+            v->readonly = !PyArray_ISWRITEABLE(a);
+            v->ndim = ndim;
+            v->format = kind == 'd' ? "d" : kind == 'q' ? "q" : "?";
+            v->shape = (Py_ssize_t *)PyArray_DIMS(a);
+            v->strides = (Py_ssize_t *)PyArray_STRIDES(a);
+            v->suboffsets = NULL;
+            v->internal = NULL;
+            B->n++;
+            return v->buf ? v->buf : (void *)B;
+        }
+    }
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(obj, v, flags) < 0) {
         PyObject *type, *value, *tb;
@@ -1094,6 +1126,7 @@ static struct PyModuleDef moduledef = {
 
 PyMODINIT_FUNC PyInit__cregions(void)
 {
+    import_array(); /* numpy's C API (take's arrays), or NULL with numpy's error */
     PyObject *m = PyModule_Create(&moduledef);
     if (!m)
         return NULL;

@@ -56,6 +56,10 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
+/* take() hands numpy's dimensions and strides out as Py_ssize_t */
+typedef char hf_npy_intp_is_py_ssize_t[sizeof(npy_intp) == sizeof(Py_ssize_t) ? 1 : -1];
 
 #include <math.h>
 #include <stdint.h>
@@ -606,6 +610,36 @@ static int take(Bufs *B, PyObject *obj, const char *name, char kind, int ndim, i
                 int strided)
 {
     Py_buffer *v = &B->v[B->n];
+    if (PyArray_Check(obj)) {
+        /* a numpy array that is what the buffer protocol would accept, read through
+         * numpy's C API: a few nanoseconds instead of the ~70 of a buffer request and
+         * release. Any other array or object takes the buffer protocol, with its checks
+         * and messages. */
+        PyArrayObject *a = (PyArrayObject *)obj;
+        const int t = PyArray_TYPE(a);
+        const int type_ok = kind == 'd' ? t == NPY_DOUBLE
+                            : kind == 'q' ? (t == NPY_LONG || t == NPY_LONGLONG)
+                                                && PyArray_ITEMSIZE(a) == 8
+                                          : t == NPY_BOOL;
+        if (type_ok && PyArray_ISNOTSWAPPED(a) && (strided ? (PyArray_STRIDES(a)[0] % 8 == 0
+                                    && (ndim < 2 || PyArray_STRIDES(a)[1] % 8 == 0))
+                         : PyArray_IS_C_CONTIGUOUS(a))
+            && (!writable || PyArray_ISWRITEABLE(a)) && PyArray_NDIM(a) == ndim) {
+            v->buf = PyArray_DATA(a);
+            v->obj = NULL; /* nothing to release */
+            v->len = PyArray_NBYTES(a);
+            v->itemsize = PyArray_ITEMSIZE(a);
+            v->readonly = !PyArray_ISWRITEABLE(a);
+            v->ndim = ndim;
+            v->format = kind == 'd' ? "d" : kind == 'q' ? "q" : "?";
+            v->shape = (Py_ssize_t *)PyArray_DIMS(a);
+            v->strides = (Py_ssize_t *)PyArray_STRIDES(a);
+            v->suboffsets = NULL;
+            v->internal = NULL;
+            B->n++;
+            return B->n - 1;
+        }
+    }
     int flags = PyBUF_FORMAT | (strided ? PyBUF_STRIDES : PyBUF_C_CONTIGUOUS)
                 | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(obj, v, flags) < 0) {
@@ -1200,6 +1234,7 @@ static struct PyModuleDef moduledef = {
 
 PyMODINIT_FUNC PyInit__cnear(void)
 {
+    import_array(); /* numpy's C API (take's arrays), or NULL with numpy's error */
     have_fma = hf_have_fma();
     have_avx512 = have_fma && hf_have_avx512() && !getenv("HIGHFIVE_CNEAR_NO_AVX512");
     PyObject *m = PyModule_Create(&moduledef);
