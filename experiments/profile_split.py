@@ -7,6 +7,7 @@
     python experiments/profile_split.py --obstacle-only [SCENARIO] [EDGES] [alone]
                                       (the same for the obstacle-only ``cached`` checker)
     python experiments/profile_split.py --scan [SCENARIO]  (the region scan alone)
+    python experiments/profile_split.py --fixed [SCENARIO]  (one edge check's fixed cost)
 
 Plans mission 0 of SCENARIO (seed 0) PLANS times with ``cached-free`` (planner seeds
 0..PLANS-1, a fresh checker each, first solution), with wrappers that time the checker's
@@ -28,6 +29,11 @@ alone (the benchmark's interleaving; the exact checker's times are not in the ta
 printed above it, with the ratio, the obstacle-only ceiling and its share as ``bench
 checkers`` defines them; ``alone``: without them). Per edge. ``--obstacle-only``: the same
 for the obstacle-only ``cached`` checker (learning on, as in the benchmark).
+
+``--fixed``: the fixed cost of one ``cached-free`` edge check, after one plan of mission 0
+(seed 0) warmed the checker: a 0.01 m edge from the start configuration (its two ends
+certified, two points), best of 5 x 20 000 calls of ``are_edges_free`` and of the fused C
+call alone (``ckernels.edge_pass_fused`` with its wrapper).
 
 ``--scan``: the compiled region scan (``CSpaceCache.contains``) alone, best of 20, over the
 points of 500 fresh RRT-like edges, in an obstacle-only ``cached`` checker warmed as the
@@ -211,9 +217,47 @@ def learning_split(scenario: str, edges: int = 500, alone: bool = False,
               f"| {CALLS[label]} |")
 
 
+def fixed_cost(scenario: str, calls: int = 20000, repeats: int = 5) -> None:
+    """``--fixed`` (see the module docstring)."""
+    problem = load_problem(scenario, 0, "cached-free")
+    checker = problem.new_checker("cached-free")
+    planner = problem.planner(RRTStarOptions(time_limit_s=60.0, anytime=False),
+                              checker=checker)
+    start = np.asarray(problem.scenario.robot.start, float)
+    planner.plan(start, problem.goals(0, np.random.default_rng(0), 6),
+                 np.random.default_rng(0), seed=0)
+    A = start[None].copy()
+    B = A.copy()
+    B[0, 0] += 0.01
+    checker.are_edges_free(A, B)
+    cache = checker.cache
+    t = np.zeros(1)
+
+    def fused():
+        ckernels.edge_pass_fused(checker._pass_scene(), A, B, t, t, checker._node_map(),
+                                 cache.cert_columns(), cache.certs.n, cache.max_certificates,
+                                 cache._clock, checker.advance_stride, cache.region_tables(),
+                                 checker.REGION_STRIDE, checker.MARCH)
+
+    def best(fn) -> float:
+        out = np.inf
+        for _ in range(repeats):
+            begin = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            out = min(out, (time.perf_counter() - begin) / calls)
+        return out * 1e6
+
+    print(f"{scenario}: one tiny edge check {best(lambda: checker.are_edges_free(A, B)):.1f} "
+          f"us; the fused C call with its wrapper {best(fused):.1f} us")
+
+
 def main(argv: list[str]) -> int:
     if argv and argv[0] == "--bounds":
         bound_timing(argv[1] if len(argv) > 1 else "rooms")
+        return 0
+    if argv and argv[0] == "--fixed":
+        fixed_cost(argv[1] if len(argv) > 1 else "rooms")
         return 0
     if argv and argv[0] == "--scan":
         scan_timing(argv[1] if len(argv) > 1 else "rooms")
