@@ -1070,6 +1070,8 @@ def test_residue_rounds_pick_the_points_of_the_numpy_rule():
     with pytest.raises(ValueError, match="non-decreasing"):
         ck.residue_ranks(np.ones(3, bool), np.array([0, 2, 1]), buf[0], buf[1], buf[2])
     k = ck.residue_ranks(np.ones(3, bool), np.array([0, 1, 5]), buf[0], buf[1], buf[2])
+    pending = np.ones(k, bool)
     with pytest.raises(IndexError):
         ck.residue_pick(buf[0, :k], buf[1, :k], buf[2, :k], np.array([0, 1, 5]),
-                        np.ones(2, bool), np.ones(k, bool), 1, buf[3, :k])
+                        np.ones(2, bool), pending, 1, buf[3, :k])
+    assert pending.all()  # nothing taken before the refusal

@@ -498,6 +498,23 @@ def test_region_keys_refuses_the_levels_numpy_decides(cell):
     with pytest.raises(IndexError):
         region_keys(grid, np.array([3], np.int64), np.zeros((2, 4)), np.zeros((2, 7)),
                     np.zeros((2, 7)), None, 8)
+    with pytest.raises(ValueError, match=r"cell > 0, got nb 8, L \d+, cell 0.0"):
+        from highfive.collision import _ckernels
+
+        _ckernels.region_keys(np.zeros(0, np.int64), np.zeros((1, 4)), np.zeros((1, 7)),
+                              np.zeros((1, 7)), np.zeros((0, 3)), 0.0, grid.lo, grid.sizes,
+                              grid.nx, grid.ny, grid.base, grid.plain, 8,
+                              np.empty(1, np.int64), np.empty(1, np.int64))
+
+
+def test_index_regions_refuses_rows_past_the_store(rooms_scenario):
+    """CSpaceCache._index_regions hands insert_rows views of the stored rows only: an id
+    at or past the store's count (a row of its capacity not yet written) is an
+    IndexError, as indexing the store's rows was."""
+    cache = CachedChecker(rooms_scenario).cache
+    assert cache.regions.n == 0 and cache.regions.cap > 1
+    with pytest.raises(IndexError):
+        cache._index_regions(np.array([0]))
 
 
 def test_csr_build_is_a_stable_sort_with_key_starts():

@@ -1961,8 +1961,9 @@ fail:
  * the powers of two, which is what numpy's log2 gives wherever the value is not within
  * 2^-40 (relative) of a power 2^k, 1 <= k <= L - 2, or not finite: there it returns -2
  * (nothing written) and the caller takes numpy's path; -1: an inverted box (as
- * grid_keys). At 1 the exact comparison gives level 0 iff the value is 1, as any log2
- * with log2(1) = 0 and positive values above it does (the caller checks numpy's). */
+ * grid_keys). At 1 the exact comparison gives level 0 iff the value is 1, as a log2 does
+ * that gives log2(1) = 0 (the caller checks numpy's once) and a positive value above 1
+ * (log2(1 + 2^-52) is about 3.2e-16, far above the error of a faithful log2 there). */
 static PyObject *py_region_keys(PyObject *self, PyObject *args)
 {
     PyObject *o[15];
@@ -2005,8 +2006,10 @@ static PyObject *py_region_keys(PyObject *self, PyObject *args)
     if (nref == 0 && SHAPE(4, "ref", "(N, 3) or (0, 3)", 0, 3))
         goto fail;
     if (nb < 1 || L < 1 || !(cell > 0.0)) {
+        PyObject *v = PyFloat_FromDouble(cell); /* (PyErr_Format has no %g) */
         PyErr_Format(PyExc_ValueError, "region_keys(): nb and L must be >= 1 and cell > 0, "
-                     "got nb %lld, L %zd, cell %g", nb, L, cell);
+                     "got nb %lld, L %zd, cell %R", nb, L, v ? v : Py_None);
+        Py_XDECREF(v);
         goto fail;
     }
     if (indices_ok(&B, ids, n, 1, 0, N, "ids", "a row of the store"))
@@ -2163,14 +2166,17 @@ static PyObject *py_residue_pick(PyObject *self, PyObject *args)
         goto fail;
     if (indices_ok(&B, idx, k, 1, 0, m, "idx", "a point"))
         goto fail;
-    Py_ssize_t count = 0;
-    for (Py_ssize_t j = 0; j < k; j++) {
+    for (Py_ssize_t j = 0; j < k; j++) { /* every edge first: nothing written on an error */
         const int64_t e = edge_index[idx[j]];
         if (e < 0 || e >= E) {
             PyErr_Format(PyExc_IndexError, "residue_pick(): edge %lld is out of range (0 .. "
                          "%zd)", (long long)e, E - 1);
             goto fail;
         }
+    }
+    Py_ssize_t count = 0;
+    for (Py_ssize_t j = 0; j < k; j++) {
+        const int64_t e = edge_index[idx[j]];
         if (!pending[j] || !free_[e])
             continue;
         if (every == 0 ? rank[j] != size[j] / 2 : (every > 0 && rank[j] % every != 0))
@@ -2520,8 +2526,9 @@ static Py_ssize_t edge_steps_all(Bufs *B, Py_ssize_t E, const double *A, const d
         if (n < 0.0 || n > HF_MAX_EDGE_STEPS) {
             PyErr_Format(PyExc_ValueError,
                          "%s(): edge %zd has %s segments (A, B, weights must be finite and "
-                         "the edge at most %.0f steps long)", B->fn, e,
-                         n < 0.0 ? "a non-finite number of" : "too many", HF_MAX_EDGE_STEPS);
+                         "the edge at most %lld steps long)", B->fn, e,
+                         n < 0.0 ? "a non-finite number of" : "too many",
+                         (long long)HF_MAX_EDGE_STEPS);
             return -1;
         }
         steps[e] = n;

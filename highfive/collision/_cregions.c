@@ -903,9 +903,9 @@ fail:
     return NULL;
 }
 
-/* own_member's test of one region (ok: it was built) */
+/* own_member's test of one region (ok: it was built; its outputs are read only then) */
 static int hf_own_member(int ok, const double *tau, const double *b, const double *c,
-                         double t_lo, double t_hi)
+                         const double *t_lo, const double *t_hi)
 {
     int in = ok;
     for (int j = 0; in && j < 7; j++)
@@ -926,8 +926,8 @@ static int hf_own_member(int ok, const double *tau, const double *b, const doubl
         }
     }
     if (in) {
-        lo = lo > t_lo ? lo : t_lo;
-        hi = hi < t_hi ? hi : t_hi;
+        lo = lo > *t_lo ? lo : *t_lo;
+        hi = hi < *t_hi ? hi : *t_hi;
         in = lo <= hi;
     }
     return in;
@@ -963,7 +963,7 @@ static PyObject *py_own_member(PyObject *self, PyObject *args)
         goto fail;
     for (Py_ssize_t i = 0; i < n; i++)
         out[i] = (char)hf_own_member(ok[i] != 0, tau + 7 * i, b + HF_MAX_ROWS * i,
-                                     c + HF_MAX_ROWS * i, t_lo[i], t_hi[i]);
+                                     c + HF_MAX_ROWS * i, t_lo + i, t_hi + i);
     bufs_release(&B);
     Py_RETURN_NONE;
 fail:
@@ -974,13 +974,14 @@ fail:
 /* prove_rows(model, qi, bi, ki, kind, size, rpy, where, Q, mode, depth_share, out_s, ...,
  * out_ok, out_keep, out_proved) -> the number of configurations proved:
  * CachedChecker.prove_collisions' build of its candidates' regions and their proofs in one
- * call. Candidate j is configuration qi[j] of Q (n, 7), body bi[j] and obstacle ki[j] of
- * the obstacle rows kind (K,), size, rpy (K, 3), centred at where[j]: build_regions of
- * the rows (body bi[j], kind[ki[j]], size[ki[j]], rpy[ki[j]], where[j], Q[qi[j]]) into the
- * outputs (the same values and checks); then own_member of each; out_proved[q] (n,) is
- * set where a candidate of configuration q contains its witness, and out_keep[j] where j
- * is the first such of its configuration or a planar region built. The candidates of a
- * configuration must be consecutive (qi non-decreasing). */
+ * call. Candidate j (of n) is configuration qi[j] of Q (nq, 7), body bi[j] and obstacle
+ * ki[j] of the obstacle rows kind (K,), size, rpy (K, 3), centred at where[j] (n, 3):
+ * build_regions of the rows (body bi[j], kind[ki[j]], size[ki[j]], rpy[ki[j]], where[j],
+ * Q[qi[j]]) into the outputs (n rows; the same values and checks); then own_member of
+ * each; out_proved[q] (nq,) is set where a candidate of configuration q contains its
+ * witness, and out_keep[j] where j is the first such of its configuration or a planar
+ * region built. The candidates of a configuration must be consecutive (qi
+ * non-decreasing). */
 static PyObject *py_prove_rows(PyObject *self, PyObject *args)
 {
     PyObject *o[24];
@@ -1083,7 +1084,7 @@ static PyObject *py_prove_rows(PyObject *self, PyObject *args)
         ok[j] = (char)hf_build(model, (int)bi[j], (int)kkind[k], ksize + 3 * k, krpy + 3 * k,
                                where + 3 * j, Q + 7 * qi[j], mode, depth_share, &out);
         const int in = hf_own_member(ok[j] != 0, tau + 7 * j, b + HF_MAX_ROWS * j,
-                                     c + HF_MAX_ROWS * j, t_lo[j], t_hi[j]);
+                                     c + HF_MAX_ROWS * j, t_lo + j, t_hi + j);
         const int first = in && qi[j] != last_proved;
         if (first) {
             last_proved = qi[j];

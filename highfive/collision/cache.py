@@ -721,7 +721,7 @@ class CSpaceCache:
         keys in the order of one :meth:`_index_region` per region
         (:meth:`_MultiGrid.insert_rows` of the store's columns)."""
         R = self.regions
-        cols = R.cols
+        cols, n = R.cols, R.n  # the stored rows' views: ids past them are refused
         ids = np.asarray(ids, dtype=np.int64)
         moving = cols["moving"][ids]
         if moving.any():
@@ -729,13 +729,14 @@ class CSpaceCache:
             obst = cols["obstacle"][mids]
             for oid in dict.fromkeys(obst.tolist()):
                 # indexed relative to the obstacle's position when the region was learned
-                self._moving_grid(oid).insert_rows(mids[obst == oid], cols["bbox"],
-                                                   cols["s"], cols["tau"], cols["ref"])
+                self._moving_grid(oid).insert_rows(mids[obst == oid], cols["bbox"][:n],
+                                                   cols["s"][:n], cols["tau"][:n],
+                                                   cols["ref"][:n])
             static = ids[~moving]
         else:
             static = ids
         if len(static):
-            self._grid.insert_rows(static, cols["bbox"], cols["s"], cols["tau"])
+            self._grid.insert_rows(static, cols["bbox"][:n], cols["s"][:n], cols["tau"][:n])
 
     def _moving_grid(self, oid: int) -> _MultiGrid:
         """The index of a moving obstacle's regions, in coordinates relative to it."""
