@@ -807,6 +807,24 @@ bad:
     return -1;
 }
 
+/* build_regions' and prove_rows' mode and depth share: 0, or -1 with an exception set */
+static int build_options_ok(Bufs *B, int mode, double depth_share)
+{
+    if (mode != HF_CERTIFIED && mode != HF_SEED) {
+        PyErr_Format(PyExc_ValueError, "%s(): mode must be %d (certified) or %d (seed), "
+                     "got %d", B->fn, HF_CERTIFIED, HF_SEED, mode);
+        return -1;
+    }
+    if (!(depth_share > 0.0 && depth_share <= 1.0)) {
+        PyObject *v = PyFloat_FromDouble(depth_share);
+        PyErr_Format(PyExc_ValueError, "%s(): depth_share must be in (0, 1], got %R", B->fn,
+                     v ? v : Py_None);
+        Py_XDECREF(v);
+        return -1;
+    }
+    return 0;
+}
+
 static PyObject *py_build_regions(PyObject *self, PyObject *args)
 {
     PyObject *o[19];
@@ -856,18 +874,8 @@ static PyObject *py_build_regions(PyObject *self, PyObject *args)
         || SHAPE(14, "out_null_dim", "(n,)", n) || SHAPE(15, "out_bbox", "(n, 4)", n, 4)
         || SHAPE(16, "out_planar", "(n,)", n) || SHAPE(17, "out_ok", "(n,)", n))
         goto fail;
-    if (mode != HF_CERTIFIED && mode != HF_SEED) {
-        PyErr_Format(PyExc_ValueError, "build_regions(): mode must be %d (certified) or %d "
-                     "(seed), got %d", HF_CERTIFIED, HF_SEED, mode);
+    if (build_options_ok(&B, mode, depth_share) < 0)
         goto fail;
-    }
-    if (!(depth_share > 0.0 && depth_share <= 1.0)) {
-        PyObject *v = PyFloat_FromDouble(depth_share);
-        PyErr_Format(PyExc_ValueError, "build_regions(): depth_share must be in (0, 1], "
-                     "got %R", v ? v : Py_None);
-        Py_XDECREF(v);
-        goto fail;
-    }
     if (model_ok(&B, model) || finite_ok(&B, size, 3 * n, "size")
         || finite_ok(&B, rpy, 3 * n, "rpy") || finite_ok(&B, pos, 3 * n, "pos")
         || finite_ok(&B, S, 7 * n, "S"))
@@ -1036,15 +1044,8 @@ static PyObject *py_prove_rows(PyObject *self, PyObject *args)
         || SHAPE(18, "out_planar", "(n,)", n) || SHAPE(19, "out_ok", "(n,)", n)
         || SHAPE(20, "out_keep", "(n,)", n) || SHAPE(21, "out_proved", "(nq,)", nq))
         goto fail;
-    if (mode != HF_CERTIFIED && mode != HF_SEED) {
-        PyErr_Format(PyExc_ValueError, "prove_rows(): mode must be %d (certified) or %d "
-                     "(seed), got %d", HF_CERTIFIED, HF_SEED, mode);
+    if (build_options_ok(&B, mode, depth_share) < 0)
         goto fail;
-    }
-    if (!(depth_share > 0.0 && depth_share <= 1.0)) {
-        PyErr_Format(PyExc_ValueError, "prove_rows(): depth_share must be in (0, 1]");
-        goto fail;
-    }
     if (model_ok(&B, model) || finite_ok(&B, where, 3 * n, "where"))
         goto fail;
     for (Py_ssize_t j = 0; j < n; j++) {
