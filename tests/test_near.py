@@ -196,6 +196,16 @@ def test_duration_rejects_bad_arguments():
         cnear.duration(np.zeros(7, np.float32), np.zeros(7), np.ones(7), c)
 
 
+def test_strided_arguments_of_another_rank_are_refused():
+    """An array of the wrong rank is refused before its strides are read (numpy's C API
+    path of the extension's argument handling checks the rank first)."""
+    c = np.array([2, 6], np.int64)
+    out = np.empty((3, 7))
+    for nodes in (np.zeros(7), np.zeros((3, 7, 1)), np.float64(0.0)):
+        with pytest.raises(ValueError, match="nodes must be 2-dimensional"):
+            cnear.wrapped_squares(np.asarray(nodes), np.zeros(7), c, out)
+
+
 def reference_near(sq, near, nearest, extra, cost, delayed, pb):
     """The planner's numpy near-set bookkeeping (before the C version)."""
     add = [nearest] if nearest >= 0 and not np.any(near == nearest) else []

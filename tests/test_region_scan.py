@@ -576,10 +576,10 @@ def test_q4_interval_holds_every_q4_the_box_test_accepts():
 
 
 def test_region_box_rows_added_a_few_at_a_time_are_q4_interval(rooms_scenario):
-    """CSpaceCache._region_box computes the rows of a learning event's few new regions
-    with q4_interval's operations on Python floats, and larger batches with q4_interval:
-    both give q4_interval's bits, for the s4 and tau4 values of its own test (signed
-    zeros, subnormals, huge, infinite and NaN ones)."""
+    """CSpaceCache._region_box computes its rows batch by batch: a learning event's few
+    new regions go through q4_interval's Python-float path, larger batches through
+    numpy's; both give numpy's bits over all the rows, for the s4 and tau4 values of
+    q4_interval's own test (signed zeros, subnormals, huge, infinite and NaN ones)."""
     s_values = [0.0, -0.0, 1e-300, -1e-300, 5e-324, 0.7, -0.7, math.pi, 2.5, 1e5, -1e300,
                 np.nan]
     t_values = [0.0, -0.0, 1e-300, 1e-12, 0.3, math.pi, 1e3, 1e300, np.inf, np.nan]

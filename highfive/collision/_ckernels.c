@@ -1011,15 +1011,6 @@ static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
     return nprobes;
 }
 
-/* The probes of one edge (its nu undecided points X->und) and the points between them;
- * returns the number of probes so far. */
-/* One probe at point i, row k of the bound outputs: ClearanceBound.compiled on the row,
- * proved free when every bound exceeds the margin; a proved probe's certificate (the
- * values add_certificates appends: D = env - margin, d_moving = moving - margin,
- * d_self = self - margin, r_xy = min(min D, min d_moving), s = the point, ref = the
- * moving obstacles at its time (= pos of its row), t0 = its time) is kept in the
- * per-point scratch cD, cDM, cDS, cRXY. Every value is > 0 there (Sterbenz), so the
- * minimum is exact in any order, as numpy's. Returns whether it was proved. */
 /* The clearance bounds of configuration q with the moving obstacles at pos (M, 3)
  * (ClearanceBound.compiled's values: the capsules, the static bound with its chunks,
  * each moving obstacle, the robot pairs) into env (nb,), mov (M, nb) and sb (P,);
@@ -1048,6 +1039,13 @@ static int hf_bounds_at(const HfEdgePass *X, const double *q, const double *pos,
     return ok;
 }
 
+/* One probe at point i, row k of the bound outputs: ClearanceBound.compiled on the row,
+ * proved free when every bound exceeds the margin; a proved probe's certificate (the
+ * values add_certificates appends: D = env - margin, d_moving = moving - margin,
+ * d_self = self - margin, r_xy = min(min D, min d_moving), s = the point, ref = the
+ * moving obstacles at its time (= pos of its row), t0 = its time) is kept in the
+ * per-point scratch cD, cDM, cDS, cRXY. Every value is > 0 there (Sterbenz), so the
+ * minimum is exact in any order, as numpy's. Returns whether it was proved. */
 static int hf_probe(const HfEdgePass *X, Py_ssize_t i, Py_ssize_t k)
 {
     const Py_ssize_t nb = X->nb, P = X->P, M = X->M;
@@ -1083,6 +1081,8 @@ static inline int hf_in_probe_cert(const HfEdgePass *X, Py_ssize_t i, int64_t c)
     return v > 0;
 }
 
+/* The probes of one edge (its nu undecided points X->und) and the points between them;
+ * returns the number of probes so far. */
 static Py_ssize_t hf_edge_probes(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes)
 {
     const int64_t stride = X->stride;
@@ -1973,7 +1973,7 @@ static PyObject *py_region_keys(PyObject *self, PyObject *args)
     int64_t *ids, *nx, *ny, *base, *plain, *keys_out, *ents_out;
     double *bbox, *s, *tau, *ref, *lo, *sizes, cell;
     long long nb;
-    int64_t *level = NULL, *ents = NULL;
+    int64_t *level = NULL;
     double *xy = NULL, *q3 = NULL;
     if (!PyArg_ParseTuple(args, "OOOOOdOOOOOOLOO:region_keys", &o[0], &o[1], &o[2], &o[3],
                           &o[4], &cell, &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &nb,
@@ -2015,10 +2015,9 @@ static PyObject *py_region_keys(PyObject *self, PyObject *args)
     if (indices_ok(&B, ids, n, 1, 0, N, "ids", "a row of the store"))
         goto fail;
     level = malloc((size_t)(n ? n : 1) * sizeof(int64_t));
-    ents = malloc((size_t)(n ? n : 1) * sizeof(int64_t));
     xy = malloc((size_t)(n ? n : 1) * 4 * sizeof(double));
     q3 = malloc((size_t)(n ? n : 1) * 2 * sizeof(double));
-    if (!level || !ents || !xy || !q3) {
+    if (!level || !xy || !q3) {
         PyErr_NoMemory();
         goto fail;
     }
@@ -2045,7 +2044,6 @@ static PyObject *py_region_keys(PyObject *self, PyObject *args)
         const double half = isnan(t3) ? t3 : (t3 < HF_PI ? t3 : HF_PI);
         q3_lo[k] = s3 - half;
         q3_hi[k] = s3 + half;
-        ents[k] = r;
         const double dx = x1 - x0, dy = y1 - y0;
         if (!isfinite(dx) || !isfinite(dy))
             goto numpy_level;
@@ -2065,18 +2063,16 @@ static PyObject *py_region_keys(PyObject *self, PyObject *args)
             lv++;
         level[k] = lv;
     }
-    total = hf_grid_keys(n, ents, level, xy_lo, xy_hi, q3_lo, q3_hi, lo, sizes, nx, ny, base,
+    total = hf_grid_keys(n, ids, level, xy_lo, xy_hi, q3_lo, q3_hi, lo, sizes, nx, ny, base,
                          plain, nb, room, keys_out, ents_out);
 numpy_level:
     free(level);
-    free(ents);
     free(xy);
     free(q3);
     bufs_release(&B);
     return PyLong_FromSsize_t(total);
 fail:
     free(level);
-    free(ents);
     free(xy);
     free(q3);
     bufs_release(&B);
@@ -2441,6 +2437,13 @@ fail:
     return NULL;
 }
 
+/* Every key forgotten (the slots' memory kept) */
+static void hf_node_map_forget(HfNodeMap *m)
+{
+    memset(m->used, 0, (size_t)m->cap);
+    m->n = 0;
+}
+
 /* node_map_clear(map) -> None: every entry forgotten (the slots kept). */
 static PyObject *py_node_map_clear(PyObject *self, PyObject *args)
 {
@@ -2450,8 +2453,7 @@ static PyObject *py_node_map_clear(PyObject *self, PyObject *args)
     HfNodeMap *m = hf_node_map_of(cap, "node_map_clear");
     if (!m)
         return NULL;
-    memset(m->used, 0, (size_t)m->cap);
-    m->n = 0;
+    hf_node_map_forget(m);
     Py_RETURN_NONE;
 }
 
@@ -3050,16 +3052,16 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             X.DM = C.DM, X.REF = C.REF;
         X.cert_a = ends, X.cert_b = ends + E;
         const size_t per_end = (size_t)(nb + M * nb + P + M * 3); /* env, moving, self, pos */
-        double *keys = PyMem_Malloc(((size_t)2 * E * (8 + per_end) + 1) * sizeof(double));
-        int64_t *first = PyMem_Malloc(((size_t)2 * E + 1) * sizeof(int64_t));
-        unsigned char *ok = PyMem_Malloc((size_t)2 * E + 1);
-        if (!keys || !first || !ok) {
-            PyMem_Free(keys);
-            PyMem_Free(first);
-            PyMem_Free(ok);
+        /* one block: keys (2E, 8) and the missing ends' bounds, first (2E,), ok (2E,) */
+        const size_t nkeys = (size_t)2 * E * (8 + per_end) + 1;
+        double *keys = PyMem_Malloc(nkeys * sizeof(double)
+                                    + ((size_t)2 * E + 1) * (sizeof(int64_t) + 1));
+        if (!keys) {
             PyErr_NoMemory();
             goto fail_big;
         }
+        int64_t *first = (int64_t *)(keys + nkeys);
+        unsigned char *ok = (unsigned char *)(first + 2 * E + 1);
         double *eb = keys + (size_t)2 * E * 8; /* (r, per_end) per missing end */
         for (Py_ssize_t i = 0; i < 2 * E; i++) {
             memcpy(keys + i * 8, i < E ? A + i * 7 : Bq + (i - E) * 7, 7 * sizeof(double));
@@ -3075,8 +3077,6 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
                              "for end %zd, past the store's %zd rows (a map of another or "
                              "an evicted store)", (long long)ends[i], i, n0);
                 PyMem_Free(keys);
-                PyMem_Free(first);
-                PyMem_Free(ok);
                 goto fail_big;
             }
         for (Py_ssize_t j = 0; !stop && j < r; j++) {
@@ -3089,8 +3089,6 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
         certified = r;
         if (!stop && (n0 + ends_proved > limit || n0 + ends_proved > C.cap)) {
             PyMem_Free(keys);
-            PyMem_Free(first);
-            PyMem_Free(ok);
             PyMem_Free(big);
             PyMem_Free(und);
             PyMem_Free(scratch);
@@ -3113,13 +3111,10 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             if (ends[i] == HF_NODE_MISSING)
                 ends[i] = nmap->vals[hf_node_slot(nmap, (const uint64_t *)(keys + i * 8))];
         PyMem_Free(keys);
-        PyMem_Free(first);
-        PyMem_Free(ok);
         if (stop) {
             /* out of memory: forget every key (the caller's count of rows is unchanged, so
              * no key may name a row past it) */
-            memset(nmap->used, 0, (size_t)nmap->cap);
-            nmap->n = 0;
+            hf_node_map_forget(nmap);
             goto fail_big;
         }
         X.nC = row; /* the rows the pass may name */
@@ -3156,10 +3151,8 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     PyMem_Free(scratch);
     bufs_release(&B);
     if (bad_table) {
-        if (nmap) { /* the ends' rows are not counted: forget the keys that name them */
-            memset(nmap->used, 0, (size_t)nmap->cap);
-            nmap->n = 0;
-        }
+        if (nmap) /* the ends' rows are not counted: forget the keys that name them */
+            hf_node_map_forget(nmap);
         PyErr_SetString(PyExc_ValueError, "edge_pass(): the region tables are inconsistent: "
                         "starts decrease or point past the entries, or an entry is not a "
                         "region row (the outputs are not valid)");

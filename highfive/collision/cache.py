@@ -107,11 +107,20 @@ def q4_interval(s4: np.ndarray, tau4: np.ndarray) -> np.ndarray:
     [s4 - tau4, s4 + tau4] widened by ``Q4_PAD`` (1 + |s4| + tau4), which exceeds the
     test's rounding, so a q4 outside it is rejected by the test too (an infinite tau4
     gives the whole line; a NaN gives bounds no comparison fails, so it rejects
-    nothing). ``tests/test_region_scan.py`` holds it to the test at the boundaries."""
+    nothing). Up to 8 rows (a learning event's) are computed on Python floats, the same
+    IEEE operations in the same order without numpy's per-call costs.
+    ``tests/test_region_scan.py`` holds it to the test at the boundaries, and the float
+    rows to numpy's."""
     s4 = np.asarray(s4, dtype=float)
     tau4 = np.asarray(tau4, dtype=float)
-    pad = Q4_PAD * (1.0 + np.abs(s4) + tau4)
     out = np.empty((len(s4), 2))
+    if len(s4) <= 8:  # a learning event's few rows: the same operations on Python floats
+        for r, (s, t) in enumerate(zip(s4.tolist(), tau4.tolist(), strict=True)):
+            pad = Q4_PAD * (1.0 + abs(s) + t)
+            out[r, 0] = (s - t) - pad
+            out[r, 1] = (s + t) + pad
+        return out
+    pad = Q4_PAD * (1.0 + np.abs(s4) + tau4)
     out[:, 0] = (s4 - tau4) - pad
     out[:, 1] = (s4 + tau4) + pad
     return out
@@ -405,9 +414,9 @@ class _MultiGrid:
 
     def insert_rows(self, ids: np.ndarray, bbox, s, tau, ref=None) -> None:
         """:meth:`insert_many` of region store rows ``ids`` (ascending int64), given by
-        the store's full columns ``bbox`` (N, 4), ``s``, ``tau`` (N, 7) and, for a moving
-        obstacle's grid, ``ref`` (N, 3): each row's box ``bbox[:2], bbox[2:]`` (less
-        ``ref[:2]``), its q3 range ``s[2] -/+ min(tau[2], pi)``.
+        the store's columns over its N rows, ``bbox`` (N, 4), ``s``, ``tau`` (N, 7) and,
+        for a moving obstacle's grid, ``ref`` (N, 3): each row's box ``bbox[:2],
+        bbox[2:]`` (less ``ref[:2]``), its q3 range ``s[2] -/+ min(tau[2], pi)``.
 
         One compiled call (``_ckernels.region_keys``: the box, range, level and keys of
         each row with insert_many's operations) where it can; a batch with an inverted
@@ -917,14 +926,7 @@ class CSpaceCache:
             made = (R.buffers, np.empty((R.cap, 2)), 0)
         buffers, box, done = made
         if done < n:
-            if n - done <= 8:  # a learning event's few rows: q4_interval's operations on floats
-                s4, tau4 = R.cols["s"][done:n, 3].tolist(), R.cols["tau"][done:n, 3].tolist()
-                for r, (s, t) in enumerate(zip(s4, tau4, strict=True), start=done):
-                    pad = Q4_PAD * (1.0 + abs(s) + t)
-                    box[r, 0] = (s - t) - pad
-                    box[r, 1] = (s + t) + pad
-            else:
-                box[done:n] = q4_interval(R.cols["s"][done:n, 3], R.cols["tau"][done:n, 3])
+            box[done:n] = q4_interval(R.cols["s"][done:n, 3], R.cols["tau"][done:n, 3])
             made = (buffers, box, n)
         self.__dict__["_box"] = made
         return box[:n]

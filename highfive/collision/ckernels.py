@@ -354,8 +354,9 @@ def edge_pass_fused(scene: EdgePassScene, A, B, t_a, t_b, node_map, store, n: in
     m = _c.edge_point_counts(A, B, scene.weights, scene.space_continuous, scene.step, None)
     M = scene.wp_t.shape[0]
     s, d, d_self, r_xy, d_moving, ref = store[:6]
-    if not M:  # the pass's view of the store: no moving obstacles' columns
-        d_moving, ref = _empty((s.shape[0], 0, 6)), _empty((s.shape[0], 0, 3))
+    # the pass's view of the store: its M moving obstacles' slots (none: an empty view of
+    # the one slot the store keeps)
+    d_moving, ref = d_moving[:, :M], ref[:, :M]
     ends = _empty(2 * E, _INT)
     out = _pass_outputs(m, E, M, scene.pairs.shape[0])
     got = _run_pass(scene, A, B, t_a, t_b, ends[:E], ends[E:], (s, d, d_self, r_xy, d_moving, ref),

@@ -621,10 +621,13 @@ static int take(Bufs *B, PyObject *obj, const char *name, char kind, int ndim, i
                             : kind == 'q' ? (t == NPY_LONG || t == NPY_LONGLONG)
                                                 && PyArray_ITEMSIZE(a) == 8
                                           : t == NPY_BOOL;
-        if (type_ok && PyArray_ISNOTSWAPPED(a) && (strided ? (PyArray_STRIDES(a)[0] % 8 == 0
-                                    && (ndim < 2 || PyArray_STRIDES(a)[1] % 8 == 0))
-                         : PyArray_IS_C_CONTIGUOUS(a))
-            && (!writable || PyArray_ISWRITEABLE(a)) && PyArray_NDIM(a) == ndim) {
+        int ok = type_ok && PyArray_NDIM(a) == ndim && PyArray_ISNOTSWAPPED(a)
+                 && (!writable || PyArray_ISWRITEABLE(a));
+        if (ok) /* the rank checked first: the strides are read only up to it */
+            ok = strided ? PyArray_STRIDES(a)[0] % 8 == 0
+                               && (ndim < 2 || PyArray_STRIDES(a)[1] % 8 == 0)
+                         : PyArray_IS_C_CONTIGUOUS(a);
+        if (ok) {
             v->buf = PyArray_DATA(a);
             v->obj = NULL; /* nothing to release */
             v->len = PyArray_NBYTES(a);
