@@ -8,6 +8,8 @@
                                       (the same for the obstacle-only ``cached`` checker)
     python experiments/profile_split.py --scan [SCENARIO]  (the region scan alone)
     python experiments/profile_split.py --fixed [SCENARIO]  (one edge check's fixed cost)
+    python experiments/profile_split.py --perf-window learning|plans [SCENARIO] [N]
+                                      (a window for perf: the compiled functions' split)
 
 Plans mission 0 of SCENARIO (seed 0) PLANS times with ``cached-free`` (planner seeds
 0..PLANS-1, a fresh checker each, first solution), with wrappers that time the checker's
@@ -34,6 +36,18 @@ for the obstacle-only ``cached`` checker (learning on, as in the benchmark).
 (seed 0) warmed the checker: a 0.01 m edge from the start configuration (its two ends
 certified, two points), best of 5 x 20 000 calls of ``are_edges_free`` and of the fused C
 call alone (``ckernels.edge_pass_fused`` with its wrapper).
+
+``--perf-window``: the workload of ``--learning ... alone`` (N fresh edges, default 3 000)
+or of the plans (N plans, default 10, their checkers and planners made beforehand), with
+no wrappers, then the window it ran in on ``CLOCK_MONOTONIC``, for ``perf``'s sampling
+profiler, which splits the time by compiled function (the wrappers cannot see inside the
+C calls)::
+
+    perf record -k CLOCK_MONOTONIC -e cpu-clock -F 4000 -o /tmp/hf.perf \
+        python experiments/profile_split.py --perf-window learning rooms
+    perf report -i /tmp/hf.perf --time T0,T1 --no-children --sort dso,sym
+
+(T0,T1: the window printed last; ``perf`` is Debian's linux-perf.)
 
 ``--scan``: the compiled region scan (``CSpaceCache.contains``) alone, best of 20, over the
 points of 500 fresh RRT-like edges, in an obstacle-only ``cached`` checker warmed as the
@@ -252,7 +266,47 @@ def fixed_cost(scenario: str, calls: int = 20000, repeats: int = 5) -> None:
           f"us; the fused C call with its wrapper {best(fused):.1f} us")
 
 
+def perf_window(workload: str, scenario: str, count: int | None) -> None:
+    """``--perf-window`` (see the module docstring)."""
+    from highfive.bench.common import batches
+
+    if workload == "learning":
+        edges = count or 3000
+        checker, _, A, B = _warmed(scenario, "cached-free", edges)
+        t0 = time.clock_gettime(time.CLOCK_MONOTONIC)
+        start = time.perf_counter()
+        for sl in batches(edges, 20):
+            checker.are_edges_free(A[sl], B[sl])
+        took = time.perf_counter() - start
+        what = f"{edges} fresh edges with learning, {took / edges * 1e6:.1f} us per edge"
+    else:
+        plans = count or 10
+        problem = load_problem(scenario, 0, "cached-free")
+        goals = [problem.goals(0, np.random.default_rng(s), 6) for s in range(plans)]
+        # the checkers, planners and the verifier are made before the window
+        planners = [problem.planner(RRTStarOptions(time_limit_s=30.0, anytime=False),
+                                    checker=problem.new_checker("cached-free"))
+                    for _ in range(plans)]
+        t0 = time.clock_gettime(time.CLOCK_MONOTONIC)
+        start = time.perf_counter()
+        for s, planner in enumerate(planners):
+            planner.plan(problem.scenario.robot.start, goals[s], np.random.default_rng(s),
+                         seed=s)
+        took = time.perf_counter() - start
+        what = f"{plans} plans, {took:.3f} s"
+    t1 = time.clock_gettime(time.CLOCK_MONOTONIC)
+    print(f"{scenario}: {what}\nperf window (CLOCK_MONOTONIC): {t0:.6f},{t1:.6f}")
+
+
 def main(argv: list[str]) -> int:
+    if argv and argv[0] == "--perf-window":
+        if len(argv) < 2 or argv[1] not in ("learning", "plans"):
+            print("profile_split.py: --perf-window takes learning or plans: --perf-window "
+                  "learning|plans [SCENARIO] [N]", file=sys.stderr)
+            return 2
+        perf_window(argv[1], argv[2] if len(argv) > 2 else "rooms",
+                    int(argv[3]) if len(argv) > 3 else None)
+        return 0
     if argv and argv[0] == "--bounds":
         bound_timing(argv[1] if len(argv) > 1 else "rooms")
         return 0
