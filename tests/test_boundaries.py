@@ -419,6 +419,11 @@ def test_collision_proofs_at_the_contact_boundary(seed, scene):
     W = wrapped(X)
     proved_w, _ = CachedChecker(generate(*scene), free_space=True).prove_collisions(W)
     false += audit(case + " (wrapped)", exact, W, collision=proved_w)
+    # the planner's question about one new configuration at a time: the same proofs
+    one = CachedChecker(generate(*scene), free_space=True)
+    each = np.array([one.proved_in_collision(x) for x in X])
+    false += audit(case + " (proved_in_collision)", exact, X, collision=each)
+    np.testing.assert_array_equal(each, proved)
     assert proved.sum() >= 10 and proved_w.sum() >= 30
     assert false == 0
 

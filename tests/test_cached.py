@@ -945,6 +945,28 @@ def test_collision_proofs_in_configuration_batches(free_space, rooms_scenario):
     assert seed.stats["collision_proofs"] == 0
 
 
+def test_proved_in_collision_is_a_proof_or_false(rooms_scenario):
+    """``proved_in_collision`` (the planner's question about a new configuration): True
+    only for exact collisions, often enough to matter, one query each; the region kept
+    when learning, none when frozen; always False in seed mode (its regions are not
+    sound) and for free configurations."""
+    Q = CachedChecker(rooms_scenario).space.sample(np.random.default_rng(4), 300)
+    truth = CachedChecker(rooms_scenario).exact.are_configs_free(Q)
+    checker = CachedChecker(rooms_scenario, free_space=True)
+    got = np.array([checker.proved_in_collision(q) for q in Q])
+    assert not (got & truth).any()
+    assert got.sum() > 0.3 * (~truth).sum()
+    stats = checker.stats
+    assert stats["queries"] == len(Q) and stats["classical_checks"] == 0
+    assert stats["collision_proofs"] == stats["cache_collision_hits"] == got.sum()
+    assert checker.cache.num_regions > 0  # (a planar region is kept once per pair)
+    frozen = CachedChecker(rooms_scenario, free_space=True, learn=False)
+    np.testing.assert_array_equal([frozen.proved_in_collision(q) for q in Q], got)
+    assert frozen.cache.num_regions == 0
+    seed = CachedChecker(rooms_scenario, free_space=True, mode="seed")
+    assert not any(seed.proved_in_collision(q) for q in Q[~truth][:20])
+
+
 def _star_batches(space, seed: int, batches: int):
     """Seeded batches of 12 RRT-like edges into one new configuration each: (A, B)."""
     rng = np.random.default_rng(seed)

@@ -287,6 +287,72 @@ def test_delayed_collision_checks_moving_obstacle_unchanged():
     assert checks_a == checks_b and ra.rewires == rb.rewires == 0
 
 
+class ProvingWallChecker(WallChecker):
+    """A :class:`WallChecker` that also proves configurations in collision, without an
+    exact query, in the part of the wall ``|q1| < 0.05`` (``proved_in_collision``: what the
+    cached checkers' collision proofs give the planner); ``wrong`` claims the gap too."""
+
+    def __init__(self, space: ConfigurationSpace, *, wrong: bool = False, **kwargs) -> None:
+        super().__init__(space, **kwargs)
+        self.wrong = wrong
+        self.asked = self.proved = 0
+        self.edges_into_proved = 0
+
+    def _provable(self, Q) -> np.ndarray:
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        hit = np.abs(Q[:, 0]) < 0.05
+        if self.gap and not self.wrong:
+            hit &= np.abs(Q[:, 1] - 0.5) > 0.4
+        return hit
+
+    def proved_in_collision(self, q, t=0.0) -> bool:
+        self.asked += 1
+        hit = bool(self._provable(q)[0])
+        self.proved += int(hit)
+        return hit
+
+    def are_edges_free(self, A, B, t_a=0.0, t_b=None) -> np.ndarray:
+        self.edges_into_proved += int(self._provable(B).sum())
+        return super().are_edges_free(A, B, t_a, t_b)
+
+
+@pytest.mark.parametrize("delay", [True, False])
+def test_new_configurations_proved_in_collision_are_rejected_without_edge_checks(delay):
+    """A checker's proof that the new configuration collides rejects the iteration before
+    any edge is checked, and the tree is the one the edge checks alone grow (every
+    candidate edge ends at that configuration, so all of them collide)."""
+    ref_checker = WallChecker(make_space())
+    ref, ref_result = plan(ref_checker, seed=3, max_iterations=800, delay_collision_checks=delay)
+    checker = ProvingWallChecker(make_space())
+    got, result = plan(checker, seed=3, max_iterations=800, delay_collision_checks=delay)
+    a, b = tree_snapshot(ref), tree_snapshot(got)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert result.iterations == ref_result.iterations
+    assert result.rejected_samples == ref_result.rejected_samples
+    assert checker.asked > 0 and result.proved_rejections == checker.proved > 0
+    assert ref_result.proved_rejections == 0
+    # no edge ends at a proved configuration: those iterations made no edge call
+    assert checker.edges_into_proved == 0
+    assert checker.classical_checks < ref_checker.classical_checks
+
+
+def test_collision_proofs_are_not_asked_in_moving_scenes():
+    """With a moving obstacle the new node's time depends on its parent: not asked."""
+    checker = ProvingWallChecker(make_space(), gap=False, appears_at_s=12.0)
+    _, result = plan(checker, velocity_limits=VMAX, seed=0, max_iterations=300)
+    assert checker.asked == 0 and result.proved_rejections == 0
+
+
+def test_a_wrong_collision_proof_changes_the_tree():
+    """The test above can fail: a checker claiming collisions in the wall's gap grows
+    another tree."""
+    ref, _ = plan(WallChecker(make_space()), seed=3, max_iterations=800)
+    got, _ = plan(ProvingWallChecker(make_space(), wrong=True), seed=3, max_iterations=800)
+    a, b = tree_snapshot(ref), tree_snapshot(got)
+    assert any(a[k].shape != b[k].shape or not np.array_equal(a[k], b[k]) for k in a)
+
+
 class RecordingWallChecker(WallChecker):
     """A :class:`WallChecker` that logs every query: its kind, size, arguments and answer."""
 

@@ -121,7 +121,8 @@ def test_certified_checkers_grow_the_exact_checkers_tree(scenario_name, request)
         result = planner.plan(start, goals, np.random.default_rng(11), seed=11)
         tree = planner.last_tree
         trees[name] = (result.status, result.iterations, tree.nodes.copy(),
-                       tree.parent.copy(), result.path)
+                       tree.parent.copy(), result.path, result.rejected_samples,
+                       result.proved_rejections)
     ref = trees["classical"]
     for name in ("cached", "cached-free"):
         got = trees[name]
@@ -129,6 +130,10 @@ def test_certified_checkers_grow_the_exact_checkers_tree(scenario_name, request)
         np.testing.assert_array_equal(got[2], ref[2])
         np.testing.assert_array_equal(got[3], ref[3])
         np.testing.assert_array_equal(got[4], ref[4])
+        assert got[5] == ref[5], name
+        # new configurations proved in collision (static scenes only), without edge checks
+        assert (got[6] > 0) == (scenario_name == "arch_scenario"), name
+    assert ref[6] == 0
 
 
 @pytest.fixture(scope="module")

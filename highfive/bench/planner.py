@@ -138,7 +138,8 @@ def _first_solution_run(args, problem: Problem, name: str, goals, seed: int, fin
            "iterations_to_first_solution": res.iterations_to_first_solution,
            "iterations": res.iterations, "wall_time_s": wall,
            "iterations_per_s": res.iterations / wall if wall > 0 else None,
-           "rejected_samples": res.rejected_samples, "rewires": res.rewires,
+           "rejected_samples": res.rejected_samples,
+           "proved_rejections": res.proved_rejections, "rewires": res.rewires,
            "tree_size": res.tree_size,
            "cost": res.cost if res.solved else None,
            "classical_checks": res.checker_stats.get("classical_checks"),
@@ -172,6 +173,10 @@ def _planner_notes(problem: Problem) -> list[str]:
         "our runs use uniform sampling from the same seed for every checker, so the paired "
         "runs differ only by the checker; cached checkers start cold on every seed; the order of "
         "the paired runs alternates between seeds",
+        "in static scenes the planner first asks a checker that can prove collisions without "
+        "Drake (the certified caches' proved_in_collision) about each new configuration; a "
+        "proved one is rejected before its edges are checked (proved_rejections per run; the "
+        "same verdicts and tree as checking its edges)",
         "OMPL: RealVectorStateSpace(7) with our bounds, [-pi, pi] on the continuous joints q3 "
         "and q7 (OMPL does not wrap them: its paths may turn the long way round; they are "
         "re-checked as straight lines in R^7); validity = our exact checker's "

@@ -672,6 +672,22 @@ class CachedChecker:
     def is_config_free(self, q, t: float = 0.0) -> bool:
         return bool(self.are_configs_free(np.asarray(q, float)[None], t)[0])
 
+    def proved_in_collision(self, q, t: float = 0.0) -> bool:
+        """Whether q is proved in collision at scene time t without Drake: a certified
+        region built at q itself contains it (:meth:`prove_collisions`, which keeps the
+        region when learning). False: not proved (q free, or a contact only Drake finds),
+        and always where the checker does not :attr:`proves` (the ``seed`` regions are
+        not sound). The planner asks it about each new configuration of a static scene
+        before checking the edges that end there."""
+        self._queries += 1
+        if not self.proves:
+            return False
+        proved, _ = self.prove_collisions(np.asarray(q, dtype=float).reshape(1, -1), t)
+        if proved[0]:
+            self._hits += 1
+            return True
+        return False
+
     def are_edges_free(self, A, B, t_a=0.0, t_b=None) -> np.ndarray:
         if not (type(A) is np.ndarray and A.ndim == 2 and A.dtype == np.float64):
             A = np.atleast_2d(np.asarray(A, dtype=float))

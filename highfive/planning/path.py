@@ -38,6 +38,11 @@ class EdgeChecker(Protocol):
             the checker's edge checks follow.
         stats: counters of the checker's work (e.g. ``classical_checks``), copied
             into each planning result.
+
+    Optional: ``proved_in_collision(q, t=0.0) -> bool``, True only when the checker
+    proves, without an exact query, that q is in collision at t (False: not proved,
+    free or not); :class:`~highfive.planning.RRTStar` asks it about each new
+    configuration of a static scene before checking its edges.
     """
 
     is_static: bool

@@ -37,6 +37,13 @@ With a non-static checker there is no rewiring and the near set is checked in on
 call; the goal edges need the new node's time, known only once its parent is
 chosen, so they take a second call in the iterations that have any.
 
+A static checker that offers ``proved_in_collision(q, t)`` (a certified verdict
+"in collision" without an exact query, False when it cannot prove it; the cached
+checkers' collision proofs) is asked about each new configuration before its edges:
+every candidate edge ends there, so when it is proved in collision the iteration is
+rejected with no edge check, as it would have been after checking them all. The
+verdicts, and so the tree, are the same; only the checker's work differs.
+
 Randomness comes only from the ``rng`` argument; the default sampler draws its
 uniform samples (and the goal-bias coin flips) in blocks of 128, so a run is
 reproducible for a given seed whatever the wall-clock budget stops it at.
@@ -168,6 +175,9 @@ class PlanResult:
         seed: the seed the caller says made ``rng`` (recorded, not used).
         rejected_samples: iterations whose new configuration could not be joined to
             any near node (every candidate edge in collision).
+        proved_rejections: of those, the iterations whose new configuration the
+            checker proved in collision without an exact query
+            (``proved_in_collision``, static scenes): no edge of theirs was checked.
         rewires: parent changes made by rewiring.
         tree_size: nodes in the final tree (goal nodes included).
         best_cost_history: (time_s, iteration, cost) each time the best verified
@@ -195,6 +205,7 @@ class PlanResult:
     checker_stats: dict
     seed: int | None
     rejected_samples: int = 0
+    proved_rejections: int = 0
     rewires: int = 0
     tree_size: int = 0
     best_cost_history: list[tuple[float, int, float]] = field(default_factory=list)
@@ -641,7 +652,8 @@ class RRTStar:
             iterations_to_first_solution=state.iterations_to_first,
             time_to_first_solution_s=state.time_to_first, wall_time_s=wall,
             checker_stats=dict(self.checker.stats), seed=state.seed,
-            rejected_samples=state.rejected, rewires=state.rewires, tree_size=tree.size,
+            rejected_samples=state.rejected, proved_rejections=state.proved_rejections,
+            rewires=state.rewires, tree_size=tree.size,
             best_cost_history=list(state.history), time_split=split,
             verification_failed=state.verification_failures > 0,
             verification_failures=state.verification_failures, times=times,
@@ -730,6 +742,7 @@ class _RunState:
     seed: int | None
     iterations: int = 0
     rejected: int = 0
+    proved_rejections: int = 0
     rewires: int = 0
     best_node: int = -1
     best_cost: float = math.inf
@@ -851,6 +864,10 @@ class _PlanRun:
         self.timer = timer
         self.static = static
         self.delayed = static and opts.delay_collision_checks
+        # a checker that can prove a configuration in collision without an exact query
+        # (the cached checkers' collision proofs): asked first about each new configuration
+        # of a static scene, whose edges all collide when it does (the same verdicts)
+        self.prove = getattr(self.checker, "proved_in_collision", None) if static else None
         self.t_start = t_start
         self.timed = planner.velocity_limits is not None  # node times from joint speeds
         self.goals = goals
@@ -1005,6 +1022,12 @@ class _PlanRun:
                 return
             self.near_set(step)
             timer.switch("collision")
+            prove = self.prove
+            if prove is not None and step.new_goal < 0 and prove(step.x_new, self.t_start):
+                # every candidate edge ends at x_new: all would collide (checked or not)
+                self.state.rejected += 1
+                self.state.proved_rejections += 1
+                return
             self.validate(step, self.candidate_edges(step))
             timer.switch("rewire")
             if not self.choose_parent(step):
