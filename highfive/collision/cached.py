@@ -183,6 +183,9 @@ class CachedChecker:
         self._node_epoch = 0
         self._edge_scene = None  # the fused edge pass's constant arrays, built on first use
         self._proof_rows = None  # prove_collisions' obstacle rows, built on first use
+        # collision_candidates' constant arguments (per edge-pass scene) and outputs
+        self._candidate_call = None
+        self._candidate_out = (np.empty((3, 0), np.int64), np.empty(0))
         self.reset_stats()
 
     @property
@@ -344,35 +347,47 @@ class CachedChecker:
             the static then the moving primitives of ``bound``), the obstacle's centre
             (m, 3) at the row's time, and the bound (metres, not positive).
         """
-        from highfive.collision import _ckernels as ck
-        from highfive.collision.bounds import CAPSULE_RADIUS, compiled_dh
-
         Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
         n = len(Q)
-        rows = self._obstacle_rows()
         scene = self._pass_scene()
-        kinds, centers, rot, sizes, ext = scene.static
-        K = len(kinds)
-        moving = self.bound.moving
-        mkinds, mrot, msize, mext = scene.moving
-        at = np.empty((n, len(moving), 3))
+        made = self._candidate_call
+        if made is None or made[0] is not scene:
+            made = self._candidate_call = self._make_candidate_call(scene)
+        _, call, head, tail, pos, moving, K = made
+        M = len(moving)
+        at = np.empty((n, M, 3))
         if moving:
             tt = per_row(t, n)
             for m, prim in enumerate(moving):
                 at[:, m] = np.atleast_2d(prim.position_at(tt)).reshape(n, 3)
-        room = n * len(BODY_NAMES) * (K + len(moving))
-        qi = np.empty(room, dtype=np.int64)
-        bi = np.empty(room, dtype=np.int64)
-        ki = np.empty(room, dtype=np.int64)
-        d = np.empty(room)
-        count = ck.candidates(Q, *compiled_dh(), CAPSULE_RADIUS, kinds, centers, rot, sizes,
-                              ext, mkinds, at, mrot, msize, mext, rows.valid, qi, bi, ki, d)
-        qi, bi, ki = qi[:count], bi[:count], ki[:count]
-        where = rows.pos[ki]
+        room = n * len(BODY_NAMES) * (K + M)
+        ints, d = self._candidate_out
+        if ints.shape[1] < room:  # the outputs, kept and grown (a single configuration: 1 x)
+            ints, d = self._candidate_out = (np.empty((3, 2 * room), np.int64),
+                                             np.empty(2 * room))
+        count = call(Q, *head, at, *tail, ints[0, :room], ints[1, :room], ints[2, :room],
+                     d[:room])
+        qi, bi, ki = ints[0, :count].copy(), ints[1, :count].copy(), ints[2, :count].copy()
+        where = pos[ki]
         if moving:
             mov = np.flatnonzero(ki >= K)
             where[mov] = at[qi[mov], ki[mov] - K]
-        return qi, bi, ki, where, d[:count]
+        return qi, bi, ki, where, d[:count].copy()
+
+    def _make_candidate_call(self, scene) -> tuple:
+        """What :meth:`collision_candidates` hands ``_ckernels.candidates`` on every call,
+        gathered once per edge-pass scene: (scene, the function, the arguments before the
+        moving obstacles' centres, those after them up to the outputs, the obstacles'
+        positions, the moving primitives, K)."""
+        from highfive.collision import _ckernels as ck
+        from highfive.collision.bounds import CAPSULE_RADIUS, compiled_dh
+
+        rows = self._obstacle_rows()
+        kinds, centers, rot, sizes, ext = scene.static
+        mkinds, mrot, msize, mext = scene.moving
+        head = (*compiled_dh(), CAPSULE_RADIUS, kinds, centers, rot, sizes, ext, mkinds)
+        return (scene, ck.candidates, head, (mrot, msize, mext, rows.valid), rows.pos,
+                self.bound.moving, len(kinds))
 
     def _obstacle_rows(self) -> ProofRows:
         """:class:`ProofRows` of the bound's obstacles, made once."""
@@ -437,7 +452,8 @@ class CachedChecker:
         if self.learn and keep.any():
             arrays.ok[:] = keep
             obstacle = [rows.names[k] for k in ki.tolist()]
-            refs = [where[j] if k >= K else None for j, k in enumerate(ki.tolist())]
+            refs = ([where[j] if k >= K else None for j, k in enumerate(ki.tolist())]
+                    if self.bound.moving else None)  # (None: every row's is None)
             added = self.cache.add_region_arrays(arrays, bi, obstacle, refs)
         self._build_time += time.perf_counter() - start
         self._regions_built += added
