@@ -203,8 +203,9 @@ def _spec(name: str) -> CheckerSpec:
 
 def _cache_options(spec: CheckerSpec, config: ProblemConfig, **overrides) -> CacheOptions:
     base = config.cache if config.cache is not None else spec.cache
-    return dataclasses.replace(base, mode=spec.cache.mode, free_space=spec.cache.free_space,
-                               **overrides)
+    # the registry's mode and free space, unless the caller overrides them too
+    return dataclasses.replace(base, **{"mode": spec.cache.mode,
+                                        "free_space": spec.cache.free_space, **overrides})
 
 
 def make_problem(scenario: Scenario, checker: str = "cached-free",

@@ -967,6 +967,27 @@ def test_proved_in_collision_is_a_proof_or_false(rooms_scenario):
     assert not any(seed.proved_in_collision(q) for q in Q[~truth][:20])
 
 
+def test_collision_candidates_results_outlive_the_next_call(rooms_scenario):
+    """collision_candidates keeps its output buffers for small batches: what one call
+    returned is not changed by the next (small or large), and a batch gives the same
+    candidates from a checker that has never made a call."""
+    checker = CachedChecker(rooms_scenario, free_space=True)
+    Q = checker.space.sample(np.random.default_rng(8), 400)
+    Q = Q[~checker.exact.are_configs_free(Q)]
+    first = checker.collision_candidates(Q[:1])
+    kept = [a.copy() for a in first]
+    assert len(first[0]) > 0
+    checker.collision_candidates(Q[1:3])
+    big = checker.collision_candidates(Q)  # more than CANDIDATE_KEEP configurations
+    assert len(Q) > CachedChecker.CANDIDATE_KEEP
+    checker.collision_candidates(Q[3:4])
+    for a, b in zip(first, kept, strict=True):
+        np.testing.assert_array_equal(a, b)
+    fresh = CachedChecker(rooms_scenario, free_space=True).collision_candidates(Q)
+    for a, b in zip(big, fresh, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def _star_batches(space, seed: int, batches: int):
     """Seeded batches of 12 RRT-like edges into one new configuration each: (A, B)."""
     rng = np.random.default_rng(seed)

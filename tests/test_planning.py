@@ -296,6 +296,7 @@ class ProvingWallChecker(WallChecker):
         super().__init__(space, **kwargs)
         self.wrong = wrong
         self.asked = self.proved = 0
+        self.asked_q: list[np.ndarray] = []
         self.edges_into_proved = 0
 
     def _provable(self, Q) -> np.ndarray:
@@ -307,6 +308,7 @@ class ProvingWallChecker(WallChecker):
 
     def proved_in_collision(self, q, t=0.0) -> bool:
         self.asked += 1
+        self.asked_q.append(np.array(q, dtype=float))
         hit = bool(self._provable(q)[0])
         self.proved += int(hit)
         return hit
@@ -335,6 +337,17 @@ def test_new_configurations_proved_in_collision_are_rejected_without_edge_checks
     # no edge ends at a proved configuration: those iterations made no edge call
     assert checker.edges_into_proved == 0
     assert checker.classical_checks < ref_checker.classical_checks
+
+def test_a_goal_snapped_onto_is_not_asked_to_be_proved():
+    """Goals are free (checked before the search): a new configuration that is a goal is
+    not asked about."""
+    # behind the wall, with a wide goal tolerance: new configurations near the goal snap
+    # onto it (the proof guard's case)
+    checker = ProvingWallChecker(make_space())
+    _, result = plan(checker, start=np.array([-0.5, -1.0, 0, 0, 0, 0, 0]), seed=2,
+                     goal_tolerance=0.5, goal_bias=0.3, anytime=False)
+    assert result.solved and result.iterations > 1
+    assert not any(np.array_equal(q, GOAL) for q in checker.asked_q)
 
 
 def test_collision_proofs_are_not_asked_in_moving_scenes():

@@ -66,6 +66,10 @@ def test_checkers_of_one_problem_share_the_scene_model(problems):
     with pytest.raises(ValueError, match="no cache options"):
         problem.new_checker("classical", influence=0.3)
     assert problem.new_checker("cached-free", max_regions=7).options.max_regions == 7
+    # the registry's mode and free space are defaults an override may change
+    seedlike = problem.new_checker("cached", mode="seed")
+    assert seedlike.mode == "seed" and not seedlike.free_space
+    assert problem.new_checker("cached", free_space=True).free_space
 
 
 def test_config_cache_options_keep_the_checkers_identity(arch_scenario):

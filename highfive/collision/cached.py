@@ -362,9 +362,12 @@ class CachedChecker:
                 at[:, m] = np.atleast_2d(prim.position_at(tt)).reshape(n, 3)
         room = n * len(BODY_NAMES) * (K + M)
         ints, d = self._candidate_out
-        if ints.shape[1] < room:  # the outputs, kept and grown (a single configuration: 1 x)
-            ints, d = self._candidate_out = (np.empty((3, 2 * room), np.int64),
-                                             np.empty(2 * room))
+        if ints.shape[1] < room:
+            # the outputs are kept for small batches (the planner's single configurations,
+            # the residue's few points), made per call for larger ones
+            ints, d = np.empty((3, room), np.int64), np.empty(room)
+            if n <= self.CANDIDATE_KEEP:
+                self._candidate_out = (ints, d)
         count = call(Q, *head, at, *tail, ints[0, :room], ints[1, :room], ints[2, :room],
                      d[:room])
         qi, bi, ki = ints[0, :count].copy(), ints[1, :count].copy(), ints[2, :count].copy()
@@ -373,6 +376,9 @@ class CachedChecker:
             mov = np.flatnonzero(ki >= K)
             where[mov] = at[qi[mov], ki[mov] - K]
         return qi, bi, ki, where, d[:count].copy()
+
+    # collision_candidates keeps its outputs for batches of up to this many configurations
+    CANDIDATE_KEEP = 64
 
     def _make_candidate_call(self, scene) -> tuple:
         """What :meth:`collision_candidates` hands ``_ckernels.candidates`` on every call,
@@ -695,9 +701,9 @@ class CachedChecker:
         and always where the checker does not :attr:`proves` (the ``seed`` regions are
         not sound). The planner asks it about each new configuration of a static scene
         before checking the edges that end there."""
-        self._queries += 1
         if not self.proves:
             return False
+        self._queries += 1
         proved, _ = self.prove_collisions(np.asarray(q, dtype=float).reshape(1, -1), t)
         if proved[0]:
             self._hits += 1

@@ -40,9 +40,11 @@ chosen, so they take a second call in the iterations that have any.
 A static checker that offers ``proved_in_collision(q, t)`` (a certified verdict
 "in collision" without an exact query, False when it cannot prove it; the cached
 checkers' collision proofs) is asked about each new configuration before its edges:
-every candidate edge ends there, so when it is proved in collision the iteration is
-rejected with no edge check, as it would have been after checking them all. The
-verdicts, and so the tree, are the same; only the checker's work differs.
+every candidate edge ends there (its last checked point is the new configuration up to
+rounding and whole turns of the continuous joints, well inside the margins a proof
+keeps), so when it is proved in collision the iteration is rejected with no edge check,
+as it would have been after checking them all. The verdicts, and so the tree, are the
+same; the checker's work, and what a learning checker learns, differ.
 
 Randomness comes only from the ``rng`` argument; the default sampler draws its
 uniform samples (and the goal-bias coin flips) in blocks of 128, so a run is
