@@ -353,7 +353,8 @@ class CachedChecker:
         made = self._candidate_call
         if made is None or made[0] is not scene:
             made = self._candidate_call = self._make_candidate_call(scene)
-        _, call, head, tail, pos, moving, K = made
+        _, call, head, tail, pos = made
+        moving, K = self.bound.moving, len(scene.static[0])
         M = len(moving)
         at = np.empty((n, M, 3))
         if moving:
@@ -384,7 +385,7 @@ class CachedChecker:
         """What :meth:`collision_candidates` hands ``_ckernels.candidates`` on every call,
         gathered once per edge-pass scene: (scene, the function, the arguments before the
         moving obstacles' centres, those after them up to the outputs, the obstacles'
-        positions, the moving primitives, K)."""
+        positions)."""
         from highfive.collision import _ckernels as ck
         from highfive.collision.bounds import CAPSULE_RADIUS, compiled_dh
 
@@ -392,8 +393,7 @@ class CachedChecker:
         kinds, centers, rot, sizes, ext = scene.static
         mkinds, mrot, msize, mext = scene.moving
         head = (*compiled_dh(), CAPSULE_RADIUS, kinds, centers, rot, sizes, ext, mkinds)
-        return (scene, ck.candidates, head, (mrot, msize, mext, rows.valid), rows.pos,
-                self.bound.moving, len(kinds))
+        return scene, ck.candidates, head, (mrot, msize, mext, rows.valid), rows.pos
 
     def _obstacle_rows(self) -> ProofRows:
         """:class:`ProofRows` of the bound's obstacles, made once."""
