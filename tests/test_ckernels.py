@@ -926,3 +926,19 @@ def test_numpy_arrays_and_other_buffers_are_read_alike():
         _ckernels.env_bounds(*args, np.empty(want.shape, np.float32))
     with pytest.raises(ValueError, match="must be 2-dimensional"):
         _ckernels.env_bounds(*args, np.empty(want.size))
+
+
+def test_kernels_load_with_the_first_cached_checker():
+    """The exact checker alone never loads the kernels; a cached checker loads them when
+    it is built (not inside its first check, which a plan's time includes)."""
+    code = ("import sys\n"
+            "from highfive.problem import load_problem\n"
+            "p = load_problem('arch', 0, 'classical')\n"
+            "p.exact.are_configs_free(p.scenario.robot.start)\n"
+            "names = ('highfive.collision._ckernels', 'highfive.collision._cregions')\n"
+            "print([n in sys.modules for n in names])\n"
+            "p.new_checker('cached-free')\n"
+            "print([n in sys.modules for n in names])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.split("\n")
+    assert out[:2] == ["[False, False]", "[True, True]"]

@@ -358,6 +358,22 @@ def test_planner_grows_the_same_tree_with_either_sum(rewire, monkeypatch):
     assert max(capacities) > 64
 
 
+def test_planner_construction_calibrates_the_metric():
+    """A fresh process calibrates when it builds its first planner, not in its first plan
+    (whose time to first solution the planner benchmark reports)."""
+    code = ("import numpy as np\n"
+            "from highfive.planning import RRTStar, cnear\n"
+            "from highfive.space import ConfigurationSpace\n"
+            "space = ConfigurationSpace.for_workspace((-2.0, 2.0), (-2.0, 2.0))\n"
+            "class Free:\n    is_static = True\n    space = space\n"
+            "assert not cnear._order_cache\n"
+            "RRTStar(space, Free())\n"
+            "print(len(cnear._order_cache))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=REPO_ROOT, timeout=60, check=True).stdout
+    assert out.strip() == "1"
+
+
 def test_missing_extension_says_how_to_build_it():
     code = ("import sys; sys.modules['highfive.planning._cnear'] = None\n"
             "try:\n    import highfive.planning.cnear\n"

@@ -186,6 +186,9 @@ class CachedChecker:
         # collision_candidates' constant arguments (per edge-pass scene) and outputs
         self._candidate_call = None
         self._candidate_out = (np.empty((3, 0), np.int64), np.empty(0))
+        # the compiled kernels every check uses, loaded with the first cached checker of a
+        # process rather than inside its first check (a few ms: the first plan's share)
+        from highfive.collision import ckernels, cregions  # noqa: F401
         self.reset_stats()
 
     @property

@@ -57,6 +57,7 @@ SOURCE_SHA256 = _c.SOURCE_SHA256
 # operations do not depend on the data, so random rows tell the orders apart.
 _PROBE_ROWS = (*range(4, 40), 127, 128, 129, 130, 2047, 2051, 4099, 8195)
 _PROBE_SEED = 20240229
+_PROBE_SHIFT = 64  # each probe's window starts up to this many rows into the shared draw
 _order_cache: list[int] = []
 
 
@@ -72,7 +73,10 @@ def calibrate(order: int, rows=_PROBE_ROWS, seed: int = _PROBE_SEED) -> bool:
     """Whether ``sq_dist`` in ``order`` equals numpy's ``@`` on every probe row, bit for bit.
 
     The probes are column-major buffers (as the planner's: leading dimension n and
-    larger) of random coordinates, some at +-pi and beyond, with random weights.
+    larger) of random coordinates, some at +-pi and beyond, with random weights. The
+    random values are drawn once, for the largest buffer, and each probe copies a
+    window of them (one draw instead of four per probe: the calibration runs in the
+    first plan of every process).
     """
     if order not in (ORDER_SKYLAKEX, ORDER_HASWELL) or not _c.HAVE_FMA:
         return False
@@ -80,19 +84,25 @@ def calibrate(order: int, rows=_PROBE_ROWS, seed: int = _PROBE_SEED) -> bool:
     dim = 7
     continuous = np.array([2, 6], dtype=np.int64)
     w2 = rng.uniform(0.3, 3.0, dim) ** 2  # random weights: every fused product shows
-    for n in rows:
-        for capacity in ((n, n + 3) if n < 200 else (n,)):
-            storage = np.empty((capacity, dim), order="F")
-            storage[:] = rng.uniform(-4.0, 4.0, (capacity, dim))
-            storage[: n // 8, 2] = np.pi * rng.choice([-1.0, 1.0, 3.0], n // 8)
-            nodes = storage[:n]
-            q = rng.uniform(-4.0, 4.0, dim)
-            buffer = np.empty((capacity, dim), order="F")
-            want = _numpy_squared(nodes, q, continuous, w2, buffer)
-            got = np.empty(n)
-            _c.sq_dist(nodes, q, continuous, w2, order, 0, got)
-            if want.tobytes() != got.tobytes():
-                return False
+    shapes = [(n, capacity) for n in rows for capacity in ((n, n + 3) if n < 200 else (n,))]
+    if not shapes:
+        return True
+    largest = max(capacity for _, capacity in shapes)
+    pool = rng.uniform(-4.0, 4.0, (largest + _PROBE_SHIFT, dim))
+    turns = np.pi * rng.choice([-1.0, 1.0, 3.0], largest + _PROBE_SHIFT)
+    queries = rng.uniform(-4.0, 4.0, (len(shapes), dim))
+    offsets = rng.integers(0, _PROBE_SHIFT + 1, len(shapes))
+    for (n, capacity), q, first in zip(shapes, queries, offsets, strict=True):
+        storage = np.empty((capacity, dim), order="F")
+        storage[:] = pool[first:first + capacity]
+        storage[: n // 8, 2] = turns[first:first + n // 8]
+        nodes = storage[:n]
+        buffer = np.empty((capacity, dim), order="F")
+        want = _numpy_squared(nodes, q, continuous, w2, buffer)
+        got = np.empty(n)
+        _c.sq_dist(nodes, q, continuous, w2, order, 0, got)
+        if want.tobytes() != got.tobytes():
+            return False
     return True
 
 

@@ -542,6 +542,8 @@ class RRTStar:
         self.gamma_rrt = self.options.rewire_factor * (
             2.0 * (1.0 + 1.0 / d) * _space_volume(space) / _unit_ball_volume(d)) ** (1.0 / d)
         self._metric = cnear.CompiledMetric(space)
+        # the metric's once-per-process calibration (a few ms) here, not in the first plan
+        self._metric.order  # noqa: B018
         self.last_tree: SearchTree | None = None
 
     # -- helpers ---------------------------------------------------------------
