@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -219,12 +220,126 @@ def test_segment_box_bound_is_identical():
     for p, q, c, R, h in cases:
         a1, b1, a2, b2 = (np.full(6, np.nan) for _ in range(4))
         v = ckernels._seg_box(p, q, c, R, h, a1, b1)
-        assert v == kernels._seg_box(p, q, c, R, h, a2, b2)
+        assert v == kernels._seg_box(p, q, c, R, h, a2, b2, math.inf)
         identical(a1, a2, "alpha")
         identical(b1, b2, "beta")
         got.append(v)
     p, q, c, R, h = (np.array(x) for x in zip(*cases, strict=True))
     np.testing.assert_allclose(got, bounds.segment_box_bound(p, q, c, R, h), atol=1e-12)
+
+
+def _exact_box_distance_sq(p, q, c, R, h):
+    """The squared Euclidean distance from the segment p-q to the box (c, R, h), the
+    float inputs taken exactly, in rational arithmetic: g(t) = sum_i max(|l_i(t)| - h_i,
+    0)^2 at the ends, the breakpoints and each quadratic piece's stationary point."""
+    fr = Fraction
+    la = [sum(fr(R[j, i]) * (fr(p[j]) - fr(c[j])) for j in range(3)) for i in range(3)]
+    lb = [sum(fr(R[j, i]) * (fr(q[j]) - fr(c[j])) for j in range(3)) for i in range(3)]
+    d = [b - a for a, b in zip(la, lb, strict=True)]
+    hh = [fr(x) for x in h]
+
+    def g(t):
+        return sum(max(abs(a + t * e) - w, 0) ** 2 for a, e, w in zip(la, d, hh, strict=True))
+
+    ts = {fr(0), fr(1)}
+    for a, e, w in zip(la, d, hh, strict=True):
+        if e:
+            ts |= {t for t in ((w - a) / e, (-w - a) / e) if 0 < t < 1}
+    ts = sorted(ts)
+    cands = list(ts)
+    for lo, hi in zip(ts, ts[1:], strict=False):
+        m = (lo + hi) / 2
+        A = B = fr(0)
+        for a, e, w in zip(la, d, hh, strict=True):
+            x = a + e * m
+            if x > w:
+                ea = a - w
+            elif x < -w:
+                ea = a + w
+            else:
+                continue
+            A += e * e
+            B += ea * e
+        if A:
+            cands.append(min(max(-B / A, lo), hi))
+    return min(g(t) for t in cands)
+
+
+def grazing_box_segments(rng, n):
+    """(p, q, c, R, h): segments passing a box's edge or corner (where the largest
+    coordinate excess is up to sqrt(2) or sqrt(3) times below the distance) at clearances
+    from 1e-12 m to 0.3 m, near-parallel to a face, and points off a corner."""
+    cases = []
+    for i in range(n):
+        R, c, h = rotation(rng), rng.uniform(-1, 1, 3), rng.uniform(0.01, 0.5, 3)
+        gap = 10.0 ** rng.uniform(-12, -0.5)
+        s = rng.choice([-1.0, 1.0], 3)
+        kind = i % 4
+        if kind == 0:  # by an edge: the closest point on the edge, at a random angle
+            free = rng.integers(3)
+            u = rng.uniform(0.2, np.pi / 2 - 0.2)
+            off = np.zeros(3)
+            a1, a2 = [a for a in range(3) if a != free]
+            off[a1], off[a2] = gap * np.cos(u), gap * np.sin(u)
+            mid = s * h + s * off
+            mid[free] = rng.uniform(-h[free], h[free])
+            direction = np.zeros(3)
+            direction[free] = 1.0
+            direction += rng.normal(size=3) * 1e-3 * (i % 3)  # parallel, or a little off
+            span = rng.uniform(0.01, 1.0)
+            local = np.array([mid - span * direction, mid + span * direction])
+        elif kind == 1:  # a point off a corner
+            point = s * (h + gap * rng.uniform(0.2, 1.0, 3))
+            local = np.array([point, point])
+        elif kind == 2:  # a segment passing a corner
+            corner = s * h
+            out = s * rng.uniform(0.2, 1.0, 3)
+            out *= gap / np.linalg.norm(out)
+            along = np.cross(out, rng.normal(size=3))
+            along *= rng.uniform(0.01, 1.0) / np.linalg.norm(along)
+            local = np.array([corner + out - along, corner + out + along])
+        else:  # near-parallel to a face, a gap away
+            ax = rng.integers(3)
+            local = rng.uniform(-1.2, 1.2, (2, 3)) * h
+            local[:, ax] = s[ax] * (h[ax] + gap)
+            local[1, ax] += s[ax] * gap * rng.uniform(0.0, 1e-3)
+        p, q = c + R @ local[0], c + R @ local[1]
+        cases.append((p, q, c, np.ascontiguousarray(R), h))
+    return cases
+
+
+def test_segment_box_euclidean_step_is_the_distance_from_below():
+    """Where the segment misses the box, the bound is the Euclidean distance (the float
+    inputs taken exactly, rational arithmetic) from below: never above it by more than
+    rounding, never below it by more than 1e-12 m beyond a millimetre, at least the largest
+    coordinate excess
+    (up to sqrt(3) times smaller near corners). Where the segment meets the box, the
+    excess alone (not positive), bit for bit; a cut at or below the excess keeps it."""
+    rng = np.random.default_rng(12)
+    cases = box_segments(rng, 600) + grazing_box_segments(rng, 800)
+    outside = raised = 0
+    for p, q, c, R, h in cases:
+        a, b = np.empty(6), np.empty(6)
+        excess = ckernels._seg_box(p, q, c, R, h, a, b, -math.inf)
+        v = ckernels._seg_box(p, q, c, R, h, a, b)
+        assert v == kernels._seg_box(p, q, c, R, h, np.empty(6), np.empty(6), math.inf)
+        if excess <= 0:
+            assert v == excess
+            continue
+        outside += 1
+        want = math.sqrt(_exact_box_distance_sq(p, q, c, R, h))
+        assert v <= want + 1e-15 * (1 + want), (p, q, c, R, h)
+        # tight: to 1e-12 m where distances matter (a body's capsule radius is >= 2.5 cm);
+        # the tangent step's rounding (g' ~ 1e-16 at the minimiser) costs up to ~3e-8 m
+        # where the distance itself is below a micrometre
+        assert v >= want - (1e-12 if want > 1e-3 else 1e-7), (p, q, c, R, h)
+        assert v >= excess
+        raised += v > excess * (1 + 1e-6)
+        assert ckernels._seg_box(p, q, c, R, h, a, b, excess) == excess
+        got = bounds.segment_box_distance((R.T @ (p - c))[None], (R.T @ (q - p))[None],
+                                          h[None])[0]
+        assert abs(got - want) <= 1e-12
+    assert outside > 900 and raised > 300
 
 
 # --- environment bounds ----------------------------------------------------------------

@@ -201,14 +201,115 @@ static inline double hf_box_value(const double *alpha, const double *beta, doubl
     return v;
 }
 
-/* _seg_box: min over t in [0, 1] of max_i (|l_i(t)| - h_i), exact: at t = 0, t = 1 and
- * at every crossing of two of the six affine functions inside (0, 1), in the numba
- * order. R is row-major 3x3 (box axes as columns); alpha, beta: 6-element scratch,
- * left holding the affine functions' values at t = 0 and slopes. */
-static inline double hf_seg_box(const double *p, const double *q, const double *c,
-                                const double *R, const double *h, double *alpha,
-                                double *beta)
+/* The squared Euclidean distance g(t) = sum_i max(|l_i(t)| - h_i, 0)^2 from the point
+ * l(t) = la + t d (box frame) to the box of half sizes h, and g'(t) into *dg. The excess
+ * of axis i is l_i - h_i above the box, l_i + h_i below it (negative), 0 between. */
+static inline double hf_box_sq(const double *la, const double *d, const double *h, double t,
+                               double *dg)
 {
+    double g = 0.0, gd = 0.0;
+    for (int i = 0; i < 3; i++) {
+        double l = la[i] + d[i] * t;
+        double e = 0.0;
+        if (l > h[i])
+            e = l - h[i];
+        else if (l < -h[i])
+            e = l + h[i];
+        g += e * e;
+        gd += e * d[i];
+    }
+    *dg = 2.0 * gd;
+    return g;
+}
+
+/* A lower bound on the Euclidean distance from the segment l(t) = la + t d, t in [0, 1]
+ * (box frame) to the box of half sizes h, tight up to rounding. g (hf_box_sq) is convex
+ * and C1, quadratic between its breakpoints (l_i(t) = +-h_i). The minimiser lies between
+ * the largest candidate t (0, 1 and the breakpoints in (0, 1)) where g' < 0 and the
+ * smallest where g' > 0, inside one quadratic piece: its stationary point, clipped.
+ * Whatever t that gives, convexity bounds the minimum from below by the tangent's:
+ *   min g >= min over s in [0, 1] of g(t) + g'(t) (s - t)
+ *         = g(t) - g'(t) t (g' > 0), g(t) + g'(t) (1 - t) (otherwise),
+ * so the result is a lower bound even where rounding picks a t a little off; at the
+ * minimiser (g' ~ 0 inside, or of the sign that points out at an end) it is the
+ * distance. */
+__attribute__((noinline, cold)) static double hf_seg_box_euclid(const double *la,
+                                                                const double *d,
+                                                                const double *h)
+{
+    double dg, t, lo = 0.0, hi = 1.0;
+    hf_box_sq(la, d, h, 0.0, &dg);
+    if (dg >= 0.0) {
+        t = 0.0;
+        goto done;
+    }
+    hf_box_sq(la, d, h, 1.0, &dg);
+    if (dg <= 0.0) {
+        t = 1.0;
+        goto done;
+    }
+    for (int i = 0; i < 3; i++) {
+        if (d[i] == 0.0)
+            continue;
+        for (int side = 0; side < 2; side++) {
+            double tb = ((side ? -h[i] : h[i]) - la[i]) / d[i];
+            if (!(tb > lo && tb < hi))
+                continue;
+            hf_box_sq(la, d, h, tb, &dg);
+            if (dg < 0.0)
+                lo = tb;
+            else if (dg > 0.0)
+                hi = tb;
+            else {
+                t = tb;
+                goto done;
+            }
+        }
+    }
+    {
+        /* one quadratic piece on [lo, hi]: the axes outside the box at its middle */
+        const double m = 0.5 * (lo + hi);
+        double A = 0.0, Bc = 0.0;
+        for (int i = 0; i < 3; i++) {
+            double l = la[i] + d[i] * m;
+            double ea;
+            if (l > h[i])
+                ea = la[i] - h[i];
+            else if (l < -h[i])
+                ea = la[i] + h[i];
+            else
+                continue;
+            A += d[i] * d[i];
+            Bc += ea * d[i];
+        }
+        t = A > 0.0 ? -Bc / A : m;
+        t = hf_min(hf_max(t, lo), hi);
+    }
+done:;
+    double g = hf_box_sq(la, d, h, t, &dg);
+    /* min over s in [0, 1] of g(t) + g'(t) (s - t): at s = 0 when g' > 0, else at s = 1 */
+    double low = g - (dg > 0.0 ? dg * t : -dg * (1.0 - t));
+    return low > 0.0 ? sqrt(low) : 0.0;
+}
+
+/* _seg_box: a lower bound on the distance from the segment p-q to the box (centre c, axes
+ * R, half sizes h). First v = min over t in [0, 1] of max_i (|l_i(t)| - h_i), exact: at
+ * t = 0, t = 1 and at every crossing of two of the six affine functions inside (0, 1), in
+ * the numba order (the largest coordinate excess, <= the distance; not positive iff the
+ * segment meets the box). Where v > 0 and v < cut, the Euclidean distance's lower bound
+ * (hf_seg_box_euclid, >= v up to rounding) replaces it when larger: off a face, near an
+ * edge or a corner, v is up to sqrt(3) times too small. A caller that has no use for a
+ * value at or above cut (env_bounds: its best bound so far, plus the radius and the
+ * margin) saves that step. R is row-major 3x3 (box axes as columns); alpha, beta:
+ * 6-element scratch, left holding the affine functions' values at t = 0 and slopes. */
+__attribute__((always_inline)) static inline double hf_seg_box(const double *p,
+                                                               const double *q,
+                                                               const double *c,
+                                                               const double *R,
+                                                               const double *h, double *alpha,
+                                                               double *beta, double cut)
+{
+    double la3[3], d3[3];
     for (int i = 0; i < 3; i++) {
         double la = R[0 * 3 + i] * (p[0] - c[0]) + R[1 * 3 + i] * (p[1] - c[1])
                     + R[2 * 3 + i] * (p[2] - c[2]);
@@ -218,6 +319,8 @@ static inline double hf_seg_box(const double *p, const double *q, const double *
         beta[i] = lb - la;
         alpha[i + 3] = -la - h[i];
         beta[i + 3] = la - lb;
+        la3[i] = la;
+        d3[i] = lb - la;
     }
     double best = INFINITY, v;
     v = hf_box_value(alpha, beta, 0.0);
@@ -238,6 +341,11 @@ static inline double hf_seg_box(const double *p, const double *q, const double *
             if (v < best)
                 best = v;
         }
+    }
+    if (best > 0.0 && best < cut) {
+        double e = hf_seg_box_euclid(la3, d3, h);
+        if (e > best)
+            best = e;
     }
     return best;
 }
@@ -307,10 +415,10 @@ static inline int hf_capsule_box(const double *p, const double *q, double r, dou
  * radius (as numba: any other kind too). alpha, beta: (6,) scratch for the box. */
 static inline double hf_obstacle_gap(const double *p, const double *q, const double *c,
                                      const double *Rk, const double *sk, int64_t kind,
-                                     double *alpha, double *beta)
+                                     double *alpha, double *beta, double cut)
 {
     if (kind == HF_BOX)
-        return hf_seg_box(p, q, c, Rk, sk, alpha, beta);
+        return hf_seg_box(p, q, c, Rk, sk, alpha, beta, cut);
     if (kind == HF_SPHERE)
         return hf_point_seg(c, p, q) - sk[0];
     double a0[3], a1[3];
@@ -351,8 +459,10 @@ static void hf_pair_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const doub
                     o[k] = sqrt(g2);
                     continue;
                 }
+                /* the Euclidean step where the bound would not be positive (as
+                 * env_bounds' against this obstacle alone) */
                 o[k] = hf_obstacle_gap(p, q, ck, rot + k * 9, size + k * 3, kinds[k], alpha,
-                                       beta) - r - 1e-9;
+                                       beta, r + 1e-9) - r - 1e-9;
             }
         }
     }
@@ -408,8 +518,11 @@ static void hf_env_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const doubl
                     c[0] = cx;
                     c[1] = cy;
                     c[2] = cz;
+                    /* a box's Euclidean step only where its first value leaves the
+                     * bound not positive (below min(best, 0) + r + 1e-9): where a probe
+                     * would fail and a collision candidate arise (hf_seg_box) */
                     double d = hf_obstacle_gap(p, q, c, rot + k * 9, size + k * 3, kinds[k],
-                                               alpha, beta);
+                                               alpha, beta, hf_min(best, 0.0) + r + 1e-9);
                     d = d - r - 1e-9;
                     if (d < best)
                         best = d;
@@ -1388,9 +1501,9 @@ static PyObject *py_seg_box(PyObject *self, PyObject *args)
     Bufs B;
     B.fn = "_seg_box";
     B.n = 0;
-    double *p, *q, *c, *R, *h, *alpha, *beta, res;
-    if (!PyArg_ParseTuple(args, "OOOOOOO:_seg_box", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
-                          &o[6]))
+    double *p, *q, *c, *R, *h, *alpha, *beta, res, cut = INFINITY;
+    if (!PyArg_ParseTuple(args, "OOOOOOO|d:_seg_box", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &cut))
         return NULL;
     TAKE(p, o[0], "p", 'd', 1, 0);
     TAKE(q, o[1], "q", 'd', 1, 0);
@@ -1403,7 +1516,7 @@ static PyObject *py_seg_box(PyObject *self, PyObject *args)
         || SHAPE(3, "R", "(3, 3)", 3, 3) || SHAPE(4, "h", "(3,)", 3)
         || SHAPE(5, "alpha", "(6,)", 6) || SHAPE(6, "beta", "(6,)", 6))
         goto fail;
-    res = hf_seg_box(p, q, c, R, h, alpha, beta);
+    res = hf_seg_box(p, q, c, R, h, alpha, beta, cut);
     bufs_release(&B);
     return PyFloat_FromDouble(res);
 fail:
@@ -3441,7 +3554,8 @@ static PyMethodDef methods[] = {
     {"_interp", py_interp, METH_VARARGS,
      "_interp(x, xp, fp) -> np.interp(x, xp, fp) for strictly increasing xp"},
     {"_seg_box", py_seg_box, METH_VARARGS,
-     "_seg_box(p, q, c, R, h, alpha, beta) -> bound; alpha, beta (6,) scratch, written"},
+     "_seg_box(p, q, c, R, h, alpha, beta, cut=inf) -> bound; alpha, beta (6,) scratch, "
+     "written"},
     {"env_bounds", py_env_bounds, METH_VARARGS,
      "env_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, influence, out, "
      "chunked=True)"},

@@ -11,7 +11,11 @@ negative one only says the shapes may touch; only positive bounds certify anythi
   in the box's frame, h: half sizes), minus the capsule radius. The max of the face
   distances is at most the Euclidean distance to the box; the minimum over t of a max
   of affine functions is attained at an end or where two of them cross, so it is
-  computed exactly;
+  computed exactly. Near an edge or a corner it is up to sqrt(2) or sqrt(3) times below
+  the distance, so where it leaves the bound not positive (a probe would fail, a pair
+  would become a collision candidate) and the segment misses the box, the Euclidean
+  distance replaces it (:func:`segment_box_bound`; the kernels bound it from below by
+  the tangent of the convex squared distance, see ``hf_seg_box_euclid``);
 * capsule to sphere: point-segment distance minus both radii;
 * capsule to cylinder: segment-segment distance to the cylinder's axis minus both
   radii (the cylinder is inside that capsule);
@@ -145,8 +149,14 @@ def point_segment_distance(x, p, q) -> np.ndarray:
     return np.sqrt(_point_segment_sq(x, p, q - p))
 
 
-def segment_box_bound(p, q, center, R, half) -> np.ndarray:
+def segment_box_bound(p, q, center, R, half, cut=None) -> np.ndarray:
     """Lower bound on the distance from segment p-q to a box (negative: may intersect).
+
+    First the largest coordinate excess min_t max_i (|l_i(t)| - h_i) in the box frame
+    (exact at the ends and the crossings of the six affine functions; not positive iff
+    the segment meets the box, and up to sqrt(3) times below the distance near an edge or
+    a corner); where it is positive (and below ``cut``, a value or one per row, when
+    given), the Euclidean distance instead (:func:`segment_box_distance`), the larger.
 
     p, q: (k, 3); center (k, 3); R (k, 3, 3) box axes as columns; half (k, 3).
     """
@@ -160,7 +170,44 @@ def segment_box_bound(p, q, center, R, half) -> np.ndarray:
     cross = np.where(np.isfinite(cross) & (cross > 0) & (cross < 1), cross, 0.0)
     ts = np.concatenate([np.zeros((len(p), 1)), np.ones((len(p), 1)), cross], axis=1)
     values = np.max(alpha[:, None, :] + ts[:, :, None] * beta[:, None, :], axis=2)
-    return values.min(axis=1)
+    out = values.min(axis=1)
+    euclid = out > 0 if cut is None else (out > 0) & (out < cut)
+    if euclid.any():
+        sel = np.flatnonzero(euclid)
+        out[sel] = np.maximum(out[sel], segment_box_distance(la[sel], lb[sel] - la[sel],
+                                                             half[sel]))
+    return out
+
+
+def segment_box_distance(la, d, half) -> np.ndarray:
+    """Euclidean distance from the segments la + t d, t in [0, 1] (box frame, (k, 3)
+    each) to the boxes of half sizes ``half`` (k, 3), up to rounding.
+
+    The squared distance g(t) = sum_i max(|la_i + t d_i| - h_i, 0)^2 is convex and
+    quadratic between its breakpoints (la_i + t d_i = +-h_i); its minimum is at an end,
+    a breakpoint or a piece's stationary point: g at all of them, the smallest.
+    """
+    k = len(la)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bp = np.concatenate([(half - la) / d, (-half - la) / d], axis=1)  # (k, 6)
+    bp = np.where(np.isfinite(bp) & (bp > 0) & (bp < 1), bp, 0.0)
+    ts = np.sort(np.concatenate([np.zeros((k, 1)), np.ones((k, 1)), bp], axis=1), axis=1)
+    lo, hi = ts[:, :-1], ts[:, 1:]  # the pieces (some empty)
+    mid = 0.5 * (lo + hi)
+    at = la[:, None, :] + d[:, None, :] * mid[..., None]  # (k, 7, 3)
+    h = half[:, None, :]
+    ea = np.where(at > h, la[:, None, :] - h, np.where(at < -h, la[:, None, :] + h, np.nan))
+    active = ~np.isnan(ea)
+    dd = np.broadcast_to(d[:, None, :], ea.shape)
+    A = np.where(active, dd * dd, 0.0).sum(axis=2)
+    B = np.where(active, ea * dd, 0.0).sum(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        stationary = np.where(A > 0, -B / A, mid)
+    stationary = np.clip(stationary, lo, hi)
+    cand = np.concatenate([ts, stationary], axis=1)  # (k, 15)
+    points = la[:, None, :] + d[:, None, :] * cand[..., None]
+    excess = np.maximum(np.abs(points) - half[:, None, :], 0.0)
+    return np.sqrt(np.einsum("kci,kci->kc", excess, excess).min(axis=1))
 
 
 class ClearanceBound:
@@ -205,7 +252,8 @@ class ClearanceBound:
 
     def _narrow(self, kind, p, q, center, R, size, bi):
         if kind == "box":
-            d = segment_box_bound(p, q, center, R, size)
+            # the Euclidean step where the bound would not be positive (as the kernels')
+            d = segment_box_bound(p, q, center, R, size, cut=CAPSULE_RADIUS[bi] + 1e-9)
         elif kind == "sphere":
             d = point_segment_distance(center, p, q) - size[:, 0]
         else:

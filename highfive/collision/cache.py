@@ -68,7 +68,9 @@ CERT_MARGIN = 1e-6  # metres taken off every clearance before it becomes a certi
 # and the meaning of the stored values (how a region's rows or a certificate's clearances
 # are computed, which margins they already include, how bodies, pairs and obstacles are
 # numbered). Bump it with every change to either: files of another version are refused.
-FORMAT_VERSION = 1
+# 2: the certificates' clearances take the Euclidean segment-box distance where the face
+# excess would fail (highfive.collision.bounds).
+FORMAT_VERSION = 2
 
 
 _WRAPPED = np.flatnonzero(CONTINUOUS)

@@ -107,8 +107,95 @@ def _point_seg(x, p, q):
 
 
 @njit(cache=True)
-def _seg_box(p, q, c, R, h, alpha, beta):
-    """min over t of max_i (|l_i(t)| - h_i): exact, at the ends or at a crossing."""
+def _box_sq(la, d, h, t):
+    """(g(t), g'(t)): the squared Euclidean distance from la + t d to the box of half
+    sizes h (box frame) and its derivative (see :func:`_seg_box_euclid`)."""
+    g = 0.0
+    gd = 0.0
+    for i in range(3):
+        val = la[i] + d[i] * t
+        e = 0.0
+        if val > h[i]:
+            e = val - h[i]
+        elif val < -h[i]:
+            e = val + h[i]
+        g += e * e
+        gd += e * d[i]
+    return g, 2.0 * gd
+
+
+@njit(cache=True)
+def _seg_box_euclid(la, d, h):
+    """A lower bound on the Euclidean distance from the segment la + t d, t in [0, 1]
+    (box frame), to the box of half sizes h, tight up to rounding.
+
+    g(t) (:func:`_box_sq`) is convex and C1, quadratic between its breakpoints
+    (la_i + t d_i = +-h_i). The minimiser lies between the largest candidate t (0, 1, the
+    breakpoints in (0, 1)) where g' < 0 and the smallest where g' > 0, in one quadratic
+    piece: its stationary point, clipped. For whatever t that gives, convexity bounds the
+    minimum from below by the tangent's over [0, 1], ``g(t) - g'(t) t`` when g' > 0,
+    ``g(t) + g'(t) (1 - t)`` otherwise: a lower bound even where rounding picks a t a
+    little off, and the distance at the minimiser.
+    """
+    lo = 0.0
+    hi = 1.0
+    t = -1.0
+    _, dg = _box_sq(la, d, h, 0.0)
+    if dg >= 0.0:
+        t = 0.0
+    else:
+        _, dg = _box_sq(la, d, h, 1.0)
+        if dg <= 0.0:
+            t = 1.0
+    if t < 0.0:
+        for i in range(3):
+            if d[i] == 0.0:
+                continue
+            for side in range(2):
+                tb = ((-h[i] if side else h[i]) - la[i]) / d[i]
+                if not (tb > lo and tb < hi):
+                    continue
+                _, dg = _box_sq(la, d, h, tb)
+                if dg < 0.0:
+                    lo = tb
+                elif dg > 0.0:
+                    hi = tb
+                else:
+                    t = tb
+                    break
+            if t >= 0.0:
+                break
+    if t < 0.0:
+        # one quadratic piece on [lo, hi]: the axes outside the box at its middle
+        m = 0.5 * (lo + hi)
+        A = 0.0
+        Bc = 0.0
+        for i in range(3):
+            val = la[i] + d[i] * m
+            if val > h[i]:
+                ea = la[i] - h[i]
+            elif val < -h[i]:
+                ea = la[i] + h[i]
+            else:
+                continue
+            A += d[i] * d[i]
+            Bc += ea * d[i]
+        t = -Bc / A if A > 0.0 else m
+        t = min(max(t, lo), hi)
+    g, dg = _box_sq(la, d, h, t)
+    # the tangent's minimum over [0, 1]: at s = 0 when g' > 0, else at s = 1
+    low = g - (dg * t if dg > 0.0 else -dg * (1.0 - t))
+    return math.sqrt(low) if low > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _seg_box(p, q, c, R, h, alpha, beta, cut):
+    """A lower bound on the distance from the segment p-q to the box: first min over t of
+    max_i (|l_i(t)| - h_i), exact, at the ends or at a crossing (not positive iff the
+    segment meets the box); where that is positive and below ``cut``, the larger of it and
+    the Euclidean distance's bound (:func:`_seg_box_euclid`)."""
+    la3 = np.empty(3)
+    d3 = np.empty(3)
     for i in range(3):
         la = R[0, i] * (p[0] - c[0]) + R[1, i] * (p[1] - c[1]) + R[2, i] * (p[2] - c[2])
         lb = R[0, i] * (q[0] - c[0]) + R[1, i] * (q[1] - c[1]) + R[2, i] * (q[2] - c[2])
@@ -116,6 +203,8 @@ def _seg_box(p, q, c, R, h, alpha, beta):
         beta[i] = lb - la
         alpha[i + 3] = -la - h[i]
         beta[i + 3] = la - lb
+        la3[i] = la
+        d3[i] = lb - la
     best = np.inf
     for i in range(-2, 6):
         for j in range(i + 1, 6):
@@ -141,6 +230,10 @@ def _seg_box(p, q, c, R, h, alpha, beta):
                     v = w
             if v < best:
                 best = v
+    if best > 0.0 and best < cut:
+        e = _seg_box_euclid(la3, d3, h)
+        if e > best:
+            best = e
     return best
 
 
@@ -191,7 +284,9 @@ def env_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, influenc
                 c[2] = cz
                 kind = kinds[k]
                 if kind == BOX:
-                    d = _seg_box(p, q, c, rot[k], size[k], alpha, beta)
+                    # the Euclidean step only where the bound would not be positive
+                    cut = (0.0 if best > 0.0 else best) + r + 1e-9
+                    d = _seg_box(p, q, c, rot[k], size[k], alpha, beta, cut)
                 elif kind == SPHERE:
                     d = _point_seg(c, p, q) - size[k, 0]
                 else:
