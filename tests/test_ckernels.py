@@ -10,6 +10,7 @@ import math
 import subprocess
 import sys
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -312,9 +313,11 @@ def test_segment_box_euclidean_step_is_the_distance_from_below():
     """Where the segment misses the box, the bound is the Euclidean distance (the float
     inputs taken exactly, rational arithmetic) from below: never above it by more than
     rounding, never below it by more than 1e-12 m beyond a millimetre, at least the largest
-    coordinate excess
-    (up to sqrt(3) times smaller near corners). Where the segment meets the box, the
-    excess alone (not positive), bit for bit; a cut at or below the excess keeps it."""
+    coordinate excess (up to sqrt(3) times smaller near corners). Where the segment meets
+    the box, the excess alone (not positive), bit for bit; a cut at or below the excess
+    keeps it. (A wrong piece or stationary point fails the tightness test; the tangent
+    step's own guard acts at rounding level, below what this test resolves: review, not
+    this test, is what holds it.)"""
     rng = np.random.default_rng(12)
     cases = box_segments(rng, 600) + grazing_box_segments(rng, 800)
     outside = raised = 0
@@ -336,6 +339,9 @@ def test_segment_box_euclidean_step_is_the_distance_from_below():
         assert v >= excess
         raised += v > excess * (1 + 1e-6)
         assert ckernels._seg_box(p, q, c, R, h, a, b, excess) == excess
+        cut = excess * rng.uniform(0.5, 2.0)
+        assert ckernels._seg_box(p, q, c, R, h, a, b, cut) == kernels._seg_box(
+            p, q, c, R, h, np.empty(6), np.empty(6), cut)
         got = bounds.segment_box_distance((R.T @ (p - c))[None], (R.T @ (q - p))[None],
                                           h[None])[0]
         assert abs(got - want) <= 1e-12
@@ -1055,5 +1061,6 @@ def test_kernels_load_with_the_first_cached_checker():
             "p.new_checker('cached-free')\n"
             "print([n in sys.modules for n in names])\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120, check=True).stdout.split("\n")
+                         cwd=Path(__file__).resolve().parents[1], timeout=120,
+                         check=True).stdout.split("\n")
     assert out[:2] == ["[False, False]", "[True, True]"]

@@ -297,7 +297,8 @@ done:;
  * t = 0, t = 1 and at every crossing of two of the six affine functions inside (0, 1), in
  * the numba order (the largest coordinate excess, <= the distance; not positive iff the
  * segment meets the box). Where v > 0 and v < cut, the Euclidean distance's lower bound
- * (hf_seg_box_euclid, >= v up to rounding) replaces it when larger: off a face, near an
+ * (hf_seg_box_euclid; it can fall below v only at distances of ~1e-8 m, where the tangent
+ * step's rounding shows) replaces it when larger: off a face, near an
  * edge or a corner, v is up to sqrt(3) times too small. A caller that has no use for a
  * value at or above cut (env_bounds: its best bound so far, plus the radius and the
  * margin) saves that step. R is row-major 3x3 (box axes as columns); alpha, beta:

@@ -150,7 +150,8 @@ def point_segment_distance(x, p, q) -> np.ndarray:
 
 
 def segment_box_bound(p, q, center, R, half, cut=None) -> np.ndarray:
-    """Lower bound on the distance from segment p-q to a box (negative: may intersect).
+    """Lower bound on the distance from segment p-q to a box (negative: may intersect),
+    up to rounding (~1e-16 m relative, inside the 1e-9 m every caller takes off).
 
     First the largest coordinate excess min_t max_i (|l_i(t)| - h_i) in the box frame
     (exact at the ends and the crossings of the six affine functions; not positive iff
@@ -181,7 +182,9 @@ def segment_box_bound(p, q, center, R, half, cut=None) -> np.ndarray:
 
 def segment_box_distance(la, d, half) -> np.ndarray:
     """Euclidean distance from the segments la + t d, t in [0, 1] (box frame, (k, 3)
-    each) to the boxes of half sizes ``half`` (k, 3), up to rounding.
+    each) to the boxes of half sizes ``half`` (k, 3), up to rounding (the smallest value at
+    actual points: it may exceed the distance by rounding, unlike the kernels' tangent
+    bound; the numpy bounds take 1e-9 m off it).
 
     The squared distance g(t) = sum_i max(|la_i + t d_i| - h_i, 0)^2 is convex and
     quadratic between its breakpoints (la_i + t d_i = +-h_i); its minimum is at an end,
@@ -252,7 +255,8 @@ class ClearanceBound:
 
     def _narrow(self, kind, p, q, center, R, size, bi):
         if kind == "box":
-            # the Euclidean step where the bound would not be positive (as the kernels')
+            # the Euclidean step where the bound would not be positive: the cut of the
+            # kernels' pair_bounds, and of env_bounds while no bound is below 0
             d = segment_box_bound(p, q, center, R, size, cut=CAPSULE_RADIUS[bi] + 1e-9)
         elif kind == "sphere":
             d = point_segment_distance(center, p, q) - size[:, 0]
