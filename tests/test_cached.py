@@ -1118,3 +1118,19 @@ def test_residue_rounds_pick_the_points_of_the_numpy_rule():
         ck.residue_pick(buf[0, :k], buf[1, :k], buf[2, :k], np.array([0, 1, 5]),
                         np.ones(2, bool), pending, 1, buf[3, :k])
     assert pending.all()  # nothing taken before the refusal
+
+
+def test_construction_prepares_what_a_first_plan_needs(box_scenario, box_checker):
+    """The edge pass's scene is read, and the stores hold a plan's rows, when the checker
+    is built: a first plan (whose time the planner benchmark reports) neither reads the
+    scene nor doubles the columns for its first 256 regions and 2 048 certificates; the
+    stores still start no larger than their caps."""
+    from highfive.collision.cache import CERTIFICATE_ROWS_AT_START, REGION_ROWS_AT_START
+
+    cc = CachedChecker(box_scenario, exact=box_checker, free_space=True)
+    assert cc._edge_scene is not None
+    assert cc.cache.regions.cap == REGION_ROWS_AT_START
+    assert cc.cache.certs.cap == CERTIFICATE_ROWS_AT_START
+    small = CachedChecker(box_scenario, exact=box_checker, max_regions=100,
+                          max_certificates=300)
+    assert (small.cache.regions.cap, small.cache.certs.cap) == (100, 300)

@@ -64,6 +64,10 @@ from highfive.robot.model import BODY_NAMES, CONTINUOUS, URDF_PATH
 TWO_PI = 2 * math.pi
 NB = len(BODY_NAMES)
 CERT_MARGIN = 1e-6  # metres taken off every clearance before it becomes a certificate
+# the stores' rows at construction (a first-solution plan keeps about 100-200 regions and
+# 1 500-2 000 certificates: 1 359 and 288 bytes a row)
+REGION_ROWS_AT_START = 256
+CERTIFICATE_ROWS_AT_START = 2048
 # Version of the saved file: its layout (arrays, their dtypes and shapes, metadata fields)
 # and the meaning of the stored values (how a region's rows or a certificate's clearances
 # are computed, which margins they already include, how bodies, pairs and obstacles are
@@ -140,12 +144,12 @@ class _Store:
     so they see every later in-place write, and rows derived from the first n rows under
     one number stay derived from them while it holds."""
 
-    def __init__(self, spec: dict[str, tuple[tuple, type, float]]):
+    def __init__(self, spec: dict[str, tuple[tuple, type, float]], capacity: int = 64):
         self.spec = spec
         self.n = 0
         self.cap = 0
         self.cols = {}
-        self._alloc(64)
+        self._alloc(max(1, int(capacity)))
 
     @property
     def cols(self) -> dict[str, np.ndarray]:
@@ -560,6 +564,8 @@ class CSpaceCache:
         self.max_regions, self.max_certificates = max_regions, max_certificates
         self.obstacles: list[str] = []
         self._obstacle_id: dict[str, int] = {}
+        # room for a plan's worth of rows from the start (about 0.9 MB), so that a first
+        # plan does not spend its time doubling the columns (each growth copies them)
         self.regions = _Store({
             "s": ((7,), float, 0.0), "tau": ((7,), float, np.inf),
             "A": ((MAX_ROWS, 7), float, 0.0), "b": ((MAX_ROWS,), float, 0.0),
@@ -568,7 +574,7 @@ class CSpaceCache:
             "ref": ((3,), float, 0.0), "moving": ((), bool, False),
             "hits": ((), np.int64, 0), "born": ((), np.int64, 0),
             "bbox": ((4,), float, 0.0),
-        })
+        }, capacity=min(REGION_ROWS_AT_START, max(64, max_regions)))
         from highfive.collision.bounds import pair_weights
 
         self.robot_pairs = [tuple(p) for p in robot_pairs]
@@ -582,7 +588,7 @@ class CSpaceCache:
             "d_moving": ((max(1, len(self.moving)), NB), float, np.inf),
             "ref": ((max(1, len(self.moving)), 3), float, 0.0), "t0": ((), float, 0.0),
             "hits": ((), np.int64, 0), "born": ((), np.int64, 0),
-        })
+        }, capacity=min(CERTIFICATE_ROWS_AT_START, max(64, max_certificates)))
         self._grid = _MultiGrid(self.lower, self.upper, cell, yaw_bins)
         self._cert_grid = _MultiGrid(self.lower, self.upper, cert_cell, cert_yaw_bins)
         self._moving_grids: dict[int, _MultiGrid] = {}

@@ -181,14 +181,17 @@ class CachedChecker:
                              bound_influence=options.bound_influence, padding=options.padding)
         self._node_cert = None  # _ckernels.node_map of the edge ends' ids, made on first use
         self._node_epoch = 0
-        self._edge_scene = None  # the fused edge pass's constant arrays, built on first use
+        self._edge_scene = None  # the fused edge pass's constant arrays (_pass_scene)
         self._proof_rows = None  # prove_collisions' obstacle rows, built on first use
         # collision_candidates' constant arguments (per edge-pass scene) and outputs
         self._candidate_call = None
         self._candidate_out = (np.empty((3, 0), np.int64), np.empty(0))
         # the compiled kernels every check uses, loaded with the first cached checker of a
-        # process rather than inside its first check (a few ms: the first plan's share)
+        # process rather than inside its first check (a few ms: the first plan's share),
+        # and the edge pass's scene arrays, read once per checker (0.4 ms on arch)
         from highfive.collision import ckernels, cregions  # noqa: F401
+
+        self._pass_scene()
         self.reset_stats()
 
     @property
