@@ -310,7 +310,7 @@ __attribute__((always_inline)) static inline double hf_seg_box(const double *p,
                                                                const double *h, double *alpha,
                                                                double *beta, double cut)
 {
-    double la3[3], d3[3];
+    double la3[3]; /* the ends' box-frame coordinates; the slopes are beta[0..2] */
     for (int i = 0; i < 3; i++) {
         double la = R[0 * 3 + i] * (p[0] - c[0]) + R[1 * 3 + i] * (p[1] - c[1])
                     + R[2 * 3 + i] * (p[2] - c[2]);
@@ -321,7 +321,6 @@ __attribute__((always_inline)) static inline double hf_seg_box(const double *p,
         alpha[i + 3] = -la - h[i];
         beta[i + 3] = la - lb;
         la3[i] = la;
-        d3[i] = lb - la;
     }
     double best = INFINITY, v;
     v = hf_box_value(alpha, beta, 0.0);
@@ -344,7 +343,7 @@ __attribute__((always_inline)) static inline double hf_seg_box(const double *p,
         }
     }
     if (best > 0.0 && best < cut) {
-        double e = hf_seg_box_euclid(la3, d3, h);
+        double e = hf_seg_box_euclid(la3, beta, h);
         if (e > best)
             best = e;
     }

@@ -186,10 +186,10 @@ class CachedChecker:
         # collision_candidates' constant arguments (per edge-pass scene) and outputs
         self._candidate_call = None
         self._candidate_out = (np.empty((3, 0), np.int64), np.empty(0))
-        # the compiled kernels every check uses, loaded with the first cached checker of a
-        # process rather than inside its first check (a few ms: the first plan's share),
-        # and the edge pass's scene arrays, read once per checker (0.4 ms on arch)
-        from highfive.collision import ckernels, cregions  # noqa: F401
+        # the compiled kernels every check uses (ckernels with the edge pass's scene, read
+        # once per checker: 0.4 ms on arch; cregions for the proofs), loaded when the
+        # checker is built rather than inside its first check (the first plan's share)
+        from highfive.collision import cregions  # noqa: F401
 
         self._pass_scene()
         self.reset_stats()

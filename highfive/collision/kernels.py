@@ -194,8 +194,7 @@ def _seg_box(p, q, c, R, h, alpha, beta, cut):
     max_i (|l_i(t)| - h_i), exact, at the ends or at a crossing (not positive iff the
     segment meets the box); where that is positive and below ``cut``, the larger of it and
     the Euclidean distance's bound (:func:`_seg_box_euclid`)."""
-    la3 = np.empty(3)
-    d3 = np.empty(3)
+    la3 = np.empty(3)  # the ends' box-frame coordinates; the slopes are beta[:3]
     for i in range(3):
         la = R[0, i] * (p[0] - c[0]) + R[1, i] * (p[1] - c[1]) + R[2, i] * (p[2] - c[2])
         lb = R[0, i] * (q[0] - c[0]) + R[1, i] * (q[1] - c[1]) + R[2, i] * (q[2] - c[2])
@@ -204,7 +203,6 @@ def _seg_box(p, q, c, R, h, alpha, beta, cut):
         alpha[i + 3] = -la - h[i]
         beta[i + 3] = la - lb
         la3[i] = la
-        d3[i] = lb - la
     best = np.inf
     for i in range(-2, 6):
         for j in range(i + 1, 6):
@@ -231,7 +229,7 @@ def _seg_box(p, q, c, R, h, alpha, beta, cut):
             if v < best:
                 best = v
     if best > 0.0 and best < cut:
-        e = _seg_box_euclid(la3, d3, h)
+        e = _seg_box_euclid(la3, beta, h)
         if e > best:
             best = e
     return best

@@ -75,8 +75,8 @@ def calibrate(order: int, rows=_PROBE_ROWS, seed: int = _PROBE_SEED) -> bool:
     The probes are column-major buffers (as the planner's: leading dimension n and
     larger) of random coordinates, some at +-pi and beyond, with random weights. The
     random values are drawn once, for the largest buffer, and each probe copies a
-    window of them (one draw instead of four per probe: the calibration runs in the
-    first plan of every process).
+    window of them (one draw instead of four per probe: every process calibrates once,
+    when it builds its first planner).
     """
     if order not in (ORDER_SKYLAKEX, ORDER_HASWELL) or not _c.HAVE_FMA:
         return False
