@@ -2,7 +2,7 @@
 "Tried and not kept" table and its residue figures.
 
     python experiments/variants.py stride [SCENARIO]        (probe stride 5, 10, 20, 1000)
-    python experiments/variants.py parent-batch [SCENARIO]  (4, 8, 16 candidate parents)
+    python experiments/variants.py parent-batch [SCENARIO]  (1, 2, 4, 8, 16 candidate parents)
     python experiments/variants.py merge-keys               (pending merges at 2048 .. 32768)
     python experiments/variants.py residue [SCENARIO]       (Drake's residue calls replayed)
     python experiments/variants.py nearest-first [SCENARIO] (the static bound's visit order)
@@ -10,8 +10,9 @@
 ``stride``, ``parent-batch``: 10 first-solution plans of mission 0 (planner seeds 0..9, a
 fresh checker each) per variant, two rounds in alternating order; prints the planning time
 (and, for the stride, the probes, residue points and Drake checks), and asserts that every
-variant grows the same tree (iterations, tree size, cost). ``parent-batch`` times both
-``cached-free`` and ``classical``. ``merge-keys``: the learning phase of ``bench checkers``
+variant grows the same tree (iterations, tree size, cost). ``parent-batch`` times
+``cached-free``, ``cached`` and ``classical`` (each checker's ``preferred_parent_batch``
+comes from it). ``merge-keys``: the learning phase of ``bench checkers``
 (``profile_split.py --learning``'s edges, each batch after the exact checker's check of it)
 per ``_MultiGrid.MERGE_KEYS``, three rounds alternating; us per edge. ``residue``: Drake's
 residue calls of 3 ``cached-free`` plans, their time inside the plans, then replayed alone
@@ -106,19 +107,20 @@ def stride(scenario: str) -> None:
 
 def parent_batch(scenario: str) -> None:
     problem = load_problem(scenario, 0, "cached-free")
-    _warm(problem, ["cached-free", "classical"])
-    variants, times, trees = (4, 8, 16), Counter(), {}
-    for name in ("cached-free", "classical"):
+    _warm(problem, ["cached-free", "cached", "classical"])
+    variants, times, trees, checks = (1, 2, 4, 8, 16), Counter(), {}, {}
+    for name in ("cached-free", "cached", "classical"):
         for rnd in range(2):
             for pb in variants if rnd == 0 else variants[::-1]:
                 options = RRTStarOptions(time_limit_s=60.0, anytime=False, parent_batch=pb)
-                t, results, _ = _plans(problem, name, options=options)
+                t, results, checkers = _plans(problem, name, options=options)
                 times[(name, pb)] += t / 2
+                checks[(name, pb)] = sum(c.stats["classical_checks"] for c in checkers)
                 trees.setdefault("tree", _tree_key(results))
                 assert trees["tree"] == _tree_key(results), f"{name} {pb}: another tree"
-    for name in ("cached-free", "classical"):
-        print(name, "  ".join(f"parent_batch {pb}: {times[(name, pb)]:.3f} s"
-                              for pb in variants))
+    for name in ("cached-free", "cached", "classical"):
+        print(name, "  ".join(f"parent_batch {pb}: {times[(name, pb)]:.3f} s "
+                              f"({checks[(name, pb)]} exact checks)" for pb in variants))
 
 
 def merge_keys() -> None:

@@ -625,11 +625,12 @@ def test_options_validation():
         RRTStarOptions(rewire="nearest")
     with pytest.raises(ValueError):
         RRTStarOptions(goal_bias=1.5)
-    with pytest.raises(ValueError):
-        RRTStarOptions(parent_batch=0)
+    for bad in (0, -1, 2.0, True):
+        with pytest.raises(ValueError, match="parent_batch"):
+            RRTStarOptions(parent_batch=bad)
     defaults = RRTStarOptions()
     assert defaults.range is None and defaults.max_iterations == 20000
-    assert defaults.delay_collision_checks is True and defaults.parent_batch == 4
+    assert defaults.delay_collision_checks is True and defaults.parent_batch is None
     assert all(not isinstance(f.default, list | dict | set) for f in dataclasses.fields(defaults))
     planner = RRTStar(make_space(), WallChecker(make_space()))
     assert planner.range == pytest.approx(0.2 * make_space().extent)
@@ -798,3 +799,42 @@ def test_warm_start_from_a_subtree_and_bad_input(gap_run):
     np.testing.assert_array_equal(warm.nodes[0], tree.nodes[node])
     with pytest.raises(ValueError, match="warm start"):
         plan(seed=0, max_iterations=1, warm=WarmStart(np.zeros((2, 7)), np.array([0, 5])))
+
+
+@pytest.mark.parametrize(("preferred", "option", "used"), [
+    (None, None, 4), (1, None, 1), (3, None, 3), (3, 2, 2), (None, 5, 5)])
+def test_parent_batch_from_the_options_else_the_checker(preferred, option, used):
+    """The options' ``parent_batch`` wins; without it the checker's
+    ``preferred_parent_batch``, else 4. The first checker call of an iteration holds that
+    many candidate parents (plus rewiring candidates and goal edges), and the tree is the
+    same whatever the batch."""
+    space = make_space()
+    checker = WallChecker(space)
+    if preferred is not None:
+        checker.preferred_parent_batch = preferred
+    first_calls = []
+    inner = checker.are_edges_free
+
+    def counted(A, B, *args, **kwargs):
+        first_calls.append(len(A))
+        return inner(A, B, *args, **kwargs)
+
+    checker.are_edges_free = counted
+    planner, result = plan(checker, seed=1, max_iterations=300, parent_batch=option)
+    assert planner.parent_batch == used
+    # a call asks at least the batch whenever the near set is that large (the first calls
+    # of the run have smaller near sets; rewiring candidates and goals come on top)
+    assert max(first_calls) >= used
+    reference_planner, reference = plan(WallChecker(space), seed=1, max_iterations=300,
+                                        parent_batch=1)
+    a, b = tree_snapshot(planner), tree_snapshot(reference_planner)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert result.cost == reference.cost
+
+
+def test_a_bad_preferred_parent_batch_is_refused():
+    checker = WallChecker(make_space())
+    checker.preferred_parent_batch = 0
+    with pytest.raises(ValueError, match="WallChecker.preferred_parent_batch"):
+        RRTStar(make_space(), checker)

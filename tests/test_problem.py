@@ -47,6 +47,18 @@ def test_every_checker_honours_the_contract(problems, name, rng):
         np.testing.assert_array_equal(free, truth)
 
 
+def test_each_checker_plans_with_its_own_parent_batch(problems):
+    """Delayed checking's candidate parents per call follow the checker's cost model:
+    2 where each edge costs Drake's time (the exact checker, the obstacle-only caches),
+    4 for the two-sided cache; an explicit option overrides it."""
+    from highfive.planning import RRTStarOptions
+
+    want = {"classical": 2, "cached": 2, "seed": 2, "cached-free": 4}
+    for name, problem in problems.items():
+        assert problem.planner().parent_batch == want[name], name
+        assert problem.planner(RRTStarOptions(parent_batch=3)).parent_batch == 3
+
+
 def test_a_checker_without_the_contract_is_not_one():
     class Broken:
         def are_configs_free(self, Q, t=0.0):

@@ -140,7 +140,7 @@ def _first_solution_run(args, problem: Problem, name: str, goals, seed: int, fin
            "iterations_per_s": res.iterations / wall if wall > 0 else None,
            "rejected_samples": res.rejected_samples,
            "proved_rejections": res.proved_rejections, "rewires": res.rewires,
-           "tree_size": res.tree_size,
+           "tree_size": res.tree_size, "parent_batch": planner.parent_batch,
            "cost": res.cost if res.solved else None,
            "classical_checks": res.checker_stats.get("classical_checks"),
            "cache_hits": res.checker_stats.get("cache_hits"),
@@ -173,6 +173,10 @@ def _planner_notes(problem: Problem) -> list[str]:
         "our runs use uniform sampling from the same seed for every checker, so the paired "
         "runs differ only by the checker; cached checkers start cold on every seed; the order of "
         "the paired runs alternates between seeds",
+        "delayed checking hands each checker its own preferred_parent_batch of candidate "
+        "parents per call (runs' parent_batch; the exact checker and the obstacle-only caches "
+        "2, the two-sided cache 4: what each is fastest with), which changes the edges "
+        "checked, not the tree",
         "in static scenes the planner first asks a checker that can prove collisions without "
         "Drake (the certified caches' proved_in_collision) about each new configuration; a "
         "proved one is rejected before its edges are checked (proved_rejections per run; the "

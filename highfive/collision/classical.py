@@ -110,6 +110,10 @@ class ClassicalChecker:
     """
 
     is_static: bool
+    # the planner's candidate parents per call (EdgeChecker): every edge costs Drake's
+    # time, so few; `python experiments/variants.py parent-batch arch|rooms` measured 2
+    # fastest of 1-16 on both (rooms 12.6 s against 13.6 at 1 and 13.2 at 4)
+    preferred_parent_batch = 2
 
     def __init__(self, scenario: Scenario, *, edge_step: float = 0.05, threads: int | None = None,
                  scene_model: SceneModel | None = None, space: ConfigurationSpace | None = None):

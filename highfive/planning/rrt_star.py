@@ -78,6 +78,17 @@ _NO_INDEX = np.empty(0, dtype=np.intp)
 _SAMPLE_BLOCK = 128  # uniform samples (and goal-bias draws) drawn from the rng at once
 
 
+# candidate parents per checker call when neither the options nor the checker say
+DEFAULT_PARENT_BATCH = 4
+
+
+def _check_parent_batch(value, what: str) -> int:
+    """``value`` as a parent batch (an int >= 1), else ValueError naming ``what``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{what} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
 def default_steering_range(space: ConfigurationSpace) -> float:
     """OMPL RRTstar's default steering range: a fixed fraction of the space's extent."""
     return STEERING_RANGE_FRACTION * space.extent
@@ -126,7 +137,11 @@ class RRTStarOptions:
             Only static checkers are affected.
         parent_batch: with ``delay_collision_checks``, how many candidate parents
             (cheapest first) each checker call tests; further batches are checked
-            only when every edge checked so far is in collision.
+            only when every edge checked so far is in collision. None (the default):
+            the checker's ``preferred_parent_batch`` (see
+            :class:`~highfive.planning.path.EdgeChecker`), else
+            :data:`DEFAULT_PARENT_BATCH`. It changes which edges are checked, not the
+            tree.
     """
 
     max_iterations: int = 20000
@@ -139,7 +154,7 @@ class RRTStarOptions:
     stop_after_first_solution_s: float | None = None
     goal_tolerance: float = 1e-6
     delay_collision_checks: bool = True
-    parent_batch: int = 4
+    parent_batch: int | None = None
 
     def __post_init__(self) -> None:
         if self.rewire not in ("k_nearest", "radius"):
@@ -156,8 +171,8 @@ class RRTStarOptions:
             raise ValueError("rewire_factor must be positive")
         if self.goal_tolerance < 0:
             raise ValueError("goal_tolerance must be >= 0")
-        if self.parent_batch < 1:
-            raise ValueError("parent_batch must be >= 1")
+        if self.parent_batch is not None:
+            _check_parent_batch(self.parent_batch, "parent_batch")
 
 
 @dataclass
@@ -537,6 +552,14 @@ class RRTStar:
         self._continuous_cols = np.flatnonzero(space.continuous).astype(np.int64)
         self.range = float(self.options.range if self.options.range is not None
                            else default_steering_range(space))
+        # the options' batch, else the checker's own (what its calls cost: an exact
+        # checker pays per edge, a cache mostly per call), else the default
+        if self.options.parent_batch is not None:
+            self.parent_batch = self.options.parent_batch
+        else:
+            self.parent_batch = _check_parent_batch(
+                getattr(checker, "preferred_parent_batch", DEFAULT_PARENT_BATCH),
+                f"{type(checker).__name__}.preferred_parent_batch")
         d = space.dimension
         self.k_rrt = self.options.rewire_factor * math.e * (1.0 + 1.0 / d)
         self.gamma_rrt = self.options.rewire_factor * (
@@ -882,7 +905,7 @@ class _PlanRun:
         self.range_squared = planner.range * planner.range
         self.tol = opts.goal_tolerance
         self.k_nearest_mode = opts.rewire == "k_nearest"
-        self.parent_batch = opts.parent_batch
+        self.parent_batch = planner.parent_batch
         self.has_connected = False
         self._block_next = _SAMPLE_BLOCK  # position in the current block of pre-drawn samples
         self._biased = self._samples = np.empty(0)
