@@ -22,7 +22,7 @@ from conftest import identical
 
 from highfive.collision import _ckernels, ckernels
 from highfive.collision.cache import CERT_MARGIN
-from highfive.collision.cached import CachedChecker
+from highfive.collision.cached import CachedChecker, end_runs
 from highfive.collision.classical import edge_samples
 
 TWO_PI = 2 * math.pi
@@ -357,6 +357,53 @@ def test_edge_pass_empty_store_and_no_ends(box_scenario):
     identical(got.proved, want["proved"])
     identical(got.env, want["env"])
     assert not want["end_free"].any()
+
+
+def test_end_runs():
+    ok = np.array([1, 1, 0, 1, 1,  0, 1, 1,  1, 1,  0, 0], bool)
+    edge_index = np.array([0, 0, 0, 0, 0,  1, 1, 1,  2, 2,  3, 3])
+    prefix, suffix = end_runs(ok, edge_index, 4)
+    identical(prefix, np.array([1, 1, 0, 0, 0,  0, 0, 0,  1, 1,  0, 0], bool))
+    identical(suffix, np.array([0, 0, 0, 1, 1,  0, 1, 1,  1, 1,  0, 0], bool))
+    empty = np.zeros(0, bool)
+    assert [len(r) for r in end_runs(empty, np.zeros(0, np.int64), 0)] == [0, 0]
+
+
+def test_end_certificates_decide_only_their_runs(box_scenario):
+    """An end certificate decides the points from its end up to the first one outside it:
+    a certificate whose inside the edge enters and leaves again (here a's certificate is
+    that of the edge's middle, b's the middle's too) decides none of them, in the pass and
+    in the Python path alike, though the middle points are inside it (no probes)."""
+    checker = CachedChecker(box_scenario, free_space=True, advance_stride=0)
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        mid = checker.space.sample(rng, 1)[0]
+        ids = checker.certify(mid[None], np.zeros(1))
+        if ids[0] >= 0:
+            break
+    assert ids[0] >= 0, "no free configuration for a certificate"
+    step = np.zeros(7)
+    step[0] = 1.0  # a 1 m base move through the middle: it leaves the certificate
+    A, B = (mid - step)[None], (mid + step)[None]
+    cert = np.array([ids[0]], np.int64)
+    none = np.full(1, -1, np.int64)
+    for cert_a, cert_b in ((cert, none), (none, cert), (cert, cert)):
+        got = ckernels.edge_pass(scene, A, B, 0.0, 0.0, cert_a, cert_b,
+                                 ckernels.cert_store(checker.cache), 0)
+        want = reference(checker, A, B, 0.0, None, (cert_a, cert_b))
+        identical(got.known_free, want["known_free"])
+        assert not got.known_free.any()
+        inside = checker.cache.in_certificate(got.points, np.full(len(got.points), ids[0]),
+                                              got.times)
+        assert inside.any() and not inside[0] and not inside[-1]
+    # and from the middle out, the run that starts inside it is decided
+    got = ckernels.edge_pass(scene, mid[None], B, 0.0, 0.0, cert, none,
+                             ckernels.cert_store(checker.cache), 0)
+    want = reference(checker, mid[None], B, 0.0, None, (cert, none))
+    identical(got.known_free, want["known_free"])
+    run = int(np.argmin(got.known_free))
+    assert run > 0 and not got.known_free[run:].any()
 
 
 # --- the pieces reproduced in C: edge counts and np.interp --------------------------------------

@@ -1060,6 +1060,7 @@ static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
             X->edge_index[i] = e;
             X->is_probe[i] = 0;
             X->proved[i] = 0;
+            X->known_free[i] = 0;
             double *pi = X->pos + i * M * 3;
             if (M && k > 0 && memcmp(&t, &X->times[i - 1], sizeof t) == 0) {
                 /* the same time (bit for bit) as the previous point: the same positions */
@@ -1067,19 +1068,32 @@ static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
             } else {
                 hf_positions_at(X, t, pi);
             }
-            /* the edge's end certificates: a, then b for the points not inside a */
-            hf_cert_slack(1, nb, P, M, q, X->cert_a + e, X->S, X->D, X->DS, X->RXY, X->DM,
-                          X->REF, pi, X->lever, X->pair_w, X->cont, &v);
-            int free_ = v > 0;
-            if (!free_ && X->cert_b[e] >= 0) {
-                hf_cert_slack(1, nb, P, M, q, X->cert_b + e, X->S, X->D, X->DS, X->RXY, X->DM,
-                              X->REF, pi, X->lever, X->pair_w, X->cont, &v);
-                free_ = v > 0;
-            }
-            X->known_free[i] = (unsigned char)free_;
-            if (!free_)
-                X->und[nu++] = i;
         }
+        /* the edge's end certificates: the points from a up to the first one outside a's
+         * certificate are free, then those from b back to the first one outside b's
+         * (see edge_pass: a certificate's inside meets a line in an interval) */
+        int64_t lo = 0, hi = n;
+        for (; lo <= n; lo++) {
+            const Py_ssize_t i = base + lo;
+            hf_cert_slack(1, nb, P, M, X->points + i * 7, X->cert_a + e, X->S, X->D, X->DS,
+                          X->RXY, X->DM, X->REF, X->pos + i * M * 3, X->lever, X->pair_w,
+                          X->cont, &v);
+            if (!(v > 0))
+                break;
+            X->known_free[i] = 1;
+        }
+        if (X->cert_b[e] >= 0)
+            for (; hi >= lo; hi--) {
+                const Py_ssize_t i = base + hi;
+                hf_cert_slack(1, nb, P, M, X->points + i * 7, X->cert_b + e, X->S, X->D,
+                              X->DS, X->RXY, X->DM, X->REF, X->pos + i * M * 3, X->lever,
+                              X->pair_w, X->cont, &v);
+                if (!(v > 0))
+                    break;
+                X->known_free[i] = 1;
+            }
+        for (int64_t k = lo; k <= hi; k++)
+            X->und[nu++] = base + k;
         base += n + 1;
         X->edge_hit[e] = -1;
         X->hit_point[e] = -1;

@@ -132,6 +132,19 @@ class CacheOptions:
                 bad(name, getattr(self, name))
 
 
+def end_runs(ok: np.ndarray, edge_index: np.ndarray, num_edges: int):
+    """(prefix, suffix) (m,) bool: per edge, its points before the first one not ``ok``,
+    and its points after the last one not ``ok`` (every point when all are).
+
+    ``edge_index`` (m,) is non-decreasing and every edge has a point."""
+    m = len(ok)
+    pos = np.arange(m)
+    starts = np.searchsorted(edge_index, np.arange(num_edges))
+    first_bad = np.minimum.reduceat(np.where(ok, m, pos), starts)
+    last_bad = np.maximum.reduceat(np.where(ok, -1, pos), starts)
+    return pos < first_bad[edge_index], pos > last_bad[edge_index]
+
+
 class CachedChecker:
     """Collision checker with a learned cache of configuration space (the checker contract).
 
@@ -895,13 +908,16 @@ class CachedChecker:
         known_free = np.zeros(m, dtype=bool)
         start = time.perf_counter()
         if ends is not None:
-            # each point against the certificates of its edge's two ends
+            # the points from a up to the first one outside a's certificate, then those
+            # from b back to the first one outside b's (the compiled pass tests only those)
             cert_a, cert_b = ends[0][edge_index], ends[1][edge_index]
-            known_free = self.cache.in_certificate(points, cert_a, times)
+            known_free = end_runs(self.cache.in_certificate(points, cert_a, times),
+                                  edge_index, num_edges)[0]
             todo = np.flatnonzero(~known_free & (cert_b >= 0))
             if len(todo):
-                known_free[todo] = self.cache.in_certificate(points[todo], cert_b[todo],
-                                                             times[todo])
+                ok = known_free.copy()
+                ok[todo] = self.cache.in_certificate(points[todo], cert_b[todo], times[todo])
+                known_free |= end_runs(ok, edge_index, num_edges)[1] & (cert_b >= 0)
             if self.track_index:
                 todo = np.flatnonzero(~known_free)
                 if len(todo):
