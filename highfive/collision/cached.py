@@ -775,7 +775,7 @@ class CachedChecker:
         """The free-space edge check with its first half in one compiled call.
 
         :func:`highfive.collision.ckernels.edge_pass` interpolates the edges, tests
-        each point against its edge's end certificates, bounds the probes' clearance and
+        its end certificates from each end inwards, bounds the probes' clearance and
         tests the points between probes against the certificates the proved probes
         become, with the same operations as the numpy path of :meth:`_check_points`
         (``tests/test_edge_pass.py`` checks them bit for bit); the proved probes are

@@ -238,8 +238,9 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     the region step (``free_space``, ``learn``, ``edge_certificates``, no
     ``track_index``, ``certificate_source="bound"``, ``advance_stride=stride``; 0: no
     probes), with the same floating-point operations: the points, times and edges of
-    ``edge_samples``; each point tested against its edge's end certificates
-    (``cert_a``, ``cert_b``, -1: none); the probes (every stride-th still-undecided point
+    ``edge_samples``; the end certificates (``cert_a``, ``cert_b``, -1: none) tested
+    from each end inwards, deciding the points up to the first one outside
+    (:func:`highfive.collision.cached.end_runs`); the probes (every stride-th still-undecided point
     of an edge and its last) with the bounds of ``ClearanceBound.compiled`` at their
     times, proved free when every bound exceeds ``scene.margin``; the undecided points
     between two probes tested against the certificates the proved probes become.
