@@ -822,11 +822,24 @@ def test_parent_batch_from_the_options_else_the_checker(preferred, option, used)
     checker.are_edges_free = counted
     planner, result = plan(checker, seed=1, max_iterations=300, parent_batch=option)
     assert planner.parent_batch == used
-    # a call asks at least the batch whenever the near set is that large (the first calls
-    # of the run have smaller near sets; rewiring candidates and goals come on top)
-    assert max(first_calls) >= used
-    reference_planner, reference = plan(WallChecker(space), seed=1, max_iterations=300,
+    # the batch is what the run used: against a run at 1, more edges in fewer calls
+    # (more candidate parents per call, fewer follow-up calls)
+    reference_checker = WallChecker(space)
+    reference_calls = []
+    reference_inner = reference_checker.are_edges_free
+
+    def counted_reference(A, B, *args, **kwargs):
+        reference_calls.append(len(A))
+        return reference_inner(A, B, *args, **kwargs)
+
+    reference_checker.are_edges_free = counted_reference
+    reference_planner, reference = plan(reference_checker, seed=1, max_iterations=300,
                                         parent_batch=1)
+    if used > 1:
+        assert len(first_calls) < len(reference_calls)
+        assert sum(first_calls) > sum(reference_calls)
+    else:
+        assert first_calls == reference_calls
     a, b = tree_snapshot(planner), tree_snapshot(reference_planner)
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
@@ -838,3 +851,11 @@ def test_a_bad_preferred_parent_batch_is_refused():
     checker.preferred_parent_batch = 0
     with pytest.raises(ValueError, match="WallChecker.preferred_parent_batch"):
         RRTStar(make_space(), checker)
+    # options changed after their own check are checked again by the planner
+    options = RRTStarOptions()
+    options.parent_batch = 0
+    with pytest.raises(ValueError, match="RRTStarOptions.parent_batch"):
+        RRTStar(make_space(), WallChecker(make_space()), options=options)
+    # a numpy integer is taken as the int it is
+    assert RRTStar(make_space(), WallChecker(make_space()),
+                   options=RRTStarOptions(parent_batch=np.int64(3))).parent_batch == 3

@@ -176,7 +176,8 @@ def _planner_notes(problem: Problem) -> list[str]:
         "delayed checking hands each checker its own preferred_parent_batch of candidate "
         "parents per call (runs' parent_batch; the exact checker and the obstacle-only caches "
         "2, the two-sided cache 4: what each is fastest with), which changes the edges "
-        "checked, not the tree",
+        "checked, not the tree of a checker with exact answers (seed's unsound regions "
+        "can change its tree)",
         "in static scenes the planner first asks a checker that can prove collisions without "
         "Drake (the certified caches' proved_in_collision) about each new configuration; a "
         "proved one is rejected before its edges are checked (proved_rejections per run; the "

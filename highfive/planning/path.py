@@ -45,7 +45,8 @@ class EdgeChecker(Protocol):
     configuration of a static scene before checking its edges.
     ``preferred_parent_batch: int``, how many candidate parents the planner's delayed
     checking should hand over per call when its options do not say (an exact checker
-    pays per edge, a cache mostly per call; the tree is the same either way).
+    pays per edge, a cache mostly per call; with exact answers the tree is the same either
+    way).
     """
 
     is_static: bool

@@ -140,8 +140,9 @@ class RRTStarOptions:
             only when every edge checked so far is in collision. None (the default):
             the checker's ``preferred_parent_batch`` (see
             :class:`~highfive.planning.path.EdgeChecker`), else
-            :data:`DEFAULT_PARENT_BATCH`. It changes which edges are checked, not the
-            tree.
+            :data:`DEFAULT_PARENT_BATCH`. It changes which edges are checked; for a
+            checker with exact answers, not the tree (a learning checker whose regions
+            are unsound, ``seed``, may answer differently after other checks).
     """
 
     max_iterations: int = 20000
@@ -555,7 +556,9 @@ class RRTStar:
         # the options' batch, else the checker's own (what its calls cost: an exact
         # checker pays per edge, a cache mostly per call), else the default
         if self.options.parent_batch is not None:
-            self.parent_batch = self.options.parent_batch
+            # checked again: the options are mutable after their own check
+            self.parent_batch = _check_parent_batch(self.options.parent_batch,
+                                                    "RRTStarOptions.parent_batch")
         else:
             self.parent_batch = _check_parent_batch(
                 getattr(checker, "preferred_parent_batch", DEFAULT_PARENT_BATCH),
