@@ -801,6 +801,19 @@ def test_warm_start_from_a_subtree_and_bad_input(gap_run):
         plan(seed=0, max_iterations=1, warm=WarmStart(np.zeros((2, 7)), np.array([0, 5])))
 
 
+def counting_edges(checker) -> list[int]:
+    """The number of edges of each ``are_edges_free`` call of ``checker`` from now on."""
+    calls: list[int] = []
+    inner = checker.are_edges_free
+
+    def counted(A, B, *args, **kwargs):
+        calls.append(len(A))
+        return inner(A, B, *args, **kwargs)
+
+    checker.are_edges_free = counted
+    return calls
+
+
 @pytest.mark.parametrize(("preferred", "option", "used"), [
     (None, None, 4), (1, None, 1), (3, None, 3), (3, 2, 2), (None, 5, 5)])
 def test_parent_batch_from_the_options_else_the_checker(preferred, option, used):
@@ -812,34 +825,20 @@ def test_parent_batch_from_the_options_else_the_checker(preferred, option, used)
     checker = WallChecker(space)
     if preferred is not None:
         checker.preferred_parent_batch = preferred
-    first_calls = []
-    inner = checker.are_edges_free
-
-    def counted(A, B, *args, **kwargs):
-        first_calls.append(len(A))
-        return inner(A, B, *args, **kwargs)
-
-    checker.are_edges_free = counted
+    calls = counting_edges(checker)
     planner, result = plan(checker, seed=1, max_iterations=300, parent_batch=option)
     assert planner.parent_batch == used
     # the batch is what the run used: against a run at 1, more edges in fewer calls
     # (more candidate parents per call, fewer follow-up calls)
     reference_checker = WallChecker(space)
-    reference_calls = []
-    reference_inner = reference_checker.are_edges_free
-
-    def counted_reference(A, B, *args, **kwargs):
-        reference_calls.append(len(A))
-        return reference_inner(A, B, *args, **kwargs)
-
-    reference_checker.are_edges_free = counted_reference
+    reference_calls = counting_edges(reference_checker)
     reference_planner, reference = plan(reference_checker, seed=1, max_iterations=300,
                                         parent_batch=1)
     if used > 1:
-        assert len(first_calls) < len(reference_calls)
-        assert sum(first_calls) > sum(reference_calls)
+        assert len(calls) < len(reference_calls)
+        assert sum(calls) > sum(reference_calls)
     else:
-        assert first_calls == reference_calls
+        assert calls == reference_calls
     a, b = tree_snapshot(planner), tree_snapshot(reference_planner)
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
