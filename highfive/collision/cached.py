@@ -217,9 +217,9 @@ class CachedChecker:
         """The planner's candidate parents per call (``EdgeChecker``): 4 for the two-sided
         cache, whose edges cost little beside a call's fixed cost; 2, as the exact
         checker, for the obstacle-only caches, which hand Drake every edge no region
-        decides (`python experiments/variants.py parent-batch arch|rooms`: `cached` 1.02
-        and 5.87 s at 2 against 1.26 and 7.63 s at 4, `cached-free` 1.24 s at 4
-        against 1.38 s at 2 on rooms, the same on arch)."""
+        decides (`python experiments/variants.py parent-batch arch|rooms`: `cached` 0.98
+        and 5.37 s at 2 against 1.38 and 6.71 s at 4, `cached-free` 1.12 s at 4 against
+        1.22 s at 2 on rooms, within 0.02 s on arch)."""
         return 4 if self.free_space else 2
 
     def set_learning(self, enabled: bool) -> None:

@@ -111,8 +111,9 @@ class ClassicalChecker:
 
     is_static: bool
     # the planner's candidate parents per call (EdgeChecker): every edge costs Drake's
-    # time, so few; `python experiments/variants.py parent-batch arch|rooms` measured 2
-    # fastest of 1-16 on both (rooms 12.6 s against 13.6 at 1 and 13.2 at 4)
+    # time, so few; `python experiments/variants.py parent-batch arch|rooms`: 1 and 2 the
+    # fastest of 1-16 (rooms 12.23 and 11.86 s, 12.00 at 4; arch 1.68 and 1.74 s, 2.08 at
+    # 4), 2 the more often on rooms
     preferred_parent_batch = 2
 
     def __init__(self, scenario: Scenario, *, edge_step: float = 0.05, threads: int | None = None,

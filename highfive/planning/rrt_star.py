@@ -7,12 +7,12 @@ imports neither Drake nor the collision package, so that it depends only on nump
 :mod:`highfive.space` and runs on pure-numpy checkers.
 
 One iteration is a fixed sequence of named steps (methods of the per-call
-``_PlanRun``): sample, steer (nearest node, steering, snapping onto a goal), near set,
-candidate edges, validate (the checker call), choose parent, insert, rewire, connect
-goals, and update best (which verifies a cheaper candidate path with the optional
-verifier). Every checker call of an iteration goes through one method, and the time
-split of :class:`PlanResult` is measured around the steps by a small section timer,
-not inside them.
+``_PlanRun``): sample, steer (nearest node, steering, snapping onto a goal), the
+proof (below), near set, candidate edges, validate (the checker call), choose parent,
+insert, rewire, connect goals, and update best (which verifies a cheaper candidate
+path with the optional verifier). Every checker call of an iteration goes through one
+method, and the time split of :class:`PlanResult` is measured around the steps by a
+small section timer, not inside them.
 
 Collision checks are batched. By default (``RRTStarOptions.delay_collision_checks``)
 the planner uses delayed collision checking (OMPL RRTstar delay_cc): the near set
@@ -1050,14 +1050,18 @@ class _PlanRun:
             step = self.steer(x_rand)
             if step is None:
                 return
+            prove = self.prove
+            if prove is not None and step.new_goal < 0:
+                # every candidate edge ends at x_new: proved in collision, all would
+                # collide (checked or not), so the near set is not needed either
+                timer.switch("collision")
+                if prove(step.x_new, self.t_start):
+                    self.state.rejected += 1
+                    self.state.proved_rejections += 1
+                    return
+                timer.switch("nearest")
             self.near_set(step)
             timer.switch("collision")
-            prove = self.prove
-            if prove is not None and step.new_goal < 0 and prove(step.x_new, self.t_start):
-                # every candidate edge ends at x_new: all would collide (checked or not)
-                self.state.rejected += 1
-                self.state.proved_rejections += 1
-                return
             self.validate(step, self.candidate_edges(step))
             timer.switch("rewire")
             if not self.choose_parent(step):
