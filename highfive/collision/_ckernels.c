@@ -45,6 +45,9 @@ typedef char hf_npy_intp_is_py_ssize_t[sizeof(npy_intp) == sizeof(Py_ssize_t) ? 
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h> /* hf_chunk_gaps */
+#endif
 
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
 #error "_ckernels must not be compiled with -ffast-math / -ffinite-math-only (see the header)"
@@ -292,6 +295,69 @@ done:;
     return low > 0.0 ? sqrt(low) : 0.0;
 }
 
+/* The pairs (i, j), i < j, of the six affine functions in the numba order, padded to
+ * 16 with (0, 0), whose zero denominator is skipped. */
+static const int HF_PAIR_I[16] = {0, 0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 3, 3, 4, 0};
+static const int HF_PAIR_J[16] = {1, 2, 3, 4, 5, 2, 3, 4, 5, 3, 4, 5, 4, 5, 5, 0};
+
+/* min(best, the value hf_box_value(alpha, beta, t) at every crossing t of two of the six
+ * affine functions inside (0, 1)): for each pair (i, j), den = beta[i] - beta[j] (skipped
+ * when |den| < 1e-300), t = (alpha[j] - alpha[i]) / den (skipped unless 0 < t < 1).
+ * With SSE2, two pairs at a time with the scalar operations lane by lane (MAXPD and
+ * MINPD are the scalar code's (w > v ? w : v) and (v < best ? v : best), a skipped
+ * lane's value is +inf): the same minimum, of the same values (a minimum does not
+ * depend on the order; only the sign of a zero could, and the bound's callers subtract
+ * a radius from it or compare it with 0). */
+static inline double hf_crossings_min(const double *alpha, const double *beta, double best)
+{
+#if defined(__SSE2__)
+    const __m128d tiny = _mm_set1_pd(1e-300), zero = _mm_setzero_pd();
+    const __m128d one = _mm_set1_pd(1.0), inf = _mm_set1_pd(INFINITY);
+    const __m128d sign = _mm_set1_pd(-0.0);
+    __m128d vbest = _mm_set1_pd(best);
+    for (int u = 0; u < 16; u += 2) {
+        const int i0 = HF_PAIR_I[u], i1 = HF_PAIR_I[u + 1];
+        const int j0 = HF_PAIR_J[u], j1 = HF_PAIR_J[u + 1];
+        const __m128d den = _mm_sub_pd(_mm_set_pd(beta[i1], beta[i0]),
+                                       _mm_set_pd(beta[j1], beta[j0]));
+        const __m128d num = _mm_sub_pd(_mm_set_pd(alpha[j1], alpha[j0]),
+                                       _mm_set_pd(alpha[i1], alpha[i0]));
+        /* !(|den| < 1e-300) */
+        __m128d ok = _mm_cmpnlt_pd(_mm_andnot_pd(sign, den), tiny);
+        const __m128d t = _mm_div_pd(num, den);
+        ok = _mm_and_pd(ok, _mm_and_pd(_mm_cmpgt_pd(t, zero), _mm_cmplt_pd(t, one)));
+        if (!_mm_movemask_pd(ok))
+            continue;
+        __m128d v = _mm_set1_pd(-INFINITY);
+        for (int k = 0; k < 6; k++) {
+            const __m128d w = _mm_add_pd(_mm_set1_pd(alpha[k]),
+                                         _mm_mul_pd(_mm_set1_pd(beta[k]), t));
+            v = _mm_max_pd(w, v);
+        }
+        v = _mm_or_pd(_mm_and_pd(ok, v), _mm_andnot_pd(ok, inf));
+        vbest = _mm_min_pd(v, vbest);
+    }
+    double lanes[2];
+    _mm_storeu_pd(lanes, vbest);
+    return lanes[1] < lanes[0] ? lanes[1] : lanes[0];
+#else
+    for (int i = 0; i < 6; i++) {
+        for (int j = i + 1; j < 6; j++) {
+            double den = beta[i] - beta[j];
+            if (fabs(den) < 1e-300)
+                continue;
+            double t = (alpha[j] - alpha[i]) / den;
+            if (!(t > 0.0 && t < 1.0))
+                continue;
+            double v = hf_box_value(alpha, beta, t);
+            if (v < best)
+                best = v;
+        }
+    }
+    return best;
+#endif
+}
+
 /* _seg_box: a lower bound on the distance from the segment p-q to the box (centre c, axes
  * R, half sizes h). First v = min over t in [0, 1] of max_i (|l_i(t)| - h_i), exact: at
  * t = 0, t = 1 and at every crossing of two of the six affine functions inside (0, 1), in
@@ -329,19 +395,7 @@ __attribute__((always_inline)) static inline double hf_seg_box(const double *p,
     v = hf_box_value(alpha, beta, 1.0);
     if (v < best)
         best = v;
-    for (int i = 0; i < 6; i++) {
-        for (int j = i + 1; j < 6; j++) {
-            double den = beta[i] - beta[j];
-            if (fabs(den) < 1e-300)
-                continue;
-            double t = (alpha[j] - alpha[i]) / den;
-            if (!(t > 0.0 && t < 1.0))
-                continue;
-            v = hf_box_value(alpha, beta, t);
-            if (v < best)
-                best = v;
-        }
-    }
+    best = hf_crossings_min(alpha, beta, best);
     if (best > 0.0 && best < cut) {
         double e = hf_seg_box_euclid(la3, beta, h);
         if (e > best)
@@ -369,9 +423,17 @@ __attribute__((always_inline)) static inline double hf_seg_box(const double *p,
 #define HF_CHUNK_SLACK 1e-9
 #define HF_CHUNK_RANGE 1e5
 
+/* A chunk's row of the chunk table: its box (6), then its obstacles' centres and box
+ * half extents by coordinate (cx, cy, cz, ex, ey, ez, HF_CHUNK each; a slot past the
+ * last obstacle has centre +inf and extent 0: its box gap is +inf, never below a best
+ * bound). env_bounds computes the chunk's gaps from these rows in one loop over the
+ * slots that the compiler vectorises, with the operations and order of the gap test of
+ * one obstacle, so each gap has the same bits as that test's. */
+#define HF_CHUNK_ROW (6 + 6 * HF_CHUNK)
+
 static Py_ssize_t hf_num_chunks(Py_ssize_t K) { return (K + HF_CHUNK - 1) / HF_CHUNK; }
 
-/* box (hf_num_chunks(K), 6): per chunk the lower and upper corners (see above) of the
+/* box (hf_num_chunks(K), HF_CHUNK_ROW): per chunk the lower and upper corners (see above) of the
  * obstacles' boxes; centers (K, 3), ext (K, 3). */
 static void hf_chunk_boxes(Py_ssize_t K, const double *centers, const double *ext,
                            double *box)
@@ -389,9 +451,16 @@ static void hf_chunk_boxes(Py_ssize_t K, const double *centers, const double *ex
                 hi[a] = hf_max(hi[a], h);
             }
         for (int a = 0; a < 3; a++) {
-            box[c * 6 + a] = in_range ? lo[a] - HF_CHUNK_SLACK : -INFINITY;
-            box[c * 6 + 3 + a] = in_range ? hi[a] + HF_CHUNK_SLACK : INFINITY;
+            box[c * HF_CHUNK_ROW + a] = in_range ? lo[a] - HF_CHUNK_SLACK : -INFINITY;
+            box[c * HF_CHUNK_ROW + 3 + a] = in_range ? hi[a] + HF_CHUNK_SLACK : INFINITY;
         }
+        double *soa = box + c * HF_CHUNK_ROW + 6;
+        for (Py_ssize_t u = 0; u < HF_CHUNK; u++)
+            for (int a = 0; a < 3; a++) {
+                const Py_ssize_t k = c0 + u;
+                soa[a * HF_CHUNK + u] = k < c1 ? centers[k * 3 + a] : INFINITY;
+                soa[(3 + a) * HF_CHUNK + u] = k < c1 ? ext[k * 3 + a] : 0.0;
+            }
     }
 }
 
@@ -468,6 +537,48 @@ static void hf_pair_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const doub
     }
 }
 
+/* The squared box gaps g2 (HF_CHUNK,) of a chunk's obstacles (sx: its row after the
+ * box, HF_CHUNK_ROW) to the capsule box lo, hi: per slot u and axis a,
+ * g = hf_max(hf_max(c - e - hi, lo - c - e), 0.0), g2 = gx * gx + gy * gy + gz * gz, the
+ * operations of env_bounds' test of one obstacle in its order. With SSE2, two slots at a
+ * time: _mm_max_pd(v, acc) is (v > acc ? v : acc) in each lane (MAXPD returns its
+ * second operand unless the first is greater), which is hf_max(acc, v), and the
+ * additions and products are those of the scalar code, lane by lane (no contraction:
+ * -ffp-contract=off), so every gap has the scalar test's bits
+ * (tests/test_ckernels.py holds the bounds to the numba kernel's). */
+static inline void hf_chunk_gaps(const double *sx, double lox, double loy, double loz,
+                                 double hix, double hiy, double hiz, double *g2)
+{
+#if defined(__SSE2__)
+    const __m128d zero = _mm_setzero_pd();
+    const __m128d lo[3] = {_mm_set1_pd(lox), _mm_set1_pd(loy), _mm_set1_pd(loz)};
+    const __m128d hi[3] = {_mm_set1_pd(hix), _mm_set1_pd(hiy), _mm_set1_pd(hiz)};
+    for (int u = 0; u < HF_CHUNK; u += 2) {
+        __m128d sum = zero;
+        for (int a = 0; a < 3; a++) {
+            const __m128d c = _mm_loadu_pd(sx + a * HF_CHUNK + u);
+            const __m128d e = _mm_loadu_pd(sx + (3 + a) * HF_CHUNK + u);
+            const __m128d above = _mm_sub_pd(_mm_sub_pd(c, e), hi[a]);
+            const __m128d below = _mm_sub_pd(_mm_sub_pd(lo[a], c), e);
+            const __m128d g = _mm_max_pd(zero, _mm_max_pd(below, above));
+            const __m128d gg = _mm_mul_pd(g, g);
+            sum = a == 0 ? gg : _mm_add_pd(sum, gg);
+        }
+        _mm_storeu_pd(g2 + u, sum);
+    }
+#else
+    for (int u = 0; u < HF_CHUNK; u++) {
+        const double cu = sx[u], eu = sx[3 * HF_CHUNK + u];
+        const double cv = sx[HF_CHUNK + u], ev = sx[4 * HF_CHUNK + u];
+        const double cw = sx[2 * HF_CHUNK + u], ew = sx[5 * HF_CHUNK + u];
+        double ux = hf_max(hf_max(cu - eu - hix, lox - cu - eu), 0.0);
+        double uy = hf_max(hf_max(cv - ev - hiy, loy - cv - ev), 0.0);
+        double uz = hf_max(hf_max(cw - ew - hiz, loz - cw - ew), 0.0);
+        g2[u] = ux * ux + uy * uy + uz * uz;
+    }
+#endif
+}
+
 /* env_bounds: (n, nb) lower bounds on body-obstacle distance, branch and bound over the
  * obstacles in index order (an obstacle whose bounding-box gap is not below the best
  * bound so far is skipped), exactly as the numba kernel; with ``box``
@@ -498,12 +609,30 @@ static void hf_env_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t K, const doubl
             for (Py_ssize_t c0 = 0; c0 < K; c0 += HF_CHUNK) {
                 Py_ssize_t c1 = c0 + HF_CHUNK < K ? c0 + HF_CHUNK : K;
                 if (chunked) {
-                    const double *bx = box + (c0 / HF_CHUNK) * 6;
+                    const double *bx = box + (c0 / HF_CHUNK) * HF_CHUNK_ROW;
                     double gx = hf_max(hf_max(bx[0] - hix, lox - bx[3]), 0.0);
                     double gy = hf_max(hf_max(bx[1] - hiy, loy - bx[4]), 0.0);
                     double gz = hf_max(hf_max(bx[2] - hiz, loz - bx[5]), 0.0);
                     if (best <= 0.0 || gx * gx + gy * gy + gz * gz >= best * best)
                         continue;
+                    /* the chunk's gaps at once (HF_CHUNK_ROW), then its obstacles in
+                     * order with the test of the loop below on those gaps */
+                    double g2[HF_CHUNK];
+                    hf_chunk_gaps(bx + 6, lox, loy, loz, hix, hiy, hiz, g2);
+                    for (Py_ssize_t k = c0; k < c1; k++) {
+                        if (best <= 0.0 || g2[k - c0] >= best * best)
+                            continue;
+                        c[0] = cen[k * 3 + 0];
+                        c[1] = cen[k * 3 + 1];
+                        c[2] = cen[k * 3 + 2];
+                        double d = hf_obstacle_gap(p, q, c, rot + k * 9, size + k * 3,
+                                                   kinds[k], alpha, beta,
+                                                   hf_min(best, 0.0) + r + 1e-9);
+                        d = d - r - 1e-9;
+                        if (d < best)
+                            best = d;
+                    }
+                    continue;
                 }
                 for (Py_ssize_t k = c0; k < c1; k++) {
                     const double *ek = ext + k * 3;
@@ -1601,7 +1730,7 @@ static PyObject *py_env_bounds(PyObject *self, PyObject *args)
         goto fail;
     double *box = NULL;
     if (chunked && !per_config && K > HF_CHUNK) {
-        box = PyMem_Malloc((size_t)hf_num_chunks(K) * 6 * sizeof(double));
+        box = PyMem_Malloc((size_t)hf_num_chunks(K) * HF_CHUNK_ROW * sizeof(double));
         if (!box) {
             PyErr_NoMemory();
             goto fail;
@@ -1724,7 +1853,7 @@ static PyObject *py_candidates(PyObject *self, PyObject *args)
      * apart by its own box test: the argument of hf_chunk_boxes), so its bounds are
      * not computed (a positive 1 stands for them) */
     Py_ssize_t nc = hf_num_chunks(K);
-    double *row = PyMem_Malloc((size_t)(K + M + 1 + 6 * nc) * sizeof(double));
+    double *row = PyMem_Malloc((size_t)(K + M + 1 + HF_CHUNK_ROW * nc) * sizeof(double));
     if (!row) {
         PyErr_NoMemory();
         goto fail;
@@ -1740,7 +1869,7 @@ static PyObject *py_candidates(PyObject *self, PyObject *args)
             const int chunked = hf_capsule_box(p, q, cap[b], lo, hi);
             for (Py_ssize_t c0 = 0, c = 0; c0 < K; c0 += HF_CHUNK, c++) {
                 Py_ssize_t c1 = c0 + HF_CHUNK < K ? c0 + HF_CHUNK : K;
-                const double *bx = box + c * 6;
+                const double *bx = box + c * HF_CHUNK_ROW;
                 if (chunked && (bx[0] - hi[0] > 0.0 || lo[0] - bx[3] > 0.0
                                 || bx[1] - hi[1] > 0.0 || lo[1] - bx[4] > 0.0
                                 || bx[2] - hi[2] > 0.0 || lo[2] - bx[5] > 0.0)) {
@@ -3135,7 +3264,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     }
     /* pos (m, M, 3), cD (m, nb), cDS (m, P), cRXY (m,), cDM (m, M, nb) */
     size_t per_point = (size_t)(M * 3 + nb + P + 1 + M * nb);
-    size_t nchunk = (size_t)hf_num_chunks(K) * 6;
+    size_t nchunk = (size_t)hf_num_chunks(K) * HF_CHUNK_ROW;
     double *big = PyMem_Malloc(((size_t)m * per_point + nchunk + 1) * sizeof(double));
     und = PyMem_Malloc(((size_t)m + 1) * sizeof(int64_t));
     if (!big || !und) {
@@ -3412,7 +3541,7 @@ static PyObject *py_certify_bounds(PyObject *self, PyObject *args)
     /* scratch: pos (n, M, 3), cD (n, nb), cDS (n, P), cRXY (n,), cDM (n, M, nb), chunks;
      * probe (n,) int64; is_probe, known_free (n,) bytes (hf_probe writes them all) */
     size_t per_row = (size_t)(M * 3 + nb + P + 1 + M * nb);
-    size_t nchunk = (size_t)hf_num_chunks(K) * 6;
+    size_t nchunk = (size_t)hf_num_chunks(K) * HF_CHUNK_ROW;
     size_t bytes = ((size_t)n * per_row + nchunk + 1) * sizeof(double)
                    + ((size_t)n + 1) * sizeof(int64_t) + 2 * ((size_t)n + 1);
     big = PyMem_Malloc(bytes);
