@@ -406,6 +406,57 @@ def test_end_certificates_decide_only_their_runs(box_scenario):
     assert run > 0 and not got.known_free[run:].any()
 
 
+@pytest.mark.parametrize("name", ["box", "missions"])
+def test_end_runs_stop_where_the_slack_does_at_the_boundary(request, name):
+    """The pass asks only whether a point is inside a certificate (hf_in_cert, no
+    divisions): at points within a few ulps of a certificate's boundary, on straight
+    edges from its centre in random directions (joint-only, base-only and mixed, moving
+    obstacles at the edge's time), the run from the end stops at the first point whose
+    slack (cert_slack, the numpy path's test) is not positive."""
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = CachedChecker(scenario, free_space=True)
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound, CERT_MARGIN)
+    rng = np.random.default_rng(8)
+    none = np.full(1, -1, np.int64)
+    checked = edge = 0
+    for trial in range(400):
+        t = float(rng.choice([0.0, 3.0, 12.5])) if not checker.is_static else 0.0
+        mid = checker.space.sample(rng, 1)[0]
+        ids = checker.certify(mid[None], np.full(1, t))
+        if ids[0] < 0:
+            continue
+        u = rng.normal(size=7) * rng.choice([0.0, 1.0], 7, p=[0.3, 0.7])
+        if trial % 3 == 0:
+            u[2:] = 0.0  # the base alone
+        elif trial % 3 == 1:
+            u[:2] = 0.0  # the joints alone
+        if not np.any(u):
+            continue
+        u /= np.linalg.norm(u)
+        cid = np.full(1, ids[0], np.int64)
+        cert = np.full(1, ids[0])
+        # the boundary along u (bisection on the slack), then an edge whose k-th of n points
+        # lands on it, give or take rounding
+        lo, hi = 0.0, 4.0
+        for _ in range(80):
+            m = 0.5 * (lo + hi)
+            inside = checker.cache.in_certificate((mid + m * u)[None], cert, np.full(1, t))
+            lo, hi = (m, hi) if inside[0] else (lo, m)
+        k = int(rng.integers(1, 6))
+        A, B = mid[None], (mid + (lo * 8.0 / k) * u)[None]
+        got = ckernels.edge_pass(scene, A, B, t, t, cid, none, ckernels.cert_store(checker.cache),
+                                 0)
+        slack_ok = checker.cache.in_certificate(got.points, np.full(len(got.points), ids[0]),
+                                                got.times)
+        run = int(np.argmin(slack_ok)) if not slack_ok.all() else len(slack_ok)
+        want = np.zeros(len(got.points), dtype=bool)
+        want[:run] = True
+        identical(got.known_free, want, f"trial {trial}")
+        checked += 1
+        edge += abs(run - k) <= 1
+    assert checked > 100 and edge > 50, (checked, edge)
+
+
 # --- the pieces reproduced in C: edge counts and np.interp --------------------------------------
 
 

@@ -26,7 +26,7 @@ from conftest import identical
 
 from highfive.collision import cache as cache_module
 from highfive.collision import ckernels
-from highfive.collision.cache import CERT_MARGIN, q4_interval
+from highfive.collision.cache import CERT_MARGIN, CSpaceCache, q4_interval
 from highfive.collision.cached import CachedChecker
 from highfive.robot.model import CONTINUOUS
 
@@ -118,6 +118,30 @@ def test_point_scan_with_main_and_pending_tables(rooms_scenario):
         if both >= 2:
             break
     assert both >= 2, "the main and the pending tables in use"
+
+
+@pytest.mark.parametrize("cell", [0.3, 0.25, 1.0 / 3.0])
+def test_point_scan_with_any_cell_size(rooms_scenario, cell):
+    """The scan finds the region contains finds with grids of any cell size, not only the
+    default's power of two (points near the regions, some on cell boundaries)."""
+    checker = CachedChecker(rooms_scenario, free_space=True)
+    old = checker.cache
+    checker.cache = CSpaceCache(old.lower, old.upper, moving=old.moving, position=old.position,
+                                cell=cell, robot_pairs=old.robot_pairs)
+    rng = np.random.default_rng(4)
+    while checker.cache.num_regions < 40:
+        Q = checker.space.sample(rng, 64)
+        bad = ~checker.exact.are_configs_free(Q, 0.0)
+        checker.learn_collisions(Q[bad][:8], 0.0)
+    Q = np.concatenate([near_regions(checker, rng, 1200), checker.space.sample(rng, 200)])
+    # points on cell boundaries of every level
+    Q[::9, 0] = checker.cache._grid.lo[0] + cell * rng.integers(0, 40, len(Q[::9]))
+    Q[1::9, 1] = checker.cache._grid.lo[1] + 2 * cell * rng.integers(0, 20, len(Q[1::9]))
+    zeros = np.zeros(len(Q))
+    got = scan(checker, Q, Q, zeros, zeros, 0, 1)
+    hit, which = contains_first(checker.cache, Q, 0.0)
+    identical(got.edge_hit, np.where(hit, which, -1), f"edge_hit vs contains, cell {cell}")
+    assert 50 < hit.sum() < len(Q) - 50, hit.sum()
 
 
 def reference(checker, A, B, ta, tb, ends, stride, region_stride):

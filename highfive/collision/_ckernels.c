@@ -751,6 +751,73 @@ static void hf_cert_slack(Py_ssize_t m, Py_ssize_t nb, Py_ssize_t P, Py_ssize_t 
     }
 }
 
+/* sum_j w[j * stride] * dq[j] in order from 0.0 (cert_slack's cost), unrolled. */
+static inline double hf_cost7(const double *w, Py_ssize_t stride, const double *dq)
+{
+    double cost = 0.0;
+    cost += w[0] * dq[0];
+    cost += w[stride] * dq[1];
+    cost += w[2 * stride] * dq[2];
+    cost += w[3 * stride] * dq[3];
+    cost += w[4 * stride] * dq[4];
+    cost += w[5 * stride] * dq[5];
+    cost += w[6 * stride] * dq[6];
+    return cost;
+}
+
+/* hf_cert_slack(1, ...)'s value > 0 for point q (7,) and certificate c >= 0 (c < 0:
+ * 0), without the slack's divisions: the same r_xy and S^1 tests, then every body's
+ * clearance d (the moving obstacles' terms as there) must be > 0 and exceed its cost,
+ * every pair's d_self its cost, each cost summed as there. Why the same answer: with
+ * d > 0, (d - cost) / d > 0 iff d - cost > 0, since a division by a positive d of at most
+ * the bound's influence cannot round a nonzero difference of two normal doubles to 0
+ * (a pair divides by max(d, 1e-9) > 0: the same), NaN fails both; a body with d <= 0
+ * makes the slack -1 there; and a minimum of values is > 0 iff each is. The pass asks
+ * only whether a point is inside (tests/test_edge_pass.py holds the pass to the numpy
+ * path, which computes the slack). */
+static inline int hf_in_cert(Py_ssize_t nb, Py_ssize_t P, Py_ssize_t M, const double *q,
+                             int64_t c, const double *S, const double *D, const double *DS,
+                             const double *RXY, const double *DM, const double *REF,
+                             const double *pos, const double *lever, const double *pair_w,
+                             const unsigned char *continuous)
+{
+    if (c < 0)
+        return 0;
+    const double *s = S + c * 7;
+    if (fabs(q[0] - s[0]) + fabs(q[1] - s[1]) >= RXY[c])
+        return 0;
+    double dq[7];
+    for (int j = 0; j < 7; j++) {
+        double x = q[j] - s[j];
+        if (continuous[j]) {
+            x = hf_wrap(x);
+            if (fabs(x) > HF_HALF_PI)
+                return 0;
+        }
+        dq[j] = fabs(x);
+    }
+    for (Py_ssize_t k = 0; k < nb; k++) {
+        double d = D[c * nb + k];
+        for (Py_ssize_t mm = 0; mm < M; mm++) {
+            const double *pp = pos + mm * 3, *rr = REF + (c * M + mm) * 3;
+            double dx = pp[0] - rr[0];
+            double dy = pp[1] - rr[1];
+            double dz = pp[2] - rr[2];
+            double dmov = DM[(c * M + mm) * nb + k] - sqrt(dx * dx + dy * dy + dz * dz);
+            if (dmov < d)
+                d = dmov;
+        }
+        if (!(d > 0))
+            return 0;
+        if (!(d - hf_cost7(lever + k, nb, dq) > 0))
+            return 0;
+    }
+    for (Py_ssize_t p = 0; p < P; p++)
+        if (!(DS[c * P + p] - hf_cost7(pair_w + p, P, dq) > 0))
+            return 0;
+    return 1;
+}
+
 /* capsule_segments: the six bodies' capsule segments from the DH rows (6 rows; joint < 0
  * for a fixed row). Q (n, 7); P0, P1 (n, 6, 3). */
 static void hf_capsule_segments(Py_ssize_t n, const double *Q, double l0, const double *d,
@@ -1164,7 +1231,6 @@ static inline void hf_positions_at(const HfEdgePass *X, double t, double *pos)
 static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
 {
     const Py_ssize_t nb = X->nb, P = X->P, M = X->M;
-    double v;
     /* edge_samples: times = t_a exactly when t_a == t_b for ALL edges */
     int same_time = 1;
     for (Py_ssize_t e = 0; e < X->E; e++)
@@ -1204,20 +1270,18 @@ static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
         int64_t lo = 0, hi = n;
         for (; lo <= n; lo++) {
             const Py_ssize_t i = base + lo;
-            hf_cert_slack(1, nb, P, M, X->points + i * 7, X->cert_a + e, X->S, X->D, X->DS,
-                          X->RXY, X->DM, X->REF, X->pos + i * M * 3, X->lever, X->pair_w,
-                          X->cont, &v);
-            if (!(v > 0))
+            if (!hf_in_cert(nb, P, M, X->points + i * 7, X->cert_a[e], X->S, X->D, X->DS,
+                            X->RXY, X->DM, X->REF, X->pos + i * M * 3, X->lever, X->pair_w,
+                            X->cont))
                 break;
             X->known_free[i] = 1;
         }
         if (X->cert_b[e] >= 0)
             for (; hi >= lo; hi--) {
                 const Py_ssize_t i = base + hi;
-                hf_cert_slack(1, nb, P, M, X->points + i * 7, X->cert_b + e, X->S, X->D,
-                              X->DS, X->RXY, X->DM, X->REF, X->pos + i * M * 3, X->lever,
-                              X->pair_w, X->cont, &v);
-                if (!(v > 0))
+                if (!hf_in_cert(nb, P, M, X->points + i * 7, X->cert_b[e], X->S, X->D,
+                                X->DS, X->RXY, X->DM, X->REF, X->pos + i * M * 3, X->lever,
+                                X->pair_w, X->cont))
                     break;
                 X->known_free[i] = 1;
             }
@@ -1330,11 +1394,9 @@ static int hf_probe(const HfEdgePass *X, Py_ssize_t i, Py_ssize_t k)
 /* Is point i inside the certificate the proved probe at point c became? */
 static inline int hf_in_probe_cert(const HfEdgePass *X, Py_ssize_t i, int64_t c)
 {
-    double v;
-    hf_cert_slack(1, X->nb, X->P, X->M, X->points + i * 7, &c, X->points, X->cD, X->cDS,
-                  X->cRXY, X->cDM, X->pos, X->pos + i * X->M * 3, X->lever, X->pair_w,
-                  X->cont, &v);
-    return v > 0;
+    return hf_in_cert(X->nb, X->P, X->M, X->points + i * 7, c, X->points, X->cD, X->cDS,
+                      X->cRXY, X->cDM, X->pos, X->pos + i * X->M * 3, X->lever, X->pair_w,
+                      X->cont);
 }
 
 /* The probes of one edge (its nu undecided points X->und) and the points between them;
