@@ -177,6 +177,93 @@ static inline double hf_seg_seg_xyz(double p1x, double p1y, double p1z, double q
     return sqrt(best);
 }
 
+#if defined(__SSE2__)
+/* hf_seg_seg_xyz of two segment pairs at once, (p1, q1, p2, q2) and (p1b, q1b, p2b, q2b),
+ * into dist (2,): the scalar code's operations lane by lane, in its order (MAXPD and
+ * MINPD are hf_max's and hf_min's ternaries with the operands as they are written there;
+ * a ternary on a comparison is a mask; the negation flips the sign bit, as unary minus
+ * does), so each distance has the scalar function's bits (tests/test_ckernels.py holds
+ * self_bounds to the numba kernel's). */
+static inline __m128d hf_clip01_2(__m128d x)
+{
+    /* hf_min(hf_max(x, 0.0), 1.0): (0.0 > x ? 0.0 : x), then (1.0 < y ? 1.0 : y) */
+    return _mm_min_pd(_mm_set1_pd(1.0), _mm_max_pd(_mm_setzero_pd(), x));
+}
+
+static inline __m128d hf_dot3_2(__m128d ax, __m128d ay, __m128d az, __m128d bx, __m128d by,
+                                __m128d bz)
+{
+    return _mm_add_pd(_mm_add_pd(_mm_mul_pd(ax, bx), _mm_mul_pd(ay, by)), _mm_mul_pd(az, bz));
+}
+
+static inline void hf_seg_seg2(const double *p1, const double *q1, const double *p2,
+                               const double *q2, const double *p1b, const double *q1b,
+                               const double *p2b, const double *q2b, double *dist)
+{
+#define HF_L(u, v, c) _mm_set_pd((v)[c], (u)[c])
+    const __m128d zero = _mm_setzero_pd(), sign = _mm_set1_pd(-0.0);
+    const __m128d d1x = _mm_sub_pd(HF_L(q1, q1b, 0), HF_L(p1, p1b, 0));
+    const __m128d d1y = _mm_sub_pd(HF_L(q1, q1b, 1), HF_L(p1, p1b, 1));
+    const __m128d d1z = _mm_sub_pd(HF_L(q1, q1b, 2), HF_L(p1, p1b, 2));
+    const __m128d d2x = _mm_sub_pd(HF_L(q2, q2b, 0), HF_L(p2, p2b, 0));
+    const __m128d d2y = _mm_sub_pd(HF_L(q2, q2b, 1), HF_L(p2, p2b, 1));
+    const __m128d d2z = _mm_sub_pd(HF_L(q2, q2b, 2), HF_L(p2, p2b, 2));
+    const __m128d rx = _mm_sub_pd(HF_L(p1, p1b, 0), HF_L(p2, p2b, 0));
+    const __m128d ry = _mm_sub_pd(HF_L(p1, p1b, 1), HF_L(p2, p2b, 1));
+    const __m128d rz = _mm_sub_pd(HF_L(p1, p1b, 2), HF_L(p2, p2b, 2));
+#undef HF_L
+    const __m128d a = hf_dot3_2(d1x, d1y, d1z, d1x, d1y, d1z);
+    const __m128d e = hf_dot3_2(d2x, d2y, d2z, d2x, d2y, d2z);
+    /* a > 0.0 ? 1.0 / a : 0.0 */
+    const __m128d ia = _mm_and_pd(_mm_cmpgt_pd(a, zero), _mm_div_pd(_mm_set1_pd(1.0), a));
+    const __m128d ie = _mm_and_pd(_mm_cmpgt_pd(e, zero), _mm_div_pd(_mm_set1_pd(1.0), e));
+    __m128d best = _mm_set1_pd(INFINITY);
+    for (int k = 0; k < 2; k++) {
+        const __m128d kk = _mm_set1_pd((double)k);
+        __m128d wx = _mm_add_pd(rx, _mm_mul_pd(kk, d1x));
+        __m128d wy = _mm_add_pd(ry, _mm_mul_pd(kk, d1y));
+        __m128d wz = _mm_add_pd(rz, _mm_mul_pd(kk, d1z));
+        __m128d u = hf_clip01_2(_mm_mul_pd(hf_dot3_2(wx, wy, wz, d2x, d2y, d2z), ie));
+        __m128d ex = _mm_sub_pd(_mm_mul_pd(u, d2x), wx);
+        __m128d ey = _mm_sub_pd(_mm_mul_pd(u, d2y), wy);
+        __m128d ez = _mm_sub_pd(_mm_mul_pd(u, d2z), wz);
+        best = _mm_min_pd(hf_dot3_2(ex, ey, ez, ex, ey, ez), best);
+        wx = _mm_sub_pd(_mm_mul_pd(kk, d2x), rx);
+        wy = _mm_sub_pd(_mm_mul_pd(kk, d2y), ry);
+        wz = _mm_sub_pd(_mm_mul_pd(kk, d2z), rz);
+        u = hf_clip01_2(_mm_mul_pd(hf_dot3_2(wx, wy, wz, d1x, d1y, d1z), ia));
+        ex = _mm_sub_pd(_mm_mul_pd(u, d1x), wx);
+        ey = _mm_sub_pd(_mm_mul_pd(u, d1y), wy);
+        ez = _mm_sub_pd(_mm_mul_pd(u, d1z), wz);
+        best = _mm_min_pd(hf_dot3_2(ex, ey, ez, ex, ey, ez), best);
+    }
+    const __m128d nx = _mm_sub_pd(_mm_mul_pd(d1y, d2z), _mm_mul_pd(d1z, d2y));
+    const __m128d ny = _mm_sub_pd(_mm_mul_pd(d1z, d2x), _mm_mul_pd(d1x, d2z));
+    const __m128d nz = _mm_sub_pd(_mm_mul_pd(d1x, d2y), _mm_mul_pd(d1y, d2x));
+    const __m128d nn = hf_dot3_2(nx, ny, nz, nx, ny, nz);
+    const __m128d inner = _mm_cmpgt_pd(nn, zero);
+    if (_mm_movemask_pd(inner)) {
+        const __m128d cx = _mm_sub_pd(_mm_mul_pd(ry, d2z), _mm_mul_pd(rz, d2y));
+        const __m128d cy = _mm_sub_pd(_mm_mul_pd(rz, d2x), _mm_mul_pd(rx, d2z));
+        const __m128d cz = _mm_sub_pd(_mm_mul_pd(rx, d2y), _mm_mul_pd(ry, d2x));
+        __m128d s = _mm_div_pd(_mm_xor_pd(sign, hf_dot3_2(nx, ny, nz, cx, cy, cz)), nn);
+        s = hf_clip01_2(s);
+        const __m128d wx = _mm_add_pd(rx, _mm_mul_pd(s, d1x));
+        const __m128d wy = _mm_add_pd(ry, _mm_mul_pd(s, d1y));
+        const __m128d wz = _mm_add_pd(rz, _mm_mul_pd(s, d1z));
+        const __m128d u = hf_clip01_2(_mm_mul_pd(hf_dot3_2(wx, wy, wz, d2x, d2y, d2z), ie));
+        const __m128d ex = _mm_sub_pd(_mm_mul_pd(u, d2x), wx);
+        const __m128d ey = _mm_sub_pd(_mm_mul_pd(u, d2y), wy);
+        const __m128d ez = _mm_sub_pd(_mm_mul_pd(u, d2z), wz);
+        const __m128d cand = hf_dot3_2(ex, ey, ez, ex, ey, ez);
+        /* only where nn > 0: elsewhere +inf, which leaves best as it is */
+        best = _mm_min_pd(_mm_or_pd(_mm_and_pd(inner, cand),
+                                    _mm_andnot_pd(inner, _mm_set1_pd(INFINITY))), best);
+    }
+    _mm_storeu_pd(dist, _mm_sqrt_pd(best));
+}
+#endif
+
 /* _seg_seg on 3-vectors */
 static inline double hf_seg_seg(const double *p1, const double *q1, const double *p2,
                                 const double *q2)
@@ -670,7 +757,19 @@ static void hf_self_bounds(Py_ssize_t n, Py_ssize_t nb, Py_ssize_t P, const doub
 {
     for (Py_ssize_t i = 0; i < n; i++) {
         const double *A0 = P0 + i * nb * 3, *A1 = P1 + i * nb * 3;
-        for (Py_ssize_t m = 0; m < P; m++) {
+        Py_ssize_t m = 0;
+#if defined(__SSE2__)
+        for (; m + 1 < P; m += 2) {
+            const int64_t a = pairs[2 * m], b = pairs[2 * m + 1];
+            const int64_t a2 = pairs[2 * m + 2], b2 = pairs[2 * m + 3];
+            double dist[2];
+            hf_seg_seg2(A0 + a * 3, A1 + a * 3, A0 + b * 3, A1 + b * 3, A0 + a2 * 3,
+                        A1 + a2 * 3, A0 + b2 * 3, A1 + b2 * 3, dist);
+            out[i * P + m] = hf_min(dist[0] - cap[a] - cap[b] - 1e-9, influence);
+            out[i * P + m + 1] = hf_min(dist[1] - cap[a2] - cap[b2] - 1e-9, influence);
+        }
+#endif
+        for (; m < P; m++) {
             int64_t a = pairs[2 * m], b = pairs[2 * m + 1];
             double d = hf_seg_seg(A0 + a * 3, A1 + a * 3, A0 + b * 3, A1 + b * 3)
                        - cap[a] - cap[b] - 1e-9;
