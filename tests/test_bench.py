@@ -74,6 +74,21 @@ def test_planner_json(capsys):
             assert summary["fine_recheck"]["checked"] == summary["solved"]
     assert "paired_vs_classical" in data
     assert data["git_commit"] and data["versions"]
+    # the split at the verification: the formulas of _paired_search over the runs' times
+    paired = data["paired_vs_classical"]
+    pairs = [(a, b) for a, b in zip(data["runs"]["cached"], data["runs"]["classical"],
+                                    strict=True) if a["solved"] and b["solved"]]
+    for a, b in pairs:
+        assert 0 < a["verification_s"] < a["time_to_first_solution_s"]
+        assert 0 < b["verification_s"] < b["time_to_first_solution_s"]
+    if pairs:
+        a, b = pairs[0]
+        floor = a["verification_s"] / b["time_to_first_solution_s"]
+        search = ((a["time_to_first_solution_s"] - a["verification_s"])
+                  / (b["time_to_first_solution_s"] - b["verification_s"]))
+        assert paired["verification_floor"]["median"] == pytest.approx(floor)
+        assert paired["search_time_ratio"]["median"] == pytest.approx(search)
+        assert paired["verification_floor"]["pairs"] == len(pairs)
 
 
 @pytest.mark.parametrize("argv", [

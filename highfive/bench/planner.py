@@ -107,6 +107,7 @@ def run_planner(args, problem: Problem, progress: Callable[[str], None]) -> dict
                                                     "time_to_first_solution_s"),
             "classical_checks_ratio": _paired(runs[args.checker], runs["classical"],
                                               "classical_checks"),
+            **_paired_search(runs[args.checker], runs["classical"]),
         }
     if args.with_ompl:
         out["ompl"] = (_ompl_section(out, args.checker, ompl_runs) if ompl_ok
@@ -145,7 +146,9 @@ def _first_solution_run(args, problem: Problem, name: str, goals, seed: int, fin
            "classical_checks": res.checker_stats.get("classical_checks"),
            "cache_hits": res.checker_stats.get("cache_hits"),
            "time_split_share": {k: v / wall for k, v in res.time_split.items()}
-           if wall > 0 else {}}
+           if wall > 0 else {},
+           # the exact verification of the path (the verifier's time, within the run)
+           "verification_s": float(res.time_split.get("verification", 0.0))}
     if res.solved:
         rec["fine_recheck_free"] = verify_path(fine, res.path, res.times)
     return rec
@@ -168,6 +171,11 @@ def _planner_notes(problem: Problem) -> list[str]:
         "RRTStar stops at its first verified solution (anytime=False); its verifier is the "
         f"exact checker at edge step {verify}; every solved path is re-checked at edge step "
         f"{FINE_RECHECK_STEP:g}",
+        "paired_vs_classical splits the time to first solution at the exact verification, "
+        "which every checker pays in full: search_time_ratio compares the times without it "
+        "(what the checker changes), verification_floor is a checker's verification over the "
+        "exact checker's whole time (the ratio it would reach if its search cost nothing); "
+        "runs' verification_s",
         "our planner gets the mission's IK goal set (--goals); OMPL gets the first goal "
         "configuration with --ompl-goal-threshold",
         "our runs use uniform sampling from the same seed for every checker, so the paired "
@@ -226,6 +234,33 @@ def _paired(runs_a: list[dict], runs_b: list[dict], key: str) -> dict:
     return {"pairs": len(ratios),
             "median": float(np.median(ratios)) if ratios else None,
             "min_max": [min(ratios), max(ratios)] if ratios else None}
+
+
+def _paired_search(runs_a: list[dict], runs_b: list[dict]) -> dict:
+    """The time to first solution split at the exact verification, which both checkers pay
+    in full (the verifier is the exact checker, whatever the planner's checker):
+
+    - ``search_time_ratio``: per seed, (time to first solution - verification) of ``a``
+      over the same of ``b``: what the checker changes;
+    - ``verification_floor``: per seed, ``a``'s verification over ``b``'s time to first
+      solution: the ratio ``a`` would reach if its search cost nothing.
+    """
+    search, floor = [], []
+    for a, b in zip(runs_a, runs_b, strict=True):
+        if not (a.get("solved") and b.get("solved")) or "verification_s" not in a:
+            continue
+        ta, tb = a["time_to_first_solution_s"], b["time_to_first_solution_s"]
+        sa, sb = ta - a["verification_s"], tb - b["verification_s"]
+        if tb > 0:
+            floor.append(a["verification_s"] / tb)
+        if sb > 0:
+            search.append(sa / sb)
+
+    def summary(values):
+        return {"pairs": len(values), "median": float(np.median(values)) if values else None,
+                "min_max": [min(values), max(values)] if values else None}
+
+    return {"search_time_ratio": summary(search), "verification_floor": summary(floor)}
 
 
 # --- anytime --------------------------------------------------------------------------
