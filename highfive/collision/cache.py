@@ -64,10 +64,12 @@ from highfive.robot.model import BODY_NAMES, CONTINUOUS, URDF_PATH
 TWO_PI = 2 * math.pi
 NB = len(BODY_NAMES)
 CERT_MARGIN = 1e-6  # metres taken off every clearance before it becomes a certificate
-# the stores' rows at construction (a first-solution plan keeps about 100-200 regions and
-# 1 500-2 000 certificates: 1 359 and 288 bytes a row)
+# the stores' rows at construction, about a first-solution plan's worth (the planner
+# benchmark's 10 plans keep 4-160 regions, and 270-3 300 certificates on arch, 3 300-10 700
+# on rooms, 1 100-14 000 on missions: 1 359 and 288 bytes a row), so that a plan does not
+# spend its time doubling the columns (each growth copies them and fills the new rows)
 REGION_ROWS_AT_START = 256
-CERTIFICATE_ROWS_AT_START = 2048
+CERTIFICATE_ROWS_AT_START = 8192
 # Version of the saved file: its layout (arrays, their dtypes and shapes, metadata fields)
 # and the meaning of the stored values (how a region's rows or a certificate's clearances
 # are computed, which margins they already include, how bodies, pairs and obstacles are
