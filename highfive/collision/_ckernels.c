@@ -874,6 +874,7 @@ static inline double hf_cost7(const double *w, Py_ssize_t stride, const double *
  * makes the slack -1 there; and a minimum of values is > 0 iff each is. The pass asks
  * only whether a point is inside (tests/test_edge_pass.py holds the pass to the numpy
  * path, which computes the slack). */
+#define HF_IN_CERT_MOVING 16 /* moving obstacles whose distances are computed once */
 static inline int hf_in_cert(Py_ssize_t nb, Py_ssize_t P, Py_ssize_t M, const double *q,
                              int64_t c, const double *S, const double *D, const double *DS,
                              const double *RXY, const double *DM, const double *REF,
@@ -895,14 +896,31 @@ static inline int hf_in_cert(Py_ssize_t nb, Py_ssize_t P, Py_ssize_t M, const do
         }
         dq[j] = fabs(x);
     }
+    /* how far each moving obstacle has moved since the certificate's time: the same for
+     * every body, so computed once (the same operations as cert_slack's per body) */
+    double moved[HF_IN_CERT_MOVING];
+    const int once = M <= HF_IN_CERT_MOVING;
+    for (Py_ssize_t mm = 0; once && mm < M; mm++) {
+        const double *pp = pos + mm * 3, *rr = REF + (c * M + mm) * 3;
+        double dx = pp[0] - rr[0];
+        double dy = pp[1] - rr[1];
+        double dz = pp[2] - rr[2];
+        moved[mm] = sqrt(dx * dx + dy * dy + dz * dz);
+    }
     for (Py_ssize_t k = 0; k < nb; k++) {
         double d = D[c * nb + k];
         for (Py_ssize_t mm = 0; mm < M; mm++) {
-            const double *pp = pos + mm * 3, *rr = REF + (c * M + mm) * 3;
-            double dx = pp[0] - rr[0];
-            double dy = pp[1] - rr[1];
-            double dz = pp[2] - rr[2];
-            double dmov = DM[(c * M + mm) * nb + k] - sqrt(dx * dx + dy * dy + dz * dz);
+            double dist;
+            if (once) {
+                dist = moved[mm];
+            } else {
+                const double *pp = pos + mm * 3, *rr = REF + (c * M + mm) * 3;
+                double dx = pp[0] - rr[0];
+                double dy = pp[1] - rr[1];
+                double dz = pp[2] - rr[2];
+                dist = sqrt(dx * dx + dy * dy + dz * dz);
+            }
+            double dmov = DM[(c * M + mm) * nb + k] - dist;
             if (dmov < d)
                 d = dmov;
         }
