@@ -272,8 +272,17 @@ def _astype(name, dtype):
     (lambda arr: arr.update(region_extra=np.zeros(3)), r"unexpected array 'region_extra'$"),
     (lambda arr: arr.update(region_obstacle=arr["region_obstacle"] + 100),
      r"array 'region_obstacle' has ids outside \[0, \d+\)$"),
+    (lambda arr: arr["cert_d"].__setitem__((0, 2), np.nan),
+     r"array 'cert_d' has NaN values$"),
+    (lambda arr: arr["region_A"].__setitem__((1, 0, 3), np.nan),
+     r"array 'region_A' has NaN values$"),
+    (lambda arr: arr["cert_d_self"].__setitem__((3, 0), 0.0),
+     r"array 'cert_d_self' has clearances that are not positive$"),
+    (lambda arr: arr["cert_r_xy"].__setitem__(2, -1e-3),
+     r"array 'cert_r_xy' has clearances that are not positive$"),
 ], ids=["dtype-body", "dtype-d", "shape-A", "shape-d_moving", "shape-d_self", "shape-t_lo",
-        "rows-t0", "missing-d_self", "missing-s", "unexpected", "obstacle-ids"])
+        "rows-t0", "missing-d_self", "missing-s", "unexpected", "obstacle-ids", "nan-d",
+        "nan-A", "zero-d_self", "negative-r_xy"])
 def test_a_tampered_array_is_refused(saved, arch_scenario, exact, tmp_path, tamper, match):
     _, path = saved
     bad = tmp_path / "bad.npz"

@@ -868,10 +868,17 @@ static inline double hf_cost7(const double *w, Py_ssize_t stride, const double *
  * 0), without the slack's divisions: the same r_xy and S^1 tests, then every body's
  * clearance d (the moving obstacles' terms as there) must be > 0 and exceed its cost,
  * every pair's d_self its cost, each cost summed as there. Why the same answer: with
- * d > 0, (d - cost) / d > 0 iff d - cost > 0, since a division by a positive d of at most
- * the bound's influence cannot round a nonzero difference of two normal doubles to 0
- * (a pair divides by max(d, 1e-9) > 0: the same), NaN fails both; a body with d <= 0
- * makes the slack -1 there; and a minimum of values is > 0 iff each is. The pass asks
+ * d > 0 and cost >= 0, (d - cost) / d > 0 iff d - cost > 0 (the division keeps the
+ * difference's sign and cannot round a positive one to 0: for cost >= d / 2 the
+ * difference is exact, a multiple of cost's ulp, so its quotient by d <= 2 cost is at
+ * least about 2^-54; for cost < d / 2 the quotient exceeds 1/2; a reviewer's fuzz of 20M
+ * pairs, subnormals included, found no exception; a pair divides by max(d, 1e-9) > 0:
+ * the same); a body with d <= 0 makes
+ * the slack -1 there; and a minimum of values is > 0 iff each is. That holds for every
+ * finite certificate, which is every one the store holds (only clearances above the
+ * margin, less it; CSpaceCache.load refuses a file with a NaN or a clearance not above
+ * 0). A NaN term, which cert_slack skips (its comparison is false, so the slack
+ * ignores that term), makes this test answer "not inside": the safe side. The pass asks
  * only whether a point is inside (tests/test_edge_pass.py holds the pass to the numpy
  * path, which computes the slack). */
 #define HF_IN_CERT_MOVING 16 /* moving obstacles whose distances are computed once */

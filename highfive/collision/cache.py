@@ -1299,6 +1299,17 @@ class CSpaceCache:
             ids = arrays[name]
             if len(ids) and (ids.min() < 0 or ids.max() >= limit):
                 raise ValueError(f"{path}: array {name!r} has ids outside [0, {limit})")
+        # the values the claims rest on: a NaN would drop out of a region's or a
+        # certificate's tests (each skips a NaN term: a claim nothing supports), and a
+        # certificate holds only clearances above CERT_MARGIN, less it
+        for name in sorted(names):
+            a = arrays[name]
+            if a.dtype.kind == "f" and np.isnan(a).any():
+                raise ValueError(f"{path}: array {name!r} has NaN values")
+        for name in ("cert_d", "cert_d_self", "cert_r_xy", "cert_d_moving"):
+            a = arrays[name]
+            if a.size and not (a > 0).all():
+                raise ValueError(f"{path}: array {name!r} has clearances that are not positive")
         self.obstacles = list(obstacles)
         self._obstacle_id = {n: i for i, n in enumerate(self.obstacles)}
         for store, prefix in ((self.regions, "region_"), (self.certs, "cert_")):
