@@ -16,7 +16,9 @@ the arguments) with the answer it got.
 calls in the same order, checking each answer against the recorded one (a difference
 raises: the replay is only worth timing while it is the same computation). ``time``
 prints, per round, the replay's wall time and the time inside the fused edge pass's C
-call (``_ckernels.edge_pass``). ``run`` is the workload for callgrind, whose instruction
+call (``_ckernels.edge_pass``), and per edge check, split by whether Drake had a residue
+to check (``CachedChecker._exact_step`` ran), the time inside the C call and outside it
+(Python, and Drake's residue rounds). ``run`` is the workload for callgrind, whose instruction
 counts do not depend on the machine's load::
 
     valgrind --tool=callgrind --toggle-collect='py_edge_pass*' \\
@@ -90,19 +92,30 @@ def record(scenario: str, plans: int, path: str) -> None:
 
 
 def _load(path: str, scenario: str) -> list:
-    with open(path, "rb") as f:
-        data = pickle.load(f)
+    try:
+        with open(path, "rb") as f:
+            data = pickle.load(f)
+    except OSError as error:
+        raise SystemExit(f"error: {path}: {error.strerror} (record it first)") from None
     if data.get("scenario") != scenario:
         raise SystemExit(f"error: {path} holds calls of {data.get('scenario')!r}, "
                          f"not {scenario!r}")
     return data["plans"]
 
 
-def replay(scenario: str, plans: list) -> tuple[float, float]:
-    """One replay with fresh checkers; (wall time, time in the C edge pass), seconds."""
+def replay(scenario: str, plans: list, split: dict | None = None) -> tuple[float, float]:
+    """One replay with fresh checkers; (wall time, time in the C edge pass), seconds.
+    ``split`` (when given) gets, per kind of edge check (``"residue"``: Drake had points
+    to check, else ``"no residue"``), [calls, seconds in the C pass, seconds outside]."""
     problem = load_problem(scenario, 0, "cached-free")
     checkers = [problem.new_checker("cached-free") for _ in plans]
     inside = [0.0]
+    residue = [False]
+    exact_step = cached.CachedChecker._exact_step
+
+    def marked_exact_step(self, *args, **kwargs):
+        residue[0] = True
+        return exact_step(self, *args, **kwargs)
     c_pass = ckernels._c.edge_pass
 
     def timed_pass(*args):
@@ -114,17 +127,27 @@ def replay(scenario: str, plans: list) -> tuple[float, float]:
 
     module = ckernels._c
     ckernels._c = _Proxy(module, edge_pass=timed_pass)
+    cached.CachedChecker._exact_step = marked_exact_step
     try:
         start = time.perf_counter()
         for k, (checker, calls) in enumerate(zip(checkers, plans, strict=True)):
             for i, (name, args, kwargs, want) in enumerate(calls):
+                residue[0], c_before, t_before = False, inside[0], time.perf_counter()
                 got = getattr(checker, name)(*args, **kwargs)
+                if split is not None and name == "are_edges_free":
+                    row = split.setdefault("residue" if residue[0] else "no residue",
+                                           [0, 0.0, 0.0])
+                    in_c = inside[0] - c_before
+                    row[0] += 1
+                    row[1] += in_c
+                    row[2] += time.perf_counter() - t_before - in_c
                 if not np.array_equal(np.asarray(got), np.asarray(want)):
                     raise SystemExit(f"error: plan {k} call {i} ({name}) answered {got}, "
                                      f"recorded {want}")
         wall = time.perf_counter() - start
     finally:
         ckernels._c = module
+        cached.CachedChecker._exact_step = exact_step
     return wall, inside[0]
 
 
@@ -155,9 +178,13 @@ def main(argv: list[str]) -> None:
         return
     rounds = int(argv[3]) if len(argv) > 3 else 3
     for r in range(rounds):
-        wall, in_pass = replay(scenario, plans)
+        split: dict = {}
+        wall, in_pass = replay(scenario, plans, split)
         print(f"{scenario} round {r + 1}: replay {wall:.3f} s, of which the C edge pass "
               f"{in_pass:.3f} s")
+        for kind, (n, in_c, out) in sorted(split.items()):
+            print(f"  edge checks, {kind}: {n} calls, {in_c / n * 1e6:.1f} us in the C "
+                  f"pass and {out / n * 1e6:.1f} us outside it per call")
 
 
 if __name__ == "__main__":

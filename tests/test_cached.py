@@ -1123,8 +1123,9 @@ def test_residue_rounds_pick_the_points_of_the_numpy_rule():
 def test_construction_prepares_what_a_first_plan_needs(box_scenario, box_checker):
     """The edge pass's scene is read, and the stores hold a plan's rows, when the checker
     is built: a first plan (whose time the planner benchmark reports) neither reads the
-    scene nor doubles the columns for its first 256 regions and 2 048 certificates; the
-    stores still start no larger than their caps."""
+    scene nor doubles the columns for its first REGION_ROWS_AT_START regions and
+    CERTIFICATE_ROWS_AT_START certificates; the stores still start no larger than their
+    caps."""
     from highfive.collision.cache import CERTIFICATE_ROWS_AT_START, REGION_ROWS_AT_START
 
     cc = CachedChecker(box_scenario, exact=box_checker, free_space=True)

@@ -46,7 +46,7 @@ typedef char hf_npy_intp_is_py_ssize_t[sizeof(npy_intp) == sizeof(Py_ssize_t) ? 
 #include <stdint.h>
 #include <string.h>
 #if defined(__SSE2__)
-#include <emmintrin.h> /* hf_chunk_gaps */
+#include <emmintrin.h> /* the SSE2 loops: hf_seg_seg2, hf_crossings_min, hf_chunk_gaps */
 #endif
 
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
@@ -513,9 +513,9 @@ __attribute__((always_inline)) static inline double hf_seg_box(const double *p,
 /* A chunk's row of the chunk table: its box (6), then its obstacles' centres and box
  * half extents by coordinate (cx, cy, cz, ex, ey, ez, HF_CHUNK each; a slot past the
  * last obstacle has centre +inf and extent 0: its box gap is +inf, never below a best
- * bound). env_bounds computes the chunk's gaps from these rows in one loop over the
- * slots that the compiler vectorises, with the operations and order of the gap test of
- * one obstacle, so each gap has the same bits as that test's. */
+ * bound). env_bounds computes the chunk's gaps from these rows (hf_chunk_gaps, two slots
+ * at a time with SSE2), with the operations and order of the gap test of one obstacle,
+ * so each gap has the same bits as that test's. */
 #define HF_CHUNK_ROW (6 + 6 * HF_CHUNK)
 
 static Py_ssize_t hf_num_chunks(Py_ssize_t K) { return (K + HF_CHUNK - 1) / HF_CHUNK; }
@@ -881,7 +881,6 @@ static inline double hf_cost7(const double *w, Py_ssize_t stride, const double *
  * ignores that term), makes this test answer "not inside": the safe side. The pass asks
  * only whether a point is inside (tests/test_edge_pass.py holds the pass to the numpy
  * path, which computes the slack). */
-#define HF_IN_CERT_MOVING 16 /* moving obstacles whose distances are computed once */
 static inline int hf_in_cert(Py_ssize_t nb, Py_ssize_t P, Py_ssize_t M, const double *q,
                              int64_t c, const double *S, const double *D, const double *DS,
                              const double *RXY, const double *DM, const double *REF,
@@ -903,37 +902,28 @@ static inline int hf_in_cert(Py_ssize_t nb, Py_ssize_t P, Py_ssize_t M, const do
         }
         dq[j] = fabs(x);
     }
-    /* how far each moving obstacle has moved since the certificate's time: the same for
-     * every body, so computed once (the same operations as cert_slack's per body) */
-    double moved[HF_IN_CERT_MOVING];
-    const int once = M <= HF_IN_CERT_MOVING;
-    for (Py_ssize_t mm = 0; once && mm < M; mm++) {
+    /* each body's clearance less what each moving obstacle has moved since the
+     * certificate's time (cert_slack's values, the moving obstacles in order per body;
+     * a distance moved is the same for every body, so computed once) */
+    double d[6]; /* nb <= 6: every caller's nb is the capsule segments' six bodies */
+    for (Py_ssize_t k = 0; k < nb; k++)
+        d[k] = D[c * nb + k];
+    for (Py_ssize_t mm = 0; mm < M; mm++) {
         const double *pp = pos + mm * 3, *rr = REF + (c * M + mm) * 3;
         double dx = pp[0] - rr[0];
         double dy = pp[1] - rr[1];
         double dz = pp[2] - rr[2];
-        moved[mm] = sqrt(dx * dx + dy * dy + dz * dz);
+        const double moved = sqrt(dx * dx + dy * dy + dz * dz);
+        for (Py_ssize_t k = 0; k < nb; k++) {
+            double dmov = DM[(c * M + mm) * nb + k] - moved;
+            if (dmov < d[k])
+                d[k] = dmov;
+        }
     }
     for (Py_ssize_t k = 0; k < nb; k++) {
-        double d = D[c * nb + k];
-        for (Py_ssize_t mm = 0; mm < M; mm++) {
-            double dist;
-            if (once) {
-                dist = moved[mm];
-            } else {
-                const double *pp = pos + mm * 3, *rr = REF + (c * M + mm) * 3;
-                double dx = pp[0] - rr[0];
-                double dy = pp[1] - rr[1];
-                double dz = pp[2] - rr[2];
-                dist = sqrt(dx * dx + dy * dy + dz * dz);
-            }
-            double dmov = DM[(c * M + mm) * nb + k] - dist;
-            if (dmov < d)
-                d = dmov;
-        }
-        if (!(d > 0))
+        if (!(d[k] > 0))
             return 0;
-        if (!(d - hf_cost7(lever + k, nb, dq) > 0))
+        if (!(d[k] - hf_cost7(lever + k, nb, dq) > 0))
             return 0;
     }
     for (Py_ssize_t p = 0; p < P; p++)

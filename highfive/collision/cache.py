@@ -566,8 +566,7 @@ class CSpaceCache:
         self.max_regions, self.max_certificates = max_regions, max_certificates
         self.obstacles: list[str] = []
         self._obstacle_id: dict[str, int] = {}
-        # room for a plan's worth of rows from the start (about 0.9 MB), so that a first
-        # plan does not spend its time doubling the columns (each growth copies them)
+        # REGION_ROWS_AT_START and CERTIFICATE_ROWS_AT_START rows from the start (a plan's)
         self.regions = _Store({
             "s": ((7,), float, 0.0), "tau": ((7,), float, np.inf),
             "A": ((MAX_ROWS, 7), float, 0.0), "b": ((MAX_ROWS,), float, 0.0),
