@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from highfive.collision import CachedChecker, CacheOptions, Checker, ClassicalChecker, make_space
+from highfive.collision.classical import EDGE_CHECKS
 from highfive.constants import EDGE_STEP, GOALS_PER_MISSION, VERIFY_EDGE_STEP
 from highfive.goals import goal_configurations
 from highfive.planning import RRTStar, RRTStarOptions
@@ -83,6 +84,10 @@ class ProblemConfig:
     Attributes:
         edge_step: the planner's edge step (C-space metric units).
         verify_edge_step: edge step of the exact re-check of every returned path.
+        verify_edge_check: how that re-check decides an edge's points (the verifier's
+            ``edge_check``): ``"clearance"``, most of them proved free by Drake's clearance
+            at a nearby point, or ``"points"``, each by Drake's collision check; the same
+            verdicts either way.
         cache: options for the learned checkers, replacing the registry's (the mode and
             free-space switch still come from the checker's name); None: the registry's.
         drake_threads: Drake batch-check threads (None: ``HIGHFIVE_DRAKE_THREADS`` or 1).
@@ -90,6 +95,7 @@ class ProblemConfig:
 
     edge_step: float = EDGE_STEP
     verify_edge_step: float = VERIFY_EDGE_STEP
+    verify_edge_check: str = "clearance"
     cache: CacheOptions | None = None
     drake_threads: int | None = None
 
@@ -98,6 +104,9 @@ class ProblemConfig:
             raise ValueError(f"edge_step must be positive, got {self.edge_step}")
         if not self.verify_edge_step > 0:
             raise ValueError(f"verify_edge_step must be positive, got {self.verify_edge_step}")
+        if self.verify_edge_check not in EDGE_CHECKS:
+            raise ValueError(f"verify_edge_check must be one of {', '.join(EDGE_CHECKS)}, "
+                             f"got {self.verify_edge_check!r}")
 
 
 @dataclass
@@ -136,17 +145,20 @@ class Problem:
 
     @property
     def verifier(self) -> ClassicalChecker:
-        """The exact checker at ``config.verify_edge_step`` on the same scene model."""
+        """The exact checker at ``config.verify_edge_step`` on the same scene model,
+        deciding edges by ``config.verify_edge_check``."""
         if self._verifier is None:
-            self._verifier = self.exact_checker(self.config.verify_edge_step)
+            self._verifier = self.exact_checker(self.config.verify_edge_step,
+                                                edge_check=self.config.verify_edge_check)
         return self._verifier
 
-    def exact_checker(self, edge_step: float | None = None) -> ClassicalChecker:
+    def exact_checker(self, edge_step: float | None = None, *,
+                      edge_check: str = "points") -> ClassicalChecker:
         """A new exact checker on the problem's scene model (its own counters)."""
         step = self.config.edge_step if edge_step is None else edge_step
         space = self.space if step == self.space.edge_step else make_space(self.scenario, step)
         return ClassicalChecker(self.known_scenario, scene_model=self.model, space=space,
-                                threads=self.config.drake_threads)
+                                threads=self.config.drake_threads, edge_check=edge_check)
 
     def new_checker(self, name: str | None = None, *, exact: ClassicalChecker | None = None,
                     **cache_overrides) -> Checker:

@@ -31,6 +31,7 @@ from pydrake.common import Parallelism
 from pydrake.geometry import Role
 from pydrake.planning import RobotCollisionType, SceneGraphCollisionChecker
 
+from highfive.collision.kinematics import LEVER_ARMS
 from highfive.collision.model import SceneModel, build_scene_model
 from highfive.collision.protocol import CheckerStats
 from highfive.robot.model import BODY_NAMES
@@ -40,6 +41,20 @@ from highfive.space import ConfigurationSpace
 # Strides of the coarse-to-fine rounds over an edge's interpolated points.
 _ROUNDS = (8, 4, 2, 1)
 SINGLE_ROUND_POINTS = 16  # at most this many points: check them all in one call
+
+# Edges checked by clearance (``edge_check="clearance"``, the verifier's): each probe is
+# one Drake clearance query capped at PROBE_INFLUENCE metres; a point is proved free by
+# a probe only with PROBE_MARGIN metres to spare; stretches of at most
+# PROBE_DIRECT_POINTS points are checked point by point instead (a probe costs about two
+# point checks). `python experiments/verify_cost.py`: the choice of the influence.
+PROBE_INFLUENCE = 0.1
+PROBE_MARGIN = 1e-6
+PROBE_DIRECT_POINTS = 2
+# R (7, 6) for self pairs: the base joints (x, y, yaw) move every body alike, so only the
+# arm joints move one body relative to another
+_SELF_LEVER_ARMS = LEVER_ARMS.copy()
+_SELF_LEVER_ARMS[:3] = 0.0
+EDGE_CHECKS = ("points", "clearance")
 
 
 class DrakeQueryError(RuntimeError):
@@ -107,6 +122,11 @@ class ClassicalChecker:
         edge_step: largest C-space distance between two checked points on an edge.
         threads: Drake's implicit context parallelism (default: :func:`default_threads`).
         scene_model: a prebuilt model (shares a plant with another checker).
+        edge_check: how :meth:`are_edges_free` decides an edge's interpolated points:
+            ``"points"``, each point by Drake's collision check (coarse to fine); or
+            ``"clearance"``, the same verdicts with most points proved free by a Drake
+            clearance query at a nearby point (:meth:`check_edges_by_clearance`; the
+            verifier's, whose edges are long and mostly free).
     """
 
     is_static: bool
@@ -117,7 +137,12 @@ class ClassicalChecker:
     preferred_parent_batch = 2
 
     def __init__(self, scenario: Scenario, *, edge_step: float = 0.05, threads: int | None = None,
-                 scene_model: SceneModel | None = None, space: ConfigurationSpace | None = None):
+                 scene_model: SceneModel | None = None, space: ConfigurationSpace | None = None,
+                 edge_check: str = "points"):
+        if edge_check not in EDGE_CHECKS:
+            raise ValueError(f"edge_check must be one of {', '.join(EDGE_CHECKS)}, "
+                             f"got {edge_check!r}")
+        self.edge_check = edge_check
         self.scenario = scenario
         self.model = scene_model or build_scene_model(scenario, visual=False)
         self.space = space or make_space(scenario, edge_step)
@@ -157,13 +182,15 @@ class ClassicalChecker:
         self._time = 0.0
         self._colliding_checks = 0
         self._fallbacks = 0
+        self._probes = 0
 
     @property
     def stats(self) -> CheckerStats:
         return CheckerStats(classical_checks=self._checks, classical_calls=self._calls,
                             classical_time_s=self._time,
                             classical_colliding=self._colliding_checks,
-                            classical_fallbacks=self._fallbacks)
+                            classical_fallbacks=self._fallbacks,
+                            clearance_queries=self._probes)
 
     @property
     def exact(self) -> ClassicalChecker:
@@ -278,6 +305,8 @@ class ClassicalChecker:
         A = np.atleast_2d(np.asarray(A, dtype=float))
         B = np.atleast_2d(np.asarray(B, dtype=float))
         points, edge_index, times = edge_samples(self.space, A, B, t_a, t_b)
+        if self.edge_check == "clearance":
+            return self.check_edges_by_clearance(points, edge_index, times, len(A))
         return self.check_edge_points(points, edge_index, times, len(A))
 
     def check_edge_points(self, points, edge_index, times, num_edges, skip=None, *,
@@ -313,6 +342,120 @@ class ClassicalChecker:
         if return_collisions:
             return free, (np.concatenate(hits) if hits else np.zeros(0, np.int64))
         return free
+
+    def check_edges_by_clearance(self, points, edge_index, times, num_edges) -> np.ndarray:
+        """The verdicts of :meth:`check_edge_points` on the same points, most of them proved
+        free by a clearance query at a nearby point instead of checked one by one.
+
+        Along an edge, consecutive points differ by at most ``step_j`` in each joint j
+        (wrapped on S^1). A probe at point p is Drake's clearance of every robot body
+        (:meth:`_robot_clearance`, capped at :data:`PROBE_INFLUENCE`): its distance to
+        each static obstacle, to each moving obstacle at p's time, and to each other robot
+        body it may collide with. A point i steps away differs from p by at most
+        ``i * step_j`` in joint j (triangle inequality), so any point of body k is at most
+        ``i * sum_j R_jk step_j`` from where it was (``R``: the lever arms,
+        :data:`highfive.collision.kinematics.LEVER_ARMS`); relative to another robot body,
+        at most the same sum over the arm joints only; a moving obstacle moved at most
+        ``i`` times its largest displacement between consecutive points of the edge. Where
+        every distance exceeds its bound by :data:`PROBE_MARGIN`, no contact can exist at
+        the point: Drake's check would call it free, and it is not asked. Each edge is
+        split at the midpoint of what is left (coarse first, so a collision is found
+        early); short stretches, and probes with a distance within the margin, go to one
+        batch of point checks, which decides the verdicts.
+
+        Args: as :meth:`check_edge_points` (without ``skip``).
+        """
+        free = np.ones(num_edges, dtype=bool)
+        if len(points) == 0:
+            return free
+        start = time.perf_counter()
+        full = self.model.full_positions(points, times)
+        counts = np.bincount(edge_index, minlength=num_edges)
+        starts = np.cumsum(counts) - counts
+        # per edge: the largest change of each joint, and of each moving obstacle's
+        # position, between consecutive points
+        inner = np.flatnonzero(edge_index[1:] == edge_index[:-1])
+        step = np.zeros((num_edges, 7))
+        np.maximum.at(step, edge_index[inner],
+                      np.abs(self.space.difference(points[inner], points[inner + 1])))
+        env_rate = step @ LEVER_ARMS  # (E, 6) metres per step
+        self_rate = (step @ _SELF_LEVER_ARMS).max(axis=1)  # (E,)
+        M = len(self.model.moving)
+        moved = np.zeros((num_edges, max(M, 1)))
+        if M:
+            pos = full[:, self.model.moving_position_indices]  # (m, M, 3)
+            np.maximum.at(moved, edge_index[inner],
+                          np.linalg.norm(pos[inner + 1] - pos[inner], axis=2))
+        direct: list[int] = []
+        aborted: dict[int, list] = {}
+        for e in range(num_edges):
+            base, stack = int(starts[e]), [(0, int(counts[e]) - 1)]
+            rates = (env_rate[e].tolist(), float(self_rate[e]), moved[e].tolist())
+            while stack:
+                lo, hi = stack.pop()
+                if hi - lo < PROBE_DIRECT_POINTS:
+                    direct.extend(range(base + lo, base + hi + 1))
+                    continue
+                mid = (lo + hi) // 2
+                reach = self._probe_reach(full[base + mid], rates)
+                if reach < 0:  # within the margin: Drake's check decides
+                    direct.append(base + mid)
+                    if reach == -2:  # penetrating: the check will very likely fail it
+                        aborted[e] = [(lo, mid - 1), (mid + 1, hi)] + stack
+                        break
+                    reach = 0
+                if mid - reach > lo:
+                    stack.append((lo, mid - reach - 1))
+                if mid + reach < hi:
+                    stack.append((mid + reach + 1, hi))
+        self._time += time.perf_counter() - start
+        self._decide(full, np.asarray(direct, dtype=np.int64), edge_index, free)
+        # an edge whose probe penetrated but whose point Drake found free: its points
+        # not yet covered, one by one (never seen; kept for the verdicts' sake)
+        rest = [base + i for e, spans in aborted.items() if free[e]
+                for base in (int(starts[e]),) for lo, hi in spans for i in range(lo, hi + 1)]
+        if rest:
+            self._decide(full, np.asarray(rest, dtype=np.int64), edge_index, free)
+        return free
+
+    def _decide(self, full, idx, edge_index, free) -> None:
+        """Drake's point checks of ``full[idx]``; an edge with a colliding point is not free."""
+        if len(idx) == 0:
+            return
+        start = time.perf_counter()
+        ok = self._batch_free(full[idx], padded=False)
+        self._time += time.perf_counter() - start
+        self._checks += len(idx)
+        self._calls += 1
+        self._colliding_checks += int(len(ok) - ok.sum())
+        free[edge_index[idx[~ok]]] = False
+
+    def _probe_reach(self, full_q, rates) -> int:
+        """How many points either side of a probe at ``full_q`` are proved free
+        (:meth:`check_edges_by_clearance`); -1 when a distance is within the margin, -2
+        when one is negative.
+
+        Args:
+            full_q: the probe's plant positions.
+            rates: (env (6,), self, moving (M,)) per-step bounds of the edge, metres.
+        """
+        env, self_rate, moved = rates
+        robots, others, is_self, d = self._robot_clearance(full_q, PROBE_INFLUENCE)
+        self._probes += 1
+        # pairs not reported are at least the influence apart
+        reach = _steps_within(PROBE_INFLUENCE, max(max(env) + max(moved), self_rate))
+        body_row, moving_body = self._body_row, self._moving_body
+        for r, o, s, dist in zip(robots, others.tolist(), is_self.tolist(), d.tolist(),
+                                 strict=True):
+            if dist <= PROBE_MARGIN:
+                return -2 if dist < 0 else -1
+            if s:
+                rate = self_rate
+            else:
+                m = moving_body.get(o)
+                rate = env[body_row[r]] + (moved[m] if m is not None else 0.0)
+            reach = min(reach, _steps_within(dist, rate))
+        return reach
 
     def is_edge_free(self, q_a, q_b, t_a: float = 0.0, t_b: float | None = None) -> bool:
         return bool(self.are_edges_free(np.asarray(q_a)[None], np.asarray(q_b)[None], t_a, t_b)[0])
@@ -498,6 +641,14 @@ class ClassicalChecker:
                 dist.append(d)
         return (robots, np.array(others, dtype=np.int64), np.array(is_self, dtype=bool),
                 np.array(dist, dtype=float))
+
+
+def _steps_within(distance: float, rate: float) -> int:
+    """The most whole steps of ``rate`` metres within ``distance - PROBE_MARGIN`` (the
+    margin, 1e-6 m, dwarfs the division's rounding)."""
+    if rate <= 0.0:
+        return 1 << 30
+    return max(int((distance - PROBE_MARGIN) / rate), 0)
 
 
 def run_starts(e: np.ndarray) -> np.ndarray:

@@ -1,0 +1,205 @@
+"""The verifier's edges by clearance (``edge_check="clearance"``) give the verdicts of the
+point-by-point check (``"points"``) on the same interpolated points.
+
+Random long edges are nearly always clear by a wide margin, where skipping is easy; the
+edges here are made to graze: each passes through (or ends at) a configuration found by
+bisection within about 1e-12 of the boundary between free and colliding, in the scenes'
+obstacles, the robot's own bodies, a near-parallel post and a moving cart arriving at an
+edge's end time, with the S^1 joints q3 and q7 offset by whole turns. The tests can fail:
+the same edges with the lever arms understated (scaled by 0.2) give a wrong verdict.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_boundaries import ARRIVAL, arriving_cart
+from test_free_space import post_case
+
+from highfive.collision import classical
+from highfive.collision.classical import ClassicalChecker, edge_samples
+from highfive.problem import ProblemConfig, make_problem
+from highfive.scene import generate
+
+STEP = 0.01  # the verifier's edge step
+TWO_PI = 2 * math.pi
+
+
+def checkers(scenario):
+    """The point-by-point and the clearance checker at the verifier's step, one model."""
+    points = ClassicalChecker(scenario, edge_step=STEP)
+    clearance = ClassicalChecker(scenario, scene_model=points.model, space=points.space,
+                                 edge_check="clearance")
+    return points, clearance
+
+
+def boundary_configurations(exact, rng, n, t=0.0):
+    """Up to n configurations within ~1e-12 (along a segment) of a free-colliding boundary:
+    on the colliding side and on the free side, alternately."""
+    Q = exact.space.sample(rng, 30 * n)
+    ok = exact.are_configs_free(Q, t)
+    F, C = Q[ok], Q[~ok]
+    k = min(len(F), len(C), n)
+    F, C = F[:k], C[:k]
+    lo, hi = np.zeros(k), np.ones(k)
+    for _ in range(42):
+        mid = 0.5 * (lo + hi)
+        free = exact.are_configs_free(F + mid[:, None] * exact.space.difference(F, C), t)
+        lo, hi = np.where(free, mid, lo), np.where(free, hi, mid)
+    s = np.where(np.arange(k) % 2 == 0, hi, lo)
+    return F + s[:, None] * exact.space.difference(F, C)
+
+
+def grazing_edges(space, rng, X, *, wrap=True):
+    """Edges through each x of X (x at an interpolated point: the middle one) and edges
+    ending at x, in random directions 0.05..0.6 long; q3 and q7 of some ends a turn off."""
+    A, B = [], []
+    for x in X:
+        for _ in range(2):
+            v = rng.normal(size=7)
+            v *= 1.0 / space.distance(np.zeros(7), v)
+            half = rng.integers(3, 30)  # steps each side of x
+            v *= (half - 0.25) * space.edge_step  # ceil(2|v| / step) = 2 half
+            A.append(x - v)
+            B.append(x + v)
+            A.append(x - 2 * v)
+            B.append(x.copy())
+    A, B = np.array(A), np.array(B)
+    if wrap:
+        turns = rng.integers(-1, 2, size=(len(A), 2)) * TWO_PI
+        A[:, [2, 6]] += turns
+    return A, B
+
+
+def same_verdicts(points, clearance, A, B, t_a=0.0, t_b=None):
+    want = points.are_edges_free(A, B, t_a, t_b)
+    got = clearance.are_edges_free(A, B, t_a, t_b)
+    bad = np.flatnonzero(want != got)
+    assert len(bad) == 0, f"{len(bad)} of {len(A)} verdicts differ, e.g. edge {bad[:3]}"
+    return want
+
+
+@pytest.fixture(scope="module", params=["arch", "rooms", "missions", "box"])
+def scene_edges(request, box_scenario):
+    """(points checker, clearance checker, A, B, t) grazing edges of one scene."""
+    scenario = box_scenario if request.param == "box" else generate(request.param, 0)
+    points, clearance = checkers(scenario)
+    rng = np.random.default_rng(11)
+    t = 3.0 if request.param == "missions" else 0.0  # the missions' cart is moving then
+    X = boundary_configurations(points, rng, 24, t)
+    A, B = grazing_edges(points.space, rng, X)
+    return points, clearance, A, B, t
+
+
+def test_grazing_edges(scene_edges):
+    points, clearance, A, B, t = scene_edges
+    free = same_verdicts(points, clearance, A, B, t)
+    assert 0 < free.sum() < len(free)  # both verdicts occur
+
+
+def test_grazing_edges_in_time(missions_scenario):
+    """Edges through boundary configurations while the missions' cart moves along them."""
+    points, clearance = checkers(missions_scenario)
+    rng = np.random.default_rng(12)
+    for t in (2.0, 4.0, 6.0):
+        X = boundary_configurations(points, rng, 12, t)
+        A, B = grazing_edges(points.space, rng, X)
+        t_b = t + rng.uniform(0.0, 1.5, len(A))
+        same_verdicts(points, clearance, A, B, t - 0.5, t_b)
+
+
+@pytest.mark.parametrize("gap", [-1e-6, -1e-9, 0.0, 1e-9, 1e-6, 1e-3])
+def test_a_cart_arriving_at_the_edges_end_time(gap):
+    """Edges ending at the origin when the cart arrives (``gap`` from the base), and back
+    out while it stays; the cart moves fastest just before the arrival."""
+    points, clearance = checkers(arriving_cart(gap))
+    rng = np.random.default_rng(13)
+    A = np.zeros((8, 7))
+    A[:, 0] = rng.uniform(-0.3, 0.3, 8)
+    A[:, 1] = rng.uniform(0.0, 0.5, 8)
+    A[:, 3:] = rng.uniform(-0.3, 0.3, (8, 4))
+    B = A.copy()
+    B[:, :2] = 0.0
+    B[4:, 6] += TWO_PI
+    for t_a in (0.0, ARRIVAL - 2.0, ARRIVAL - 0.1):
+        same_verdicts(points, clearance, A, B, t_a, ARRIVAL)
+    same_verdicts(points, clearance, B, A, ARRIVAL, ARRIVAL + 1.0)
+
+
+@pytest.mark.parametrize("gap", [-1e-7, 1e-9, 1e-6])
+@pytest.mark.parametrize("yaw", [0.3, math.pi - 1e-9])
+def test_near_parallel_post(gap, yaw):
+    """The upper arm 1e-6 rad from parallel to a post, ``gap`` away: edges in the hand
+    roll (the arm still), tilting back through vertical, and turning about the base."""
+    sc, q = post_case(gap, 1e-6, yaw)
+    points, clearance = checkers(sc)
+    ends = [q.copy() for _ in range(4)]
+    ends[0][6] += 0.5
+    ends[1][3] -= 0.3
+    ends[2][2] += 0.4
+    ends[3][2] -= TWO_PI + 0.2  # a turn and a bit the other way round
+    B = np.array(ends)
+    A = np.repeat(q[None], len(B), axis=0)
+    same_verdicts(points, clearance, A, B)
+    same_verdicts(points, clearance, B, A)
+
+
+def test_understated_lever_arms_are_caught(scene_edges, monkeypatch):
+    """The edges above are tight enough to catch a bound that is too small."""
+    points, clearance, A, B, t = scene_edges
+    want = points.are_edges_free(A, B, t)
+    monkeypatch.setattr(classical, "LEVER_ARMS", classical.LEVER_ARMS * 0.2)
+    monkeypatch.setattr(classical, "_SELF_LEVER_ARMS", classical._SELF_LEVER_ARMS * 0.2)
+    got = clearance.are_edges_free(A, B, t)
+    assert (got & ~want).any()  # some colliding edge called free
+
+
+def test_a_penetrating_probe_whose_point_is_free_still_checks_the_rest(rooms_scenario,
+                                                                       monkeypatch):
+    """Where a probe penetrates, the edge's other points are left for the point check; if
+    Drake's check found that point free after all, the rest is checked point by point."""
+    points, clearance = checkers(rooms_scenario)
+    rng = np.random.default_rng(14)
+    A = points.space.sample(rng, 30)
+    B = A + rng.normal(scale=0.1, size=A.shape)
+    monkeypatch.setattr(ClassicalChecker, "_probe_reach", lambda self, q, rates: -2)
+    clearance.reset_stats()
+    want = points.are_edges_free(A, B)
+    got = clearance.are_edges_free(A, B)
+    assert (got == want).all()
+    _, edge, _ = edge_samples(points.space, A, B)
+    assert want.any() and not want.all()
+    # every point of every free edge, and never a point twice
+    assert want[edge].sum() <= clearance.stats.classical_checks <= len(edge)
+
+
+def test_long_free_edges_take_few_drake_queries(rooms_scenario):
+    """The point of it: on a rooms path's long free edges, probes and point checks
+    together are a small fraction of the points."""
+    problem = make_problem(rooms_scenario, "classical")
+    verifier = problem.verifier
+    assert verifier.edge_check == "clearance" and verifier.space.edge_step == STEP
+    rng = np.random.default_rng(15)
+    start = np.asarray(rooms_scenario.robot.start, dtype=float)
+    A = np.repeat(start[None], 20, axis=0)
+    B = A.copy()
+    B[:, 3:] += rng.uniform(-0.5, 0.5, (20, 4))
+    free = problem.exact.are_edges_free(A, B)
+    assert free.sum() >= 10
+    verifier.reset_stats()
+    assert verifier.are_edges_free(A[free], B[free]).all()
+    n = len(edge_samples(verifier.space, A[free], B[free])[0])
+    stats = verifier.stats
+    assert stats.clearance_queries + stats.classical_checks < 0.35 * n
+
+
+def test_problem_config_chooses_the_verifiers_edge_check(box_scenario):
+    assert make_problem(box_scenario, "classical").verifier.edge_check == "clearance"
+    config = ProblemConfig(verify_edge_check="points")
+    assert make_problem(box_scenario, "classical", config).verifier.edge_check == "points"
+    with pytest.raises(ValueError, match="verify_edge_check"):
+        ProblemConfig(verify_edge_check="somehow")
+    with pytest.raises(ValueError, match="edge_check"):
+        ClassicalChecker(box_scenario, edge_check="somehow")
