@@ -74,6 +74,7 @@ def test_planner_json(capsys):
             assert summary["fine_recheck"]["checked"] == summary["solved"]
     assert "paired_vs_classical" in data
     assert data["git_commit"] and data["versions"]
+    assert data["verifier_edge_check"] == "clearance"
     # the split at the verification: the formulas of _paired_search over the runs' times
     paired = data["paired_vs_classical"]
     pairs = [(a, b) for a, b in zip(data["runs"]["cached"], data["runs"]["classical"],
@@ -91,6 +92,25 @@ def test_planner_json(capsys):
         assert paired["verification_floor"]["pairs"] == len(pairs)
 
 
+def test_planner_verifiers_give_the_same_plans(capsys):
+    """The verifier's two edge checks: the same verdicts, so the same plans."""
+    runs = {}
+    for how in ("points", "clearance"):
+        code, out, _ = _run(capsys, ["planner", "--scenario", "rooms", "--seed", "1",
+                                     "--seeds", "2", "--checker", "cached-free",
+                                     "--verify-edge-check", how, "--json", "--quiet"])
+        assert code == 0
+        data = json.loads(out)
+        assert data["verifier_edge_check"] == how
+        runs[how] = data["runs"]
+    keys = ("solved", "iterations", "iterations_to_first_solution", "cost", "tree_size",
+            "classical_checks", "fine_recheck_free")
+    for name in ("cached-free", "classical"):
+        for a, b in zip(runs["points"][name], runs["clearance"][name], strict=True):
+            assert a["solved"]
+            assert {k: a.get(k) for k in keys} == {k: b.get(k) for k in keys}
+
+
 @pytest.mark.parametrize("argv", [
     [],
     ["nope"],
@@ -99,6 +119,7 @@ def test_planner_json(capsys):
     ["checkers", "--scenario", "arch", "--samples", "ten"],
     ["planner", "--scenario", "arch", "--checker", "magic"],
     ["planner", "--scenario", "arch", "--time-limit", "-1"],
+    ["planner", "--scenario", "arch", "--verify-edge-check", "maybe"],
 ])
 def test_bad_usage_exits_2(capsys, argv):
     code, out, err = _run(capsys, argv)

@@ -35,7 +35,8 @@ from collections.abc import Sequence
 from highfive.bench.common import BadInput, Progress, jsonable, run_meta
 from highfive.cli import EXIT_BAD_INPUT, EXIT_OK, OneLineParser, fail
 from highfive.constants import GOALS_PER_MISSION, OMPL_GOAL_THRESHOLD, STEERING_RANGE_FRACTION
-from highfive.problem import CHECKER_NAMES, load_problem
+from highfive.collision.classical import EDGE_CHECKS
+from highfive.problem import CHECKER_NAMES, ProblemConfig, load_problem
 from highfive.util import atomic_write_json, quiet_drake_logging
 
 # Keys the readable summary leaves out (long lists and records).
@@ -113,6 +114,10 @@ def _planner_options(p: argparse.ArgumentParser) -> None:
                    help="also run OMPL's RRTstar (pip install ompl) on the same problem")
     p.add_argument("--ompl-goal-threshold", type=_positive_float, default=OMPL_GOAL_THRESHOLD,
                    help="OMPL goal threshold around the first goal (C-space units)")
+    p.add_argument("--verify-edge-check", choices=EDGE_CHECKS, default="clearance",
+                   help="how the verifier decides a path's edges (default clearance: most "
+                        "points proved free by Drake's clearance at a nearby point; points: "
+                        "each by Drake's collision check; the same verdicts)")
     p.add_argument("--anytime", type=_positive_float, default=None, metavar="S",
                    help="also run anytime mode for S seconds per seed: our RRT* "
                         "(anytime=True) and, with --with-ompl, OMPL's RRTstar (not stopped "
@@ -170,7 +175,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT if exit_.code else EXIT_OK
     quiet_drake_logging()
     try:
-        problem = load_problem(args.scenario, args.seed, "classical")
+        config = (ProblemConfig(verify_edge_check=args.verify_edge_check)
+                  if args.command == "planner" else None)
+        problem = load_problem(args.scenario, args.seed, "classical", config)
     except ValueError as error:
         return fail(str(error))
     progress = Progress(args.quiet, args.command)

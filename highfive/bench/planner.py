@@ -98,6 +98,7 @@ def run_planner(args, problem: Problem, progress: Callable[[str], None]) -> dict
                            "checker": args.checker, "range": _steering_range(problem),
                            "goals": goal_info, "edge_step": space.edge_step,
                            "verifier_edge_step": problem.verifier.space.edge_step,
+                           "verifier_edge_check": problem.verifier.edge_check,
                            "fine_recheck_step": FINE_RECHECK_STEP}
     out["results"] = {n: _summary(r) for n, r in runs.items()}
     out["runs"] = runs
@@ -166,11 +167,14 @@ def _ompl_section(out: dict, checker: str, ompl_runs: list[dict]) -> dict:
 
 
 def _planner_notes(problem: Problem) -> list[str]:
-    verify = f"{problem.verifier.space.edge_step:g}"
+    verifier = problem.verifier
+    how = ("most points proved free by Drake's clearance at a nearby point, the same "
+           "verdicts as checking each" if verifier.edge_check == "clearance"
+           else "each point by Drake's collision check")
     return [
         "RRTStar stops at its first verified solution (anytime=False); its verifier is the "
-        f"exact checker at edge step {verify}; every solved path is re-checked at edge step "
-        f"{FINE_RECHECK_STEP:g}",
+        f"exact checker at edge step {verifier.space.edge_step:g} ({how}); every solved path "
+        f"is re-checked point by point at edge step {FINE_RECHECK_STEP:g}",
         "paired_vs_classical splits the time to first solution at the exact verification, "
         "which every checker pays in full: search_time_ratio compares the times without it "
         "(what the checker changes), verification_floor is a checker's verification over the "
