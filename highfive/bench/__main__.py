@@ -34,8 +34,8 @@ from collections.abc import Sequence
 
 from highfive.bench.common import BadInput, Progress, jsonable, run_meta
 from highfive.cli import EXIT_BAD_INPUT, EXIT_OK, OneLineParser, fail
-from highfive.constants import GOALS_PER_MISSION, OMPL_GOAL_THRESHOLD, STEERING_RANGE_FRACTION
 from highfive.collision.classical import EDGE_CHECKS
+from highfive.constants import GOALS_PER_MISSION, OMPL_GOAL_THRESHOLD, STEERING_RANGE_FRACTION
 from highfive.problem import CHECKER_NAMES, ProblemConfig, load_problem
 from highfive.util import atomic_write_json, quiet_drake_logging
 
