@@ -200,6 +200,22 @@ def test_tree_reuse_carries_the_search_across_failed_replans():
     assert all(r.warm_nodes == 0 for r in reuse.replans if r.reason == "periodic")
 
 
+def test_the_model_clock_charges_the_verifiers_drake_queries():
+    """The verifier decides most points by clearance probes: each is charged on the model
+    clock like the point checks (``CostModel.per_clearance_query_s``), and the records'
+    latencies grow by exactly that."""
+    model = CostModel()
+    work = dict(goals=2, iterations=50, exact_checks=300, cache_queries=4000)
+    assert model.latency(**work, clearance_queries=40) - model.latency(**work) == \
+        pytest.approx(40 * model.per_clearance_query_s)
+    plain, _, _ = _run(CLEAR, until=20.0, cost_model=CostModel(per_clearance_query_s=0.0))
+    charged, _, _ = _run(CLEAR, until=20.0)
+    first, again = plain.replans[0], charged.replans[0]
+    assert again.clearance_queries > 0 and again.iterations == first.iterations
+    assert again.latency_s - first.latency_s == pytest.approx(
+        again.clearance_queries * model.per_clearance_query_s)
+
+
 def test_the_instant_clock_charges_nothing_and_adopts_a_plan_one_tick_later():
     """``clock="instant"``: the bound of an infinitely fast planner with the same search.
     Every replan and evasion has latency 0 (its wall time is still recorded), an adopted

@@ -92,6 +92,10 @@ class CostModel:
         per_goal_s: one IK goal configuration, seconds.
         per_iteration_s: the planner's own work per RRT* iteration, seconds.
         per_exact_check_s: one configuration decided by Drake, seconds.
+        per_clearance_query_s: one Drake clearance query (the verifier's probes, which
+            decide its edges' points: docs/design.md, "The verifier's edges by
+            clearance"), seconds: not fitted, twice an exact check (a probe costs about two
+            batched point checks: ``python experiments/verify_cost.py``).
         per_cache_query_s: one configuration asked of the learned cache, seconds.
         evasion_s: one evasion attempt (:meth:`ClosedLoopPlanner._evade`: building
             the candidates, the coarse pre-check, at most ``max_full_checks`` full
@@ -105,14 +109,16 @@ class CostModel:
     per_goal_s: float = 0.03
     per_iteration_s: float = 4.3e-3
     per_exact_check_s: float = 4.3e-5
+    per_clearance_query_s: float = 8.6e-5
     per_cache_query_s: float = 3e-6
     evasion_s: float = 0.075
 
     def latency(self, *, goals: int, iterations: int, exact_checks: int,
-                cache_queries: int) -> float:
+                cache_queries: int, clearance_queries: int = 0) -> float:
         """Seconds a replan with this work takes on the model clock."""
         return (self.fixed_s + self.per_goal_s * goals + self.per_iteration_s * iterations
                 + self.per_exact_check_s * exact_checks
+                + self.per_clearance_query_s * clearance_queries
                 + self.per_cache_query_s * cache_queries)
 
 
@@ -324,6 +330,7 @@ class ReplanRecord:
     iterations: int = 0
     exact_checks: int = 0
     cache_queries: int = 0
+    clearance_queries: int = 0
     wall_s: float = 0.0
     t_delivered: float | None = None
     warm_nodes: int = 0
@@ -830,15 +837,16 @@ class ClosedLoopPlanner:
                               t_start=t_commit, warm=warm)
         wall = time.perf_counter() - wall0
         stats = dict(checker.stats)
-        exact_checks = int(stats.get("classical_checks", 0)) + int(
-            problem.verifier.stats.get("classical_checks", 0))
+        verified = problem.verifier.stats
+        exact_checks = int(stats.get("classical_checks", 0)) + int(verified.classical_checks)
+        probes = int(verified.clearance_queries)
         queries = int(stats.get("queries", 0))
         latency = self._latency(wall, lambda: options.cost_model.latency(
             goals=new_goals, iterations=result.iterations, exact_checks=exact_checks,
-            cache_queries=queries))
+            cache_queries=queries, clearance_queries=probes))
         record = ReplanRecord(t, float(latency), reason, mission=mission,
                               iterations=int(result.iterations), exact_checks=exact_checks,
-                              cache_queries=queries, wall_s=wall,
+                              cache_queries=queries, clearance_queries=probes, wall_s=wall,
                               warm_nodes=int(result.warm_nodes),
                               reused_nodes=int(result.reused_nodes))
         self.replans.append(record)
