@@ -11,7 +11,10 @@ stretch lengths (``PROBE_INFLUENCE``, ``PROBE_DIRECT_POINTS`` of
 :mod:`highfive.collision.classical`), in alternating rounds, checking every verdict
 against the recording, and prints each setting's time over the point-by-point time
 (the best of the rounds), and its probes and point checks per interpolated point.
-A developer's tool for the constants' choice, not part of the package.
+The clearance check is not sound (Drake's distances can overstate: docs/design.md, "The
+verifier's edges by clearance: measured, not sound"); a replay whose verdict differs
+stops with an error. A developer's tool for the constants' choice and for what a sound
+version could save, not part of the package.
 """
 
 from __future__ import annotations

@@ -74,7 +74,7 @@ def test_planner_json(capsys):
             assert summary["fine_recheck"]["checked"] == summary["solved"]
     assert "paired_vs_classical" in data
     assert data["git_commit"] and data["versions"]
-    assert data["verifier_edge_check"] == "clearance"
+    assert data["verifier_edge_check"] == "points"
     # the split at the verification: the formulas of _paired_search over the runs' times
     paired = data["paired_vs_classical"]
     pairs = [(a, b) for a, b in zip(data["runs"]["cached"], data["runs"]["classical"],
@@ -93,7 +93,9 @@ def test_planner_json(capsys):
 
 
 def test_planner_verifiers_give_the_same_plans(capsys):
-    """The verifier's two edge checks: the same verdicts, so the same plans."""
+    """The verifier's two edge checks give the same plans on these seeds (the clearance
+    check is not sound in general: tests/test_verifier.py), so the option measures what
+    the verification costs without changing the search."""
     runs = {}
     for how in ("points", "clearance"):
         code, out, _ = _run(capsys, ["planner", "--scenario", "rooms", "--seed", "1",

@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from highfive.planning import RRTStarOptions
+from highfive.problem import ProblemConfig
 from highfive.scene import resolve, scenario_from_dict
 from highfive.systems.closed_loop import (
+    RECHECK_EDGE_STEP,
     ClosedLoopOptions,
     ClosedLoopPlanner,
     CostModel,
@@ -59,12 +61,12 @@ BLOCKED = {
 }
 
 
-def _run(data, checker="cached-free", *, until=5.0, spy=None, **options):
+def _run(data, checker="cached-free", *, until=5.0, spy=None, config=None, **options):
     """Tick the loop's logic on the TRUE motion of ``data`` (no Simulator) up to ``until``;
     returns the logic and the exact re-check of what the robot executed."""
     true = scenario_from_dict(data)
     moving = [p for p in resolve(true) if p.moving]
-    logic = ClosedLoopPlanner(true, checker, seed=0,
+    logic = ClosedLoopPlanner(true, checker, seed=0, config=config,
                               options=ClosedLoopOptions(**{"clock": "model", **options}))
     if spy is not None:
         spy(logic)
@@ -201,15 +203,19 @@ def test_tree_reuse_carries_the_search_across_failed_replans():
 
 
 def test_the_model_clock_charges_the_verifiers_drake_queries():
-    """The verifier decides most points by clearance probes: each is charged on the model
-    clock like the point checks (``CostModel.per_clearance_query_s``), and the records'
-    latencies grow by exactly that."""
+    """A verifier deciding points by clearance probes (not the default: not sound) has
+    each probe charged on the model clock like the point checks
+    (``CostModel.per_clearance_query_s``): the records' latencies grow by exactly that."""
     model = CostModel()
     work = dict(goals=2, iterations=50, exact_checks=300, cache_queries=4000)
     assert model.latency(**work, clearance_queries=40) - model.latency(**work) == \
         pytest.approx(40 * model.per_clearance_query_s)
-    plain, _, _ = _run(CLEAR, until=20.0, cost_model=CostModel(per_clearance_query_s=0.0))
-    charged, _, _ = _run(CLEAR, until=20.0)
+    config = ProblemConfig(verify_edge_step=RECHECK_EDGE_STEP, verify_edge_check="clearance")
+    plain, _, _ = _run(CLEAR, until=20.0, config=config,
+                       cost_model=CostModel(per_clearance_query_s=0.0))
+    charged, _, _ = _run(CLEAR, until=20.0, config=config)
+    default, _, _ = _run(CLEAR, until=20.0)
+    assert default.replans[0].clearance_queries == 0
     first, again = plain.replans[0], charged.replans[0]
     assert again.clearance_queries > 0 and again.iterations == first.iterations
     assert again.latency_s - first.latency_s == pytest.approx(

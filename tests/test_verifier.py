@@ -1,5 +1,10 @@
-"""The verifier's edges by clearance (``edge_check="clearance"``) give the verdicts of the
-point-by-point check (``"points"``) on the same interpolated points.
+"""The edge check by clearance (``edge_check="clearance"``) against the point-by-point
+check (``"points"``, the verifier's) on the same interpolated points.
+
+The clearance check is NOT sound: Drake's distances can overstate (the last test), so it
+calls some colliding edges free and is not the verifier. The tests before it check its
+own logic (bisection, coverage, S^1, moving obstacles, the abort path) on cases where
+Drake's distances are accurate enough; they are the base of a sound version.
 
 Random long edges are nearly always clear by a wide margin, where skipping is easy; the
 edges here are made to graze: each passes through (or ends at) a configuration found by
@@ -21,6 +26,7 @@ from test_free_space import post_case
 from highfive.collision import classical
 from highfive.collision.classical import ClassicalChecker, edge_samples
 from highfive.problem import ProblemConfig, make_problem
+from highfive.robot.model import BODY_NAMES
 from highfive.scene import generate
 
 STEP = 0.01  # the verifier's edge step
@@ -178,7 +184,8 @@ def test_a_penetrating_probe_whose_point_is_free_still_checks_the_rest(rooms_sce
 def test_long_free_edges_take_few_drake_queries(rooms_scenario):
     """The point of it: on a rooms path's long free edges, probes and point checks
     together are a small fraction of the points."""
-    problem = make_problem(rooms_scenario, "classical")
+    problem = make_problem(rooms_scenario, "classical",
+                           ProblemConfig(verify_edge_check="clearance"))
     verifier = problem.verifier
     assert verifier.edge_check == "clearance" and verifier.space.edge_step == STEP
     rng = np.random.default_rng(15)
@@ -196,10 +203,66 @@ def test_long_free_edges_take_few_drake_queries(rooms_scenario):
 
 
 def test_problem_config_chooses_the_verifiers_edge_check(box_scenario):
-    assert make_problem(box_scenario, "classical").verifier.edge_check == "clearance"
-    config = ProblemConfig(verify_edge_check="points")
-    assert make_problem(box_scenario, "classical", config).verifier.edge_check == "points"
+    assert make_problem(box_scenario, "classical").verifier.edge_check == "points"
+    config = ProblemConfig(verify_edge_check="clearance")
+    assert make_problem(box_scenario, "classical", config).verifier.edge_check == "clearance"
     with pytest.raises(ValueError, match="verify_edge_check"):
         ProblemConfig(verify_edge_check="somehow")
     with pytest.raises(ValueError, match="edge_check"):
         ClassicalChecker(box_scenario, edge_check="somehow")
+
+
+# --- why the clearance check is not the verifier: Drake's distances can overstate ---------
+
+WALL = {"name": "wall", "workspace": {"x": [-3.0, 3.0], "y": [-3.0, 3.0]},
+        "obstacles": [{"name": "wall", "shape": "box", "size": [0.2, 8.0, 8.0],
+                       "position": [1.1, 0.0, 1.0]}]}
+
+
+def _face_distance(checker, q, geometry: str) -> float:
+    """The exact distance of a robot cylinder to the wall's face x = 1 (its support
+    function along +x, from Drake's pose of the geometry and its shape)."""
+    ctx = checker._fallback_context
+    checker.checker.UpdateContextPositions(ctx, checker.model.full_positions(q[None])[0])
+    query = ctx.GetQueryObject()
+    inspector = query.inspector()
+    gid = next(g for g in inspector.GetAllGeometryIds() if inspector.GetName(g) == geometry)
+    shape = inspector.GetShape(gid)
+    pose = query.GetPoseInWorld(gid)
+    a = pose.rotation().matrix()[:, 2]
+    reach = (pose.translation()[0] + shape.length() / 2 * abs(a[0])
+             + shape.radius() * math.sqrt(max(0.0, 1.0 - a[0] ** 2)))
+    return 1.0 - reach
+
+
+def test_drakes_distance_can_overstate_so_the_clearance_check_is_not_sound():
+    """Found in review (helper-30) and in the sweep behind it: Drake's distance of a robot
+    cylinder to a box comes from FCL's GJK, which stops once an iteration gains less than
+    1e-6 m and returns an upper bound. Here the wrist is 20.0 mm from the wall and Drake
+    says 32.6 mm; the point check is right (the robot shifted 20 mm along x touches). An
+    edge that ends ~6.6e-6 m inside the wall is called free by the clearance check. So the
+    verifier checks every point (the default)."""
+    from highfive.scene import scenario_from_dict
+
+    scenario = scenario_from_dict(WALL)
+    points, clearance = checkers(scenario)
+    q = np.array([0.4209697784803928, -0.10232489934141223, 2.3368184623469004,
+                  1.0153124018568338, -1.0180917939377787, 1.766162217828247,
+                  -0.28121018104176887])
+    env, _ = points.clearance(q[None], influence=1.0)
+    exact = _face_distance(points, q, "highfive::wrist_collision")
+    assert abs(exact - 0.02) < 1e-5
+    assert env[0, BODY_NAMES.index("wrist")] - exact > 0.01
+    shifted = np.repeat(q[None], 2, axis=0)
+    shifted[:, 0] += [exact - 1e-6, exact + 1e-6]
+    assert points.are_configs_free(shifted).tolist() == [True, False]
+    # a colliding edge called free
+    q = np.array([0.6578286615319532, 0.0, -2.56346657276994, -1.447908053572513,
+                  2.158439928890579, 1.1577008120608028, -1.882374140765312])
+    s = 0.050009616837043594 - 3e-6  # Drake's clearance at q, less 3 um
+    A, B = q.copy(), q.copy()
+    A[0] -= s
+    B[0] += s
+    assert not points.are_edges_free(A[None], B[None])[0]
+    assert clearance.are_edges_free(A[None], B[None])[0]  # wrong: the reason above
+    assert make_problem(scenario, "classical").verifier.edge_check == "points"

@@ -168,8 +168,8 @@ def _ompl_section(out: dict, checker: str, ompl_runs: list[dict]) -> dict:
 
 def _planner_notes(problem: Problem) -> list[str]:
     verifier = problem.verifier
-    how = ("most points proved free by Drake's clearance at a nearby point, the same "
-           "verdicts as checking each" if verifier.edge_check == "clearance"
+    how = ("most points proved free by Drake's clearance at a nearby point: not sound, "
+           "Drake's distances can overstate" if verifier.edge_check == "clearance"
            else "each point by Drake's collision check")
     return [
         "RRTStar stops at its first verified solution (anytime=False); its verifier is the "

@@ -42,7 +42,8 @@ from highfive.space import ConfigurationSpace
 _ROUNDS = (8, 4, 2, 1)
 SINGLE_ROUND_POINTS = 16  # at most this many points: check them all in one call
 
-# Edges checked by clearance (``edge_check="clearance"``, the verifier's): each probe is
+# Edges checked by clearance (``edge_check="clearance"``: NOT sound, measurements only,
+# see ClassicalChecker.check_edges_by_clearance): each probe is
 # one Drake clearance query capped at PROBE_INFLUENCE metres; a point is proved free by
 # a probe only with PROBE_MARGIN metres to spare; stretches of at most
 # PROBE_DIRECT_POINTS points are checked point by point instead (a probe costs about two
@@ -124,9 +125,9 @@ class ClassicalChecker:
         scene_model: a prebuilt model (shares a plant with another checker).
         edge_check: how :meth:`are_edges_free` decides an edge's interpolated points:
             ``"points"``, each point by Drake's collision check (coarse to fine); or
-            ``"clearance"``, the same verdicts with most points proved free by a Drake
-            clearance query at a nearby point (:meth:`check_edges_by_clearance`; the
-            verifier's, whose edges are long and mostly free).
+            ``"clearance"``, most points proved free by a Drake clearance query at a
+            nearby point (:meth:`check_edges_by_clearance`): NOT sound, kept for
+            measurements (Drake's distances can overstate, by 12 mm seen).
     """
 
     is_static: bool
@@ -344,8 +345,17 @@ class ClassicalChecker:
         return free
 
     def check_edges_by_clearance(self, points, edge_index, times, num_edges) -> np.ndarray:
-        """The verdicts of :meth:`check_edge_points` on the same points, most of them proved
-        free by a clearance query at a nearby point instead of checked one by one.
+        """The verdicts of :meth:`check_edge_points` on the same points IF Drake's distances
+        were exact, most of them proved free by a clearance query at a nearby point instead
+        of checked one by one.
+
+        Not sound as it stands: Drake's distance of a robot cylinder to a box comes from
+        an iterative method (FCL's GJK) that stops once an iteration gains less than 1e-6
+        m and overstates the distance, usually by up to 1e-5 m, once by 12.5 mm in a sweep
+        (``tests/test_verifier.py``); a colliding edge can then be called free. A sound
+        version needs a certified lower bound per pair, reported or not (docs/design.md,
+        "The verifier's edges by clearance: measured, not sound"). Kept for the measurement
+        of what such a verifier would save (``experiments/verify_cost.py``).
 
         Along an edge, consecutive points differ by at most ``step_j`` in each joint j
         (wrapped on S^1). A probe at point p is Drake's clearance of every robot body
