@@ -81,7 +81,9 @@ class CacheOptions:
             Python-level call per probe, with the same margin; a probe deeper than the
             margin in contact rejects its edge) or ``padding`` (batch checks with every
             robot pair padded by ``padding`` metres; a clear probe certifies that
-            clearance for every body).
+            clearance for every body). Only ``bound`` is sound: the other two trust
+            Drake's distances, which can overstate (12.5 mm seen; docs/design.md, "The
+            verifier's edges by clearance: measured, not sound").
         padding: the padded check's clearance, metres.
         bound_influence: distance cap of the analytic bounds, metres.
         advance_stride: in free-space mode, every this many uncovered points of an edge
