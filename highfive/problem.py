@@ -85,10 +85,12 @@ class ProblemConfig:
         edge_step: the planner's edge step (C-space metric units).
         verify_edge_step: edge step of the exact re-check of every returned path.
         verify_edge_check: how that re-check decides an edge's points (the verifier's
-            ``edge_check``): ``"points"``, each by Drake's collision check; or
-            ``"clearance"``, most of them proved free by Drake's clearance at a nearby point:
-            3-4x faster but NOT sound, because Drake's distances can overstate (by 12 mm
-            seen; docs/design.md, "The verifier's edges by clearance: measured, not sound").
+            ``edge_check``): ``"certified"``, most of them proved free by certified lower
+            bounds of every pair's distance at a nearby point, the rest by Drake's collision
+            check (the verdicts of checking each; docs/design.md, "The verifier's edges by
+            certified bounds"); ``"points"``, each by Drake's collision check; or
+            ``"clearance"``, proved by Drake's clearance instead: NOT sound (Drake's
+            distances can overstate, by 12.5 mm seen), for measurements only.
         cache: options for the learned checkers, replacing the registry's (the mode and
             free-space switch still come from the checker's name); None: the registry's.
         drake_threads: Drake batch-check threads (None: ``HIGHFIVE_DRAKE_THREADS`` or 1).
@@ -96,7 +98,7 @@ class ProblemConfig:
 
     edge_step: float = EDGE_STEP
     verify_edge_step: float = VERIFY_EDGE_STEP
-    verify_edge_check: str = "points"
+    verify_edge_check: str = "certified"
     cache: CacheOptions | None = None
     drake_threads: int | None = None
 

@@ -74,7 +74,7 @@ def test_planner_json(capsys):
             assert summary["fine_recheck"]["checked"] == summary["solved"]
     assert "paired_vs_classical" in data
     assert data["git_commit"] and data["versions"]
-    assert data["verifier_edge_check"] == "points"
+    assert data["verifier_edge_check"] == "certified"
     # the split at the verification: the formulas of _paired_search over the runs' times
     paired = data["paired_vs_classical"]
     pairs = [(a, b) for a, b in zip(data["runs"]["cached"], data["runs"]["classical"],
@@ -93,11 +93,10 @@ def test_planner_json(capsys):
 
 
 def test_planner_verifiers_give_the_same_plans(capsys):
-    """The verifier's two edge checks give the same plans on these seeds (the clearance
-    check is not sound in general: tests/test_verifier.py), so the option measures what
-    the verification costs without changing the search."""
+    """The verifier's certified and point-by-point edge checks give the same verdicts,
+    so the same plans."""
     runs = {}
-    for how in ("points", "clearance"):
+    for how in ("points", "certified"):
         code, out, _ = _run(capsys, ["planner", "--scenario", "rooms", "--seed", "1",
                                      "--seeds", "2", "--checker", "cached-free",
                                      "--verify-edge-check", how, "--json", "--quiet"])
@@ -108,7 +107,7 @@ def test_planner_verifiers_give_the_same_plans(capsys):
     keys = ("solved", "iterations", "iterations_to_first_solution", "cost", "tree_size",
             "classical_checks", "fine_recheck_free")
     for name in ("cached-free", "classical"):
-        for a, b in zip(runs["points"][name], runs["clearance"][name], strict=True):
+        for a, b in zip(runs["points"][name], runs["certified"][name], strict=True):
             assert a["solved"]
             assert {k: a.get(k) for k in keys} == {k: b.get(k) for k in keys}
 

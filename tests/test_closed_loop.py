@@ -203,19 +203,18 @@ def test_tree_reuse_carries_the_search_across_failed_replans():
 
 
 def test_the_model_clock_charges_the_verifiers_drake_queries():
-    """A verifier deciding points by clearance probes (not the default: not sound) has
-    each probe charged on the model clock like the point checks
-    (``CostModel.per_clearance_query_s``): the records' latencies grow by exactly that."""
+    """The verifier proves most points free by probes (certified bounds): each probe is
+    charged on the model clock like the point checks (``CostModel.per_clearance_query_s``),
+    and the records' latencies grow by exactly that; a point-by-point verifier makes none."""
     model = CostModel()
     work = dict(goals=2, iterations=50, exact_checks=300, cache_queries=4000)
     assert model.latency(**work, clearance_queries=40) - model.latency(**work) == \
         pytest.approx(40 * model.per_clearance_query_s)
-    config = ProblemConfig(verify_edge_step=RECHECK_EDGE_STEP, verify_edge_check="clearance")
-    plain, _, _ = _run(CLEAR, until=20.0, config=config,
-                       cost_model=CostModel(per_clearance_query_s=0.0))
-    charged, _, _ = _run(CLEAR, until=20.0, config=config)
-    default, _, _ = _run(CLEAR, until=20.0)
-    assert default.replans[0].clearance_queries == 0
+    plain, _, _ = _run(CLEAR, until=20.0, cost_model=CostModel(per_clearance_query_s=0.0))
+    charged, _, _ = _run(CLEAR, until=20.0)
+    config = ProblemConfig(verify_edge_step=RECHECK_EDGE_STEP, verify_edge_check="points")
+    points, _, _ = _run(CLEAR, until=20.0, config=config)
+    assert points.replans[0].clearance_queries == 0
     first, again = plain.replans[0], charged.replans[0]
     assert again.clearance_queries > 0 and again.iterations == first.iterations
     assert again.latency_s - first.latency_s == pytest.approx(

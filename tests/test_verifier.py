@@ -33,12 +33,12 @@ STEP = 0.01  # the verifier's edge step
 TWO_PI = 2 * math.pi
 
 
-def checkers(scenario):
-    """The point-by-point and the clearance checker at the verifier's step, one model."""
+def checkers(scenario, how="certified"):
+    """The point-by-point checker and the ``how`` one at the verifier's step, one model."""
     points = ClassicalChecker(scenario, edge_step=STEP)
-    clearance = ClassicalChecker(scenario, scene_model=points.model, space=points.space,
-                                 edge_check="clearance")
-    return points, clearance
+    other = ClassicalChecker(scenario, scene_model=points.model, space=points.space,
+                             edge_check=how)
+    return points, other
 
 
 def boundary_configurations(exact, rng, n, t=0.0):
@@ -166,7 +166,7 @@ def test_a_penetrating_probe_whose_point_is_free_still_checks_the_rest(rooms_sce
                                                                        monkeypatch):
     """Where a probe penetrates, the edge's other points are left for the point check; if
     Drake's check found that point free after all, the rest is checked point by point."""
-    points, clearance = checkers(rooms_scenario)
+    points, clearance = checkers(rooms_scenario, "clearance")
     rng = np.random.default_rng(14)
     A = points.space.sample(rng, 30)
     B = A + rng.normal(scale=0.1, size=A.shape)
@@ -184,10 +184,9 @@ def test_a_penetrating_probe_whose_point_is_free_still_checks_the_rest(rooms_sce
 def test_long_free_edges_take_few_drake_queries(rooms_scenario):
     """The point of it: on a rooms path's long free edges, probes and point checks
     together are a small fraction of the points."""
-    problem = make_problem(rooms_scenario, "classical",
-                           ProblemConfig(verify_edge_check="clearance"))
+    problem = make_problem(rooms_scenario, "classical")
     verifier = problem.verifier
-    assert verifier.edge_check == "clearance" and verifier.space.edge_step == STEP
+    assert verifier.edge_check == "certified" and verifier.space.edge_step == STEP
     rng = np.random.default_rng(15)
     start = np.asarray(rooms_scenario.robot.start, dtype=float)
     A = np.repeat(start[None], 20, axis=0)
@@ -203,9 +202,10 @@ def test_long_free_edges_take_few_drake_queries(rooms_scenario):
 
 
 def test_problem_config_chooses_the_verifiers_edge_check(box_scenario):
-    assert make_problem(box_scenario, "classical").verifier.edge_check == "points"
-    config = ProblemConfig(verify_edge_check="clearance")
-    assert make_problem(box_scenario, "classical", config).verifier.edge_check == "clearance"
+    assert make_problem(box_scenario, "classical").verifier.edge_check == "certified"
+    for how in ("points", "clearance"):
+        config = ProblemConfig(verify_edge_check=how)
+        assert make_problem(box_scenario, "classical", config).verifier.edge_check == how
     with pytest.raises(ValueError, match="verify_edge_check"):
         ProblemConfig(verify_edge_check="somehow")
     with pytest.raises(ValueError, match="edge_check"):
@@ -245,7 +245,7 @@ def test_drakes_distance_can_overstate_so_the_clearance_check_is_not_sound():
     from highfive.scene import scenario_from_dict
 
     scenario = scenario_from_dict(WALL)
-    points, clearance = checkers(scenario)
+    points, clearance = checkers(scenario, "clearance")
     q = np.array([0.4209697784803928, -0.10232489934141223, 2.3368184623469004,
                   1.0153124018568338, -1.0180917939377787, 1.766162217828247,
                   -0.28121018104176887])
@@ -265,4 +265,95 @@ def test_drakes_distance_can_overstate_so_the_clearance_check_is_not_sound():
     B[0] += s
     assert not points.are_edges_free(A[None], B[None])[0]
     assert clearance.are_edges_free(A[None], B[None])[0]  # wrong: the reason above
-    assert make_problem(scenario, "classical").verifier.edge_check == "points"
+    certified = ClassicalChecker(scenario, scene_model=points.model, space=points.space,
+                                 edge_check="certified")
+    assert not certified.are_edges_free(A[None], B[None])[0]
+
+
+def _wall_sweep(points):
+    """Edges along q1 through a configuration q (their middle point) to 1e-9 m past the
+    first colliding base shift s* (bisection), the arm anywhere, the base 5 cm from the
+    wall: a probe at q covers the end exactly when its bound exceeds s*."""
+    rng = np.random.default_rng(16)
+    Q = points.space.sample(rng, 1000)
+    Q[:, 1] = rng.uniform(-1.0, 1.0, len(Q))
+    Q[:, 0] = 0.0
+    env, _ = points.clearance(Q, influence=2.0)
+    Q[:, 0] += env.min(axis=1) - 0.05
+    Q = Q[points.are_configs_free(Q)]
+    X = Q.copy()
+    X[:, 0] += 0.2
+    Q = Q[~points.are_configs_free(X)]  # colliding 0.2 m further
+    lo, hi = np.zeros(len(Q)), np.full(len(Q), 0.2)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        X = Q.copy()
+        X[:, 0] += mid
+        ok = points.are_configs_free(X)
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    A, B = Q.copy(), Q.copy()
+    A[:, 0] -= hi + 1e-9
+    B[:, 0] += hi + 1e-9
+    return A, B
+
+
+def test_the_certified_check_at_a_walls_boundary(monkeypatch):
+    """The sweep the clearance check fails: every verdict equal; with the lever arms 10 %
+    too small (q1's is exact) some colliding edge is called free."""
+    from highfive.scene import scenario_from_dict
+
+    points, certified = checkers(scenario_from_dict(WALL))
+    A, B = _wall_sweep(points)
+    assert len(A) > 700
+    assert not same_verdicts(points, certified, A, B).any()
+    monkeypatch.setattr(classical, "LEVER_ARMS", classical.LEVER_ARMS * 0.9)
+    assert certified.are_edges_free(A, B).any()
+
+
+@pytest.mark.parametrize("scene", ["rooms", "missions", "box", "wall"])
+def test_the_certified_bounds_never_exceed_drakes_distance(scene, box_scenario):
+    """Every candidate pair (static, moving, self) at random configurations: the bound is
+    at most Drake's distance (itself at least the true one), and near the wall's face,
+    where the face normal is the best direction, within 1e-9 m of the exact distance."""
+    from highfive.collision import _ckernels
+    from highfive.scene import scenario_from_dict
+
+    scenario = {"box": box_scenario, "wall": scenario_from_dict(WALL)}.get(scene) \
+        or generate(scene, 0)
+    checker = ClassicalChecker(scenario, edge_step=STEP, edge_check="certified")
+    table = checker._separation_table()
+    rng = np.random.default_rng(18)
+    Q = checker.space.sample(rng, 40)
+    rates = np.zeros(len(table.pairs))
+    compared = 0
+    pairs = checker._candidate_pairs()
+    for full in checker.model.full_positions(Q, 3.0):
+        checker._certified_reach(full, rates)  # poses the table
+        out = np.empty(len(table.pairs))
+        _ckernels.separation_bounds(table.geom, table.pairs, rates, -np.inf, out, False)
+        query = table.context.GetQueryObject()
+        drake = {frozenset((p.id_A, p.id_B)): p.distance
+                 for p in query.ComputeSignedDistancePairwiseClosestPoints(0.5)}
+        for (ga, gb, *_), lb in zip(pairs, out, strict=True):
+            d = drake.get(frozenset((ga, gb)))
+            if d is not None:
+                assert lb <= d + 1e-9, (scene, lb, d)
+                compared += 1
+    assert compared > 20
+    if scene == "wall":
+        q = np.array([0.4209697784803928, -0.10232489934141223, 2.3368184623469004,
+                      1.0153124018568338, -1.0180917939377787, 1.766162217828247,
+                      -0.28121018104176887])
+        checker._certified_reach(checker.model.full_positions(q[None])[0], rates)
+        out = np.empty(len(table.pairs))
+        _ckernels.separation_bounds(table.geom, table.pairs, rates, -np.inf, out, False)
+        inspector = table.context.GetQueryObject().inspector()
+        k = next(i for i, (ga, gb, *_) in enumerate(pairs)
+                 if {inspector.GetName(ga), inspector.GetName(gb)}
+                 == {"highfive::wrist_collision", "wall"})
+        exact = _face_distance(checker, q, "highfive::wrist_collision")
+        assert exact - 1e-9 <= out[k] <= exact + 1e-12  # Drake said 32.6 mm here
+
+
+def test_the_verifier_is_certified(box_scenario):
+    assert make_problem(box_scenario, "classical").verifier.edge_check == "certified"

@@ -114,11 +114,11 @@ def _planner_options(p: argparse.ArgumentParser) -> None:
                    help="also run OMPL's RRTstar (pip install ompl) on the same problem")
     p.add_argument("--ompl-goal-threshold", type=_positive_float, default=OMPL_GOAL_THRESHOLD,
                    help="OMPL goal threshold around the first goal (C-space units)")
-    p.add_argument("--verify-edge-check", choices=EDGE_CHECKS, default="points",
-                   help="how the verifier decides a path's edges (default points: each "
-                        "point by Drake's collision check; clearance: most points proved "
-                        "free by Drake's clearance at a nearby point, faster but NOT sound: "
-                        "Drake's distances can overstate; for measurements only)")
+    p.add_argument("--verify-edge-check", choices=EDGE_CHECKS, default="certified",
+                   help="how the verifier decides a path's edges (default certified: most "
+                        "points proved free by certified distance bounds at a nearby point, "
+                        "the same verdicts as points: each point by Drake's collision check; "
+                        "clearance: proved by Drake's clearance, NOT sound, measurements only)")
     p.add_argument("--anytime", type=_positive_float, default=None, metavar="S",
                    help="also run anytime mode for S seconds per seed: our RRT* "
                         "(anytime=True) and, with --with-ompl, OMPL's RRTstar (not stopped "

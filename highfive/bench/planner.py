@@ -168,9 +168,12 @@ def _ompl_section(out: dict, checker: str, ompl_runs: list[dict]) -> dict:
 
 def _planner_notes(problem: Problem) -> list[str]:
     verifier = problem.verifier
-    how = ("most points proved free by Drake's clearance at a nearby point: not sound, "
-           "Drake's distances can overstate" if verifier.edge_check == "clearance"
-           else "each point by Drake's collision check")
+    how = {"clearance": "most points proved free by Drake's clearance at a nearby point: "
+                        "not sound, Drake's distances can overstate",
+           "certified": "most points proved free by certified distance bounds at a nearby "
+                        "point, the rest by Drake's collision check: the verdicts of "
+                        "checking each"}.get(verifier.edge_check,
+                                             "each point by Drake's collision check")
     return [
         "RRTStar stops at its first verified solution (anytime=False); its verifier is the "
         f"exact checker at edge step {verifier.space.edge_step:g} ({how}); every solved path "

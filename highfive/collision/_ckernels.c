@@ -3862,6 +3862,191 @@ fail:
     return NULL;
 }
 
+
+/* --- separation bounds of convex primitives (the verifier's certified probes) --------- */
+
+/* Row of a geometry table: kind (0 box, 1 cylinder, 2 sphere), size[3] (box half extents;
+   cylinder radius, half length; sphere radius), centre c[3], rotation R[9] (row-major:
+   R[3 i + j], column j the body's axis j). */
+#define HF_GEOM_ROW 16
+
+/* max over x in the shape of n . x (n a unit vector) */
+static double hf_support(const double *g, const double *n)
+{
+    const double *c = g + 4, *R = g + 7;
+    double h = n[0] * c[0] + n[1] * c[1] + n[2] * c[2];
+    int kind = (int)g[0];
+    if (kind == 0) {
+        for (int j = 0; j < 3; j++) {
+            double d = n[0] * R[j] + n[1] * R[3 + j] + n[2] * R[6 + j];
+            h += g[1 + j] * fabs(d);
+        }
+    } else if (kind == 1) {
+        double na = n[0] * R[2] + n[1] * R[5] + n[2] * R[8];
+        double s = 1.0 - na * na;
+        h += g[2] * fabs(na) + g[1] * sqrt(s > 0.0 ? s : 0.0);
+    } else {
+        h += g[1];
+    }
+    return h;
+}
+
+/* the separation of A and B along unit n (from A towards B): at most their distance */
+static double hf_separation(const double *ga, const double *gb, const double *n)
+{
+    double m[3] = {-n[0], -n[1], -n[2]};
+    return -hf_support(gb, m) - hf_support(ga, n);
+}
+
+/* a shape's core: the axis segment of a cylinder, else its centre (p == q) */
+static void hf_core(const double *g, double *p, double *q)
+{
+    const double *c = g + 4, *R = g + 7;
+    double h = (int)g[0] == 1 ? g[2] : 0.0;
+    for (int i = 0; i < 3; i++) {
+        p[i] = c[i] - h * R[3 * i + 2];
+        q[i] = c[i] + h * R[3 * i + 2];
+    }
+}
+
+static double hf_clamp01(double x) { return x < 0.0 ? 0.0 : (x > 1.0 ? 1.0 : x); }
+
+/* A certified lower bound of the distance of two convex primitives (of minus their depth
+   when they overlap): the largest separation along the direction between the closest
+   points of their cores and along each box's face normals. -1 when there is no
+   direction (coincident cores, no box). */
+static double hf_pair_separation(const double *ga, const double *gb)
+{
+    double p1[3], q1[3], p2[3], q2[3], d1[3], d2[3], r[3];
+    hf_core(ga, p1, q1);
+    hf_core(gb, p2, q2);
+    for (int i = 0; i < 3; i++) {
+        d1[i] = q1[i] - p1[i];
+        d2[i] = q2[i] - p2[i];
+        r[i] = p1[i] - p2[i];
+    }
+    double a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2];
+    double e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2];
+    double f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2];
+    double c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2];
+    double b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2];
+    double den = a * e - b * b, s = 0.0, t = 0.0;
+    if (den > 1e-12)
+        s = hf_clamp01((b * f - c * e) / den);
+    if (e > 1e-12)
+        t = hf_clamp01((b * s + f) / e);
+    if (a > 1e-12)
+        s = hf_clamp01((b * t - c) / a);
+    double best = -INFINITY, v[3], len2 = 0.0;
+    for (int i = 0; i < 3; i++) {
+        v[i] = (p2[i] + t * d2[i]) - (p1[i] + s * d1[i]);
+        len2 += v[i] * v[i];
+    }
+    if (len2 > 1e-24) {
+        double len = sqrt(len2);
+        double n[3] = {v[0] / len, v[1] / len, v[2] / len};
+        best = hf_separation(ga, gb, n);
+    }
+    const double *gs[2] = {ga, gb};
+    for (int k = 0; k < 2; k++) {
+        if ((int)gs[k][0] != 0)
+            continue;
+        const double *R = gs[k] + 7;
+        for (int j = 0; j < 3; j++) {
+            double n[3] = {R[j], R[3 + j], R[6 + j]};
+            double nn = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+            for (int i = 0; i < 3; i++)
+                n[i] /= nn;
+            double sep = hf_separation(ga, gb, n);
+            if (sep > best)
+                best = sep;
+            double m[3] = {-n[0], -n[1], -n[2]};
+            sep = hf_separation(ga, gb, m);
+            if (sep > best)
+                best = sep;
+        }
+    }
+    return best == -INFINITY ? -1.0 : best;
+}
+
+/* the radius of a ball about the shape's centre that holds it */
+static double hf_bounding_radius(const double *g)
+{
+    int kind = (int)g[0];
+    if (kind == 0)
+        return sqrt(g[1] * g[1] + g[2] * g[2] + g[3] * g[3]);
+    if (kind == 1)
+        return sqrt(g[1] * g[1] + g[2] * g[2]);
+    return g[1];
+}
+
+/* separation_bounds(geom (G, 16), pairs (P, 2) int64, rates (P,), margin, out (P,)
+   [, prune=1]) -> the most whole steps of its rate every pair's bound exceeds by the margin
+   (-1 when a bound is not above the margin; 2**30 when no rate is positive). out gets each
+   pair's bound. With prune, a pair whose bounding balls' gap already allows the steps
+   found so far gets that gap (also a lower bound) instead of the separation, and the scan
+   stops at the first bound within the margin (the later pairs' out unset). */
+static PyObject *py_separation_bounds(PyObject *self, PyObject *args)
+{
+    PyObject *o[4];
+    double margin;
+    Bufs B;
+    B.fn = "separation_bounds";
+    B.n = 0;
+    double *geom, *rates, *out;
+    int64_t *pairs;
+    int prune = 1;
+    if (!PyArg_ParseTuple(args, "OOOdO|p:separation_bounds", &o[0], &o[1], &o[2], &margin,
+                          &o[3], &prune))
+        return NULL;
+    TAKE(geom, o[0], "geom", 'd', 2, 0);
+    TAKE(pairs, o[1], "pairs", 'q', 2, 0);
+    TAKE(rates, o[2], "rates", 'd', 1, 0);
+    TAKE(out, o[3], "out", 'd', 1, 1);
+    Py_ssize_t G = dim(&B, 0, 0), P = dim(&B, 1, 0);
+    if (SHAPE(0, "geom", "(G, 16)", -1, HF_GEOM_ROW) || SHAPE(1, "pairs", "(P, 2)", -1, 2)
+        || SHAPE(2, "rates", "(P,)", P) || SHAPE(3, "out", "(P,)", P))
+        goto fail;
+    if (indices_ok(&B, pairs, 2 * P, 1, 0, G, "pairs", "0 <= i < G"))
+        goto fail;
+    long long reach = 1LL << 30;
+    for (Py_ssize_t k = 0; k < P; k++) {
+        const double *ga = geom + HF_GEOM_ROW * pairs[2 * k];
+        const double *gb = geom + HF_GEOM_ROW * pairs[2 * k + 1];
+        if (prune && rates[k] >= 0.0) {
+            double dx = ga[4] - gb[4], dy = ga[5] - gb[5], dz = ga[6] - gb[6];
+            double gap = sqrt(dx * dx + dy * dy + dz * dz) - hf_bounding_radius(ga)
+                         - hf_bounding_radius(gb);
+            if (gap > margin && (rates[k] == 0.0 || (gap - margin) / rates[k] >= (double)reach)) {
+                out[k] = gap;
+                continue;
+            }
+        }
+        double lb = hf_pair_separation(ga, gb);
+        out[k] = lb;
+        if (!(lb > margin)) {
+            reach = -1;
+            if (prune)
+                break;
+            continue;
+        }
+        if (!(rates[k] >= 0.0)) { /* NaN: no bound on the motion */
+            reach = -1;
+            continue;
+        }
+        if (reach >= 0 && rates[k] > 0.0) {
+            double steps = (lb - margin) / rates[k];
+            if (steps < (double)reach)
+                reach = (long long)steps;
+        }
+    }
+    bufs_release(&B);
+    return PyLong_FromLongLong(reach);
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"_point_seg_sq", py_point_seg_sq, METH_VARARGS,
      "_point_seg_sq(x, y, z, px, py, pz, dx, dy, dz) -> squared point-segment distance"},
@@ -3875,6 +4060,8 @@ static PyMethodDef methods[] = {
     {"_seg_box", py_seg_box, METH_VARARGS,
      "_seg_box(p, q, c, R, h, alpha, beta, cut=inf) -> bound; alpha, beta (6,) scratch, "
      "written"},
+    {"separation_bounds", py_separation_bounds, METH_VARARGS,
+     "separation_bounds(geom, pairs, rates, margin, out) -> steps (certified bounds)"},
     {"env_bounds", py_env_bounds, METH_VARARGS,
      "env_bounds(P0, P1, cap, kinds, centers, per_config, rot, size, ext, influence, out, "
      "chunked=True)"},

@@ -55,7 +55,7 @@ PROBE_DIRECT_POINTS = 2
 # arm joints move one body relative to another
 _SELF_LEVER_ARMS = LEVER_ARMS.copy()
 _SELF_LEVER_ARMS[:3] = 0.0
-EDGE_CHECKS = ("points", "clearance")
+EDGE_CHECKS = ("points", "certified", "clearance")
 
 
 class DrakeQueryError(RuntimeError):
@@ -164,6 +164,7 @@ class ClassicalChecker:
         # the checker's collision filters apply to this context too
         self._fallback_context = self.checker.MakeStandaloneModelContext()
         self._pairs = None
+        self._separation: _SeparationTable | None = None
         self._body_row = {}
         self._geometry_cache: dict = {}  # geometry id -> (body, robot?, name): _geometry_info
         for idx, name in self.model.robot_body_indices.items():
@@ -306,7 +307,7 @@ class ClassicalChecker:
         A = np.atleast_2d(np.asarray(A, dtype=float))
         B = np.atleast_2d(np.asarray(B, dtype=float))
         points, edge_index, times = edge_samples(self.space, A, B, t_a, t_b)
-        if self.edge_check == "clearance":
+        if self.edge_check != "points":
             return self.check_edges_by_clearance(points, edge_index, times, len(A))
         return self.check_edge_points(points, edge_index, times, len(A))
 
@@ -398,16 +399,26 @@ class ClassicalChecker:
                           np.linalg.norm(pos[inner + 1] - pos[inner], axis=2))
         direct: list[int] = []
         aborted: dict[int, list] = {}
+        certified = self.edge_check == "certified"
+        if certified:
+            table = self._separation_table()
+            probe = self._certified_reach
+        else:
+            probe = self._probe_reach
         for e in range(num_edges):
             base, stack = int(starts[e]), [(0, int(counts[e]) - 1)]
-            rates = (env_rate[e].tolist(), float(self_rate[e]), moved[e].tolist())
+            if certified:  # each pair's rate: its robot body's, or the self rate
+                rates = np.where(table.self_pair, self_rate[e], env_rate[e][table.body_row]
+                                 + np.append(moved[e], 0.0)[table.moving])
+            else:
+                rates = (env_rate[e].tolist(), float(self_rate[e]), moved[e].tolist())
             while stack:
                 lo, hi = stack.pop()
                 if hi - lo < PROBE_DIRECT_POINTS:
                     direct.extend(range(base + lo, base + hi + 1))
                     continue
                 mid = (lo + hi) // 2
-                reach = self._probe_reach(full[base + mid], rates)
+                reach = probe(full[base + mid], rates)
                 if reach < 0:  # within the margin: Drake's check decides
                     direct.append(base + mid)
                     if reach == -2:  # penetrating: the check will very likely fail it
@@ -439,6 +450,71 @@ class ClassicalChecker:
         self._calls += 1
         self._colliding_checks += int(len(ok) - ok.sum())
         free[edge_index[idx[~ok]]] = False
+
+    def _separation_table(self) -> _SeparationTable:
+        """Every primitive of the candidate pairs as ``_ckernels.separation_bounds`` takes
+        them (made once; the static ones posed once, the robot's and the moving ones at
+        every probe)."""
+        if self._separation is None:
+            from pydrake.geometry import Box, Cylinder, Sphere
+
+            pairs = self._candidate_pairs()
+            inspector = self.model.diagram.scene_graph().model_inspector()
+            context = self.checker.MakeStandaloneModelContext()
+            query = context.GetQueryObject()
+            plant = self.model.plant
+            world = plant.world_body().index()
+            rows: dict = {}
+            geom, posed = [], []
+            for ga, gb, *_ in pairs:
+                for gid in (ga, gb):
+                    if gid in rows:
+                        continue
+                    shape = inspector.GetShape(gid)
+                    if isinstance(shape, Box):
+                        row = [0.0, shape.width() / 2, shape.depth() / 2, shape.height() / 2]
+                    elif isinstance(shape, Cylinder):
+                        row = [1.0, shape.radius(), shape.length() / 2, 0.0]
+                    elif isinstance(shape, Sphere):
+                        row = [2.0, shape.radius(), 0.0, 0.0]
+                    else:
+                        raise ValueError(f"{inspector.GetName(gid)}: the certified edge check "
+                                         f"has no bound for a {type(shape).__name__}")
+                    rows[gid] = len(geom)
+                    geom.append(row + [0.0] * 12)
+                    if plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).index() != world:
+                        posed.append((len(geom) - 1, gid))
+            geom = np.array(geom)
+            static = [r for r in range(len(geom)) if r not in {p for p, _ in posed}]
+            for gid, r in rows.items():
+                if r in static:
+                    _pose_row(geom[r], query.GetPoseInWorld(gid))
+            self._separation = _SeparationTable(
+                geom=geom, posed=posed, context=context,
+                pairs=np.array([[rows[ga], rows[gb]] for ga, gb, *_ in pairs], dtype=np.int64),
+                body_row=np.array([self._body_row[int(r)] for _, _, r, _, _ in pairs],
+                                  dtype=np.int64),
+                moving=np.array([self._moving_body.get(int(o), -1) for _, _, _, o, _ in pairs],
+                                dtype=np.int64),
+                self_pair=np.array([bool(s) for *_, s in pairs]),
+                out=np.empty(len(pairs)))
+        return self._separation
+
+    def _certified_reach(self, full_q, rates) -> int:
+        """How many points either side of a probe at ``full_q`` are proved free by certified
+        lower bounds of every candidate pair's distance (``rates``: each pair's per-step
+        bound, metres); -1 when a bound is not above the margin. No Drake distance is
+        trusted: the bounds are separations along directions, from Drake's poses."""
+        from highfive.collision import _ckernels
+
+        table = self._separation
+        self.checker.UpdateContextPositions(table.context, full_q)
+        query = table.context.GetQueryObject()
+        for row, gid in table.posed:
+            _pose_row(table.geom[row], query.GetPoseInWorld(gid))
+        self._probes += 1
+        return _ckernels.separation_bounds(table.geom, table.pairs, rates, PROBE_MARGIN,
+                                           table.out)
 
     def _probe_reach(self, full_q, rates) -> int:
         """How many points either side of a probe at ``full_q`` are proved free
@@ -651,6 +727,27 @@ class ClassicalChecker:
                 dist.append(d)
         return (robots, np.array(others, dtype=np.int64), np.array(is_self, dtype=bool),
                 np.array(dist, dtype=float))
+
+
+@dataclass
+class _SeparationTable:
+    """The certified edge check's primitives and candidate pairs (rows of ``geom``: kind,
+    size, centre, rotation; see ``separation_bounds`` in ``_ckernels.c``)."""
+
+    geom: np.ndarray
+    posed: list  # (row, geometry id) of the primitives that move
+    context: object
+    pairs: np.ndarray  # (P, 2) rows of geom
+    body_row: np.ndarray  # (P,) the robot body of each pair
+    moving: np.ndarray  # (P,) the moving obstacle of each pair, -1: none
+    self_pair: np.ndarray  # (P,) robot-robot
+    out: np.ndarray  # (P,) the last probe's bounds
+
+
+def _pose_row(row: np.ndarray, pose) -> None:
+    m = pose.GetAsMatrix34()
+    row[4:7] = m[:, 3]
+    row[7:16] = m[:, :3].reshape(9)
 
 
 def _steps_within(distance: float, rate: float) -> int:

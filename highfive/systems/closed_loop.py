@@ -92,11 +92,10 @@ class CostModel:
         per_goal_s: one IK goal configuration, seconds.
         per_iteration_s: the planner's own work per RRT* iteration, seconds.
         per_exact_check_s: one configuration decided by Drake, seconds.
-        per_clearance_query_s: one Drake clearance query of a verifier that decides its
-            edges' points by clearance (``ProblemConfig.verify_edge_check="clearance"``,
-            not the default: not sound, docs/design.md, "The verifier's edges by clearance:
-            measured, not sound"), seconds: not fitted, twice an exact check (a probe costs
-            about two batched point checks: ``python experiments/verify_cost.py``).
+        per_clearance_query_s: one probe of the verifier, which proves the points near it
+            free (docs/design.md, "The verifier's edges by certified bounds"), seconds: not
+            fitted (the verifier began probing after the fit), twice an exact check (a
+            probe costs about two batched point checks).
         per_cache_query_s: one configuration asked of the learned cache, seconds.
         evasion_s: one evasion attempt (:meth:`ClosedLoopPlanner._evade`: building
             the candidates, the coarse pre-check, at most ``max_full_checks`` full
