@@ -12,9 +12,9 @@ stretch lengths (``PROBE_INFLUENCE``, ``PROBE_DIRECT_POINTS`` of
 against the recording, and prints each setting's time over the point-by-point time
 (the best of the rounds), and its probes and point checks per interpolated point.
 The clearance check is not sound (Drake's distances can overstate: docs/design.md, "The
-verifier's edges by clearance: measured, not sound"); a replay whose verdict differs
-stops with an error. A developer's tool for the constants' choice and for what a sound
-version could save, not part of the package.
+verifier's edges by certified bounds"; the verifier's check is ``certified``); a replay
+whose verdict differs stops with an error. A developer's tool for the clearance probe's
+constants, not part of the package.
 """
 
 from __future__ import annotations

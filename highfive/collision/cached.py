@@ -83,7 +83,7 @@ class CacheOptions:
             robot pair padded by ``padding`` metres; a clear probe certifies that
             clearance for every body). Only ``bound`` is sound: the other two trust
             Drake's distances, which can overstate (12.5 mm seen; docs/design.md, "The
-            verifier's edges by clearance: measured, not sound").
+            verifier's edges by certified bounds").
         padding: the padded check's clearance, metres.
         bound_influence: distance cap of the analytic bounds, metres.
         advance_stride: in free-space mode, every this many uncovered points of an edge

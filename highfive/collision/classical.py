@@ -42,12 +42,12 @@ from highfive.space import ConfigurationSpace
 _ROUNDS = (8, 4, 2, 1)
 SINGLE_ROUND_POINTS = 16  # at most this many points: check them all in one call
 
-# Edges checked by clearance (``edge_check="clearance"``: NOT sound, measurements only,
-# see ClassicalChecker.check_edges_by_clearance): each probe is
-# one Drake clearance query capped at PROBE_INFLUENCE metres; a point is proved free by
-# a probe only with PROBE_MARGIN metres to spare; stretches of at most
+# Edges checked by probes (``edge_check="certified"``, the verifier's, or "clearance": NOT
+# sound, measurements only; see ClassicalChecker.check_edges_by_clearance). A point is
+# proved free by a probe only with PROBE_MARGIN metres to spare; stretches of at most
 # PROBE_DIRECT_POINTS points are checked point by point instead (a probe costs about two
-# point checks). `python experiments/verify_cost.py`: the choice of the influence.
+# point checks). A clearance probe is one Drake clearance query capped at
+# PROBE_INFLUENCE metres (`python experiments/verify_cost.py`: the influence's choice).
 PROBE_INFLUENCE = 0.1
 PROBE_MARGIN = 1e-6
 PROBE_DIRECT_POINTS = 2
@@ -124,10 +124,12 @@ class ClassicalChecker:
         threads: Drake's implicit context parallelism (default: :func:`default_threads`).
         scene_model: a prebuilt model (shares a plant with another checker).
         edge_check: how :meth:`are_edges_free` decides an edge's interpolated points:
-            ``"points"``, each point by Drake's collision check (coarse to fine); or
-            ``"clearance"``, most points proved free by a Drake clearance query at a
-            nearby point (:meth:`check_edges_by_clearance`): NOT sound, kept for
-            measurements (Drake's distances can overstate, by 12 mm seen).
+            ``"points"``, each point by Drake's collision check (coarse to fine);
+            ``"certified"``, the same verdicts with most points proved free by certified
+            distance bounds at a nearby point (:meth:`check_edges_by_clearance`; the
+            verifier's, whose edges are long and mostly free); or ``"clearance"``, proved
+            by Drake's clearance instead: NOT sound, kept for measurements (Drake's
+            distances can overstate, by 12.5 mm seen).
     """
 
     is_static: bool
@@ -346,33 +348,31 @@ class ClassicalChecker:
         return free
 
     def check_edges_by_clearance(self, points, edge_index, times, num_edges) -> np.ndarray:
-        """The verdicts of :meth:`check_edge_points` on the same points IF Drake's distances
-        were exact, most of them proved free by a clearance query at a nearby point instead
-        of checked one by one.
-
-        Not sound as it stands: Drake's distance of a robot cylinder to a box comes from
-        an iterative method (FCL's GJK) that stops once an iteration gains less than 1e-6
-        m and overstates the distance, usually by up to 1e-5 m, once by 12.5 mm in a sweep
-        (``tests/test_verifier.py``); a colliding edge can then be called free. A sound
-        version needs a certified lower bound per pair, reported or not (docs/design.md,
-        "The verifier's edges by clearance: measured, not sound"). Kept for the measurement
-        of what such a verifier would save (``experiments/verify_cost.py``).
+        """The verdicts of :meth:`check_edge_points` on the same points, most of them proved
+        free at a nearby probe instead of checked one by one (docs/design.md, "The
+        verifier's edges by certified bounds").
 
         Along an edge, consecutive points differ by at most ``step_j`` in each joint j
-        (wrapped on S^1). A probe at point p is Drake's clearance of every robot body
-        (:meth:`_robot_clearance`, capped at :data:`PROBE_INFLUENCE`): its distance to
-        each static obstacle, to each moving obstacle at p's time, and to each other robot
-        body it may collide with. A point i steps away differs from p by at most
-        ``i * step_j`` in joint j (triangle inequality), so any point of body k is at most
-        ``i * sum_j R_jk step_j`` from where it was (``R``: the lever arms,
+        (wrapped on S^1), so a point i steps from a probe at p differs from it by at most
+        ``i * step_j`` (triangle inequality), and any point of body k is at most ``i * sum_j
+        R_jk step_j`` from where it was (``R``: the lever arms,
         :data:`highfive.collision.kinematics.LEVER_ARMS`); relative to another robot body,
         at most the same sum over the arm joints only; a moving obstacle moved at most
-        ``i`` times its largest displacement between consecutive points of the edge. Where
-        every distance exceeds its bound by :data:`PROBE_MARGIN`, no contact can exist at
-        the point: Drake's check would call it free, and it is not asked. Each edge is
-        split at the midpoint of what is left (coarse first, so a collision is found
-        early); short stretches, and probes with a distance within the margin, go to one
-        batch of point checks, which decides the verdicts.
+        ``i`` times its largest displacement between consecutive points of the edge. The
+        probe gives each robot pair a distance; where every one exceeds its bound by
+        :data:`PROBE_MARGIN`, no contact can exist at the point, and it is not asked.
+
+        ``edge_check="certified"`` (:meth:`_certified_reach`): the distances are certified
+        lower bounds of every candidate pair's distance, from Drake's poses and the
+        primitives' support functions; nothing trusts Drake's distance. Sound.
+        ``edge_check="clearance"`` (:meth:`_probe_reach`): Drake's clearance, capped at
+        :data:`PROBE_INFLUENCE`. NOT sound: Drake's distance of a robot cylinder to a box
+        (FCL's GJK, which stops once an iteration gains less than 1e-6 m) overstates it,
+        once by 12.5 mm in a sweep (``tests/test_verifier.py``); kept for measurements.
+
+        Each edge is split at the midpoint of what is left (coarse first, so a collision
+        is found early); short stretches, and probes with a distance within the margin, go
+        to one batch of Drake's point checks, which decides the verdicts.
 
         Args: as :meth:`check_edge_points` (without ``skip``).
         """
