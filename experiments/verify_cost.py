@@ -1,4 +1,4 @@
-"""What the verifier's edge check costs: point by point against by clearance.
+"""What the verifier's edge check costs: point by point, by certified bounds, by clearance.
 
     python experiments/verify_cost.py SCENARIO [PLANS]   (default 10)
 
@@ -10,7 +10,8 @@ the point-by-point check and with the clearance check at several probe influence
 stretch lengths (``PROBE_INFLUENCE``, ``PROBE_DIRECT_POINTS`` of
 :mod:`highfive.collision.classical`), in alternating rounds, checking every verdict
 against the recording, and prints each setting's time over the point-by-point time
-(the best of the rounds), and its probes and point checks per interpolated point.
+(the best of the rounds), and its probes and point checks per interpolated point; the
+same for the certified check (the verifier's, ``edge_check="certified"``).
 The clearance check is not sound (Drake's distances can overstate: docs/design.md, "The
 verifier's edges by certified bounds"; the verifier's check is ``certified``); a replay
 whose verdict differs stops with an error. A developer's tool for the clearance probe's
@@ -97,7 +98,14 @@ def main(argv: list[str]) -> int:
                 counts[key] = (stats.clearance_queries / n, stats.classical_checks / n)
     finally:
         classical.PROBE_INFLUENCE, classical.PROBE_DIRECT_POINTS = saved
+    certified = ClassicalChecker(points.scenario, scene_model=points.model,
+                                 space=points.space, edge_check="certified")
+    times = [replay(certified, calls) for _ in range(ROUNDS)]
+    stats = certified.stats
     print(f"points: {best[None]:.3f} s (best of {ROUNDS})")
+    print(f"certified (the verifier's): {min(times) / best[None]:.3f} of it; per point "
+          f"{stats.clearance_queries / ROUNDS / n:.3f} probes, "
+          f"{stats.classical_checks / ROUNDS / n:.3f} checks")
     for key in settings:
         probes, checks = counts[key]
         mark = "  <- the default" if key == saved else ""
