@@ -24,7 +24,7 @@ from test_boundaries import ARRIVAL, arriving_cart
 from test_free_space import post_case
 
 from highfive.collision import classical
-from highfive.collision.classical import ClassicalChecker, edge_samples
+from highfive.collision.classical import PROBE_MARGIN, ClassicalChecker, edge_samples
 from highfive.problem import ProblemConfig, make_problem
 from highfive.robot.model import BODY_NAMES
 from highfive.scene import generate
@@ -357,3 +357,50 @@ def test_the_certified_bounds_never_exceed_drakes_distance(scene, box_scenario):
 
 def test_the_verifier_is_certified(box_scenario):
     assert make_problem(box_scenario, "classical").verifier.edge_check == "certified"
+
+
+def test_pruning_never_changes_the_steps(rooms_scenario):
+    """The bounding balls only skip pairs that cannot lower the steps, and the scan stops
+    only where the answer is -1 anyway: with and without pruning the steps are equal."""
+    from highfive.collision import _ckernels
+
+    checker = ClassicalChecker(rooms_scenario, edge_step=STEP, edge_check="certified")
+    table = checker._separation_table()
+    rng = np.random.default_rng(19)
+    out = np.empty(len(table.pairs))
+    seen = set()
+    for full in checker.model.full_positions(checker.space.sample(rng, 200)):
+        rates = rng.uniform(0.0, 0.05, len(table.pairs)) * (rng.random(len(table.pairs)) > 0.1)
+        pruned = checker._certified_reach(full, rates)
+        whole = _ckernels.separation_bounds(table.geom, table.pairs, rates, PROBE_MARGIN,
+                                            out, False)
+        assert pruned == whole
+        seen.add(min(whole, 3))
+    assert -1 in seen and len(seen) >= 3  # within the margin, and several step counts
+
+
+def test_understated_self_lever_arms_are_caught(monkeypatch):
+    """No obstacles: edges in the arm joints only, ending at configurations within ~1e-12
+    of a self-collision, the probe in the middle. The self bound alone decides; halved,
+    some colliding edge is called free."""
+    from highfive.scene import scenario_from_dict
+
+    scenario = scenario_from_dict({"name": "open", "workspace": {"x": [-3.0, 3.0],
+                                                                 "y": [-3.0, 3.0]}})
+    points, certified = checkers(scenario)
+    rng = np.random.default_rng(20)
+    X = boundary_configurations(points, rng, 60)
+    A, B = [], []
+    for x in X:
+        for _ in range(4):
+            v = np.zeros(7)
+            v[3:] = rng.normal(size=4)
+            v *= rng.uniform(0.05, 0.4) / np.linalg.norm(v)
+            A.append(x - v)
+            B.append(x.copy())
+    A, B = np.array(A), np.array(B)
+    want = same_verdicts(points, certified, A, B)
+    assert not want.all()
+    monkeypatch.setattr(classical, "_SELF_LEVER_ARMS", classical._SELF_LEVER_ARMS * 0.5)
+    got = certified.are_edges_free(A, B)
+    assert (got & ~want).any()
