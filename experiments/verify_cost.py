@@ -70,6 +70,28 @@ def replay(checker: ClassicalChecker, calls: list) -> float:
     return time.perf_counter() - start
 
 
+def probe_cost(checker: ClassicalChecker, calls: list, count: int = 200) -> tuple[float, float]:
+    """(a certified probe, its bounds alone), microseconds, over up to ``count`` of the
+    calls' interpolated points (the rest of a probe is Drake posing the geometries)."""
+    from highfive.collision import _ckernels
+
+    A, B, t_a, t_b, _ = calls[0]
+    points, _, times = edge_samples(checker.space, A, B, t_a, t_b)
+    full = checker.model.full_positions(points, times)[:count]
+    table = checker._separation_table()
+    rates = np.zeros(len(table.pairs))
+    start = time.perf_counter()
+    for q in full:
+        checker._certified_reach(q, rates)
+    probe = time.perf_counter() - start
+    start = time.perf_counter()
+    for _ in full:
+        _ckernels.separation_bounds(table.geom, table.pairs, rates,
+                                    classical.PROBE_MARGIN, table.out)
+    bounds = time.perf_counter() - start
+    return 1e6 * probe / len(full), 1e6 * bounds / len(full)
+
+
 def main(argv: list[str]) -> int:
     if not 1 <= len(argv) <= 2:
         print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
@@ -106,6 +128,10 @@ def main(argv: list[str]) -> int:
     print(f"certified (the verifier's): {min(times) / best[None]:.3f} of it; per point "
           f"{stats.clearance_queries / ROUNDS / n:.3f} probes, "
           f"{stats.classical_checks / ROUNDS / n:.3f} checks")
+    probe, bounds = probe_cost(certified, calls)
+    pairs = len(certified._separation_table().pairs)
+    print(f"a certified probe: {probe:.1f} us, the bounds of its {pairs} pairs "
+          f"{bounds:.1f} us of it")
     for key in settings:
         probes, checks = counts[key]
         mark = "  <- the default" if key == saved else ""

@@ -1,17 +1,16 @@
-"""The edge check by clearance (``edge_check="clearance"``) against the point-by-point
-check (``"points"``, the verifier's) on the same interpolated points.
-
-The clearance check is NOT sound: Drake's distances can overstate (the last test), so it
-calls some colliding edges free and is not the verifier. The tests before it check its
-own logic (bisection, coverage, S^1, moving obstacles, the abort path) on cases where
-Drake's distances are accurate enough; they are the base of a sound version.
+"""The verifier's edge checks against the point-by-point check (``"points"``) on the same
+interpolated points: ``"certified"`` (the verifier's: certified distance bounds at a probe)
+must give every verdict the same; ``"clearance"`` (Drake's distances) is not sound, and the
+tests near the end show why.
 
 Random long edges are nearly always clear by a wide margin, where skipping is easy; the
 edges here are made to graze: each passes through (or ends at) a configuration found by
 bisection within about 1e-12 of the boundary between free and colliding, in the scenes'
 obstacles, the robot's own bodies, a near-parallel post and a moving cart arriving at an
-edge's end time, with the S^1 joints q3 and q7 offset by whole turns. The tests can fail:
-the same edges with the lever arms understated (scaled by 0.2) give a wrong verdict.
+edge's end time, with the S^1 joints q3 and q7 offset by whole turns; base translations
+end 1e-9 m past a wall's face. The tests can fail: lever arms scaled by 0.2 on the grazing
+edges, by 0.9 on the wall's, and self lever arms by 0.5 on self-collision edges give wrong
+verdicts.
 """
 
 from __future__ import annotations
@@ -58,7 +57,7 @@ def boundary_configurations(exact, rng, n, t=0.0):
     return F + s[:, None] * exact.space.difference(F, C)
 
 
-def grazing_edges(space, rng, X, *, wrap=True):
+def grazing_edges(space, rng, X):
     """Edges through each x of X (x at an interpolated point: the middle one) and edges
     ending at x, in random directions 0.05..0.6 long; q3 and q7 of some ends a turn off."""
     A, B = [], []
@@ -73,15 +72,13 @@ def grazing_edges(space, rng, X, *, wrap=True):
             A.append(x - 2 * v)
             B.append(x.copy())
     A, B = np.array(A), np.array(B)
-    if wrap:
-        turns = rng.integers(-1, 2, size=(len(A), 2)) * TWO_PI
-        A[:, [2, 6]] += turns
+    A[:, [2, 6]] += rng.integers(-1, 2, size=(len(A), 2)) * TWO_PI
     return A, B
 
 
-def same_verdicts(points, clearance, A, B, t_a=0.0, t_b=None):
+def same_verdicts(points, other, A, B, t_a=0.0, t_b=None):
     want = points.are_edges_free(A, B, t_a, t_b)
-    got = clearance.are_edges_free(A, B, t_a, t_b)
+    got = other.are_edges_free(A, B, t_a, t_b)
     bad = np.flatnonzero(want != got)
     assert len(bad) == 0, f"{len(bad)} of {len(A)} verdicts differ, e.g. edge {bad[:3]}"
     return want
@@ -89,7 +86,7 @@ def same_verdicts(points, clearance, A, B, t_a=0.0, t_b=None):
 
 @pytest.fixture(scope="module", params=["arch", "rooms", "missions", "box"])
 def scene_edges(request, box_scenario):
-    """(points checker, clearance checker, A, B, t) grazing edges of one scene."""
+    """(points checker, certified checker, A, B, t) grazing edges of one scene."""
     scenario = box_scenario if request.param == "box" else generate(request.param, 0)
     points, clearance = checkers(scenario)
     rng = np.random.default_rng(11)

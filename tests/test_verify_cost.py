@@ -26,6 +26,7 @@ def test_the_edge_checks_replay_to_the_recorded_verdicts(verify_cost, capsys, mo
     assert verify_cost.main(["arch", "1"]) == 0
     out = capsys.readouterr().out
     assert "2 verifier calls" in out and "<- the default" in out and "certified" in out
+    assert "a certified probe" in out
     calls, points = verify_cost.record("arch", 1)
     A, B, t_a, t_b, want = calls[0]
     calls[0] = (A, B, t_a, t_b, ~want)

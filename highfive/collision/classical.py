@@ -43,7 +43,7 @@ _ROUNDS = (8, 4, 2, 1)
 SINGLE_ROUND_POINTS = 16  # at most this many points: check them all in one call
 
 # Edges checked by probes (``edge_check="certified"``, the verifier's, or "clearance": NOT
-# sound, measurements only; see ClassicalChecker.check_edges_by_clearance). A point is
+# sound, measurements only; see ClassicalChecker.check_edges_by_probes). A point is
 # proved free by a probe only with PROBE_MARGIN metres to spare; stretches of at most
 # PROBE_DIRECT_POINTS points are checked point by point instead (a probe costs about two
 # point checks). A clearance probe is one Drake clearance query capped at
@@ -126,7 +126,7 @@ class ClassicalChecker:
         edge_check: how :meth:`are_edges_free` decides an edge's interpolated points:
             ``"points"``, each point by Drake's collision check (coarse to fine);
             ``"certified"``, the same verdicts with most points proved free by certified
-            distance bounds at a nearby point (:meth:`check_edges_by_clearance`; the
+            distance bounds at a nearby point (:meth:`check_edges_by_probes`; the
             verifier's, whose edges are long and mostly free); or ``"clearance"``, proved
             by Drake's clearance instead: NOT sound, kept for measurements (Drake's
             distances can overstate, by 12.5 mm seen).
@@ -218,10 +218,14 @@ class ClassicalChecker:
             offsets = np.asarray(obstacle_offsets, dtype=float).reshape(-1, 3)
             for k, idx in enumerate(self.model.moving_position_indices):
                 full[:, idx] += offsets[k]
+        return self._counted_batch(full)
+
+    def _counted_batch(self, full: np.ndarray) -> np.ndarray:
+        """:meth:`_batch_free` of plant positions, unpadded, timed and counted."""
         start = time.perf_counter()
         out = self._batch_free(full, padded=False)
         self._time += time.perf_counter() - start
-        self._checks += len(Q)
+        self._checks += len(full)
         self._calls += 1
         self._colliding_checks += int(len(out) - out.sum())
         return out
@@ -310,7 +314,7 @@ class ClassicalChecker:
         B = np.atleast_2d(np.asarray(B, dtype=float))
         points, edge_index, times = edge_samples(self.space, A, B, t_a, t_b)
         if self.edge_check != "points":
-            return self.check_edges_by_clearance(points, edge_index, times, len(A))
+            return self.check_edges_by_probes(points, edge_index, times, len(A))
         return self.check_edge_points(points, edge_index, times, len(A))
 
     def check_edge_points(self, points, edge_index, times, num_edges, skip=None, *,
@@ -347,7 +351,7 @@ class ClassicalChecker:
             return free, (np.concatenate(hits) if hits else np.zeros(0, np.int64))
         return free
 
-    def check_edges_by_clearance(self, points, edge_index, times, num_edges) -> np.ndarray:
+    def check_edges_by_probes(self, points, edge_index, times, num_edges) -> np.ndarray:
         """The verdicts of :meth:`check_edge_points` on the same points, most of them proved
         free at a nearby probe instead of checked one by one (docs/design.md, "The
         verifier's edges by certified bounds").
@@ -443,12 +447,7 @@ class ClassicalChecker:
         """Drake's point checks of ``full[idx]``; an edge with a colliding point is not free."""
         if len(idx) == 0:
             return
-        start = time.perf_counter()
-        ok = self._batch_free(full[idx], padded=False)
-        self._time += time.perf_counter() - start
-        self._checks += len(idx)
-        self._calls += 1
-        self._colliding_checks += int(len(ok) - ok.sum())
+        ok = self._counted_batch(full[idx])
         free[edge_index[idx[~ok]]] = False
 
     def _separation_table(self) -> _SeparationTable:
@@ -465,7 +464,7 @@ class ClassicalChecker:
             plant = self.model.plant
             world = plant.world_body().index()
             rows: dict = {}
-            geom, posed = [], []
+            geom, posed, static = [], [], []
             for ga, gb, *_ in pairs:
                 for gid in (ga, gb):
                     if gid in rows:
@@ -482,13 +481,11 @@ class ClassicalChecker:
                                          f"has no bound for a {type(shape).__name__}")
                     rows[gid] = len(geom)
                     geom.append(row + [0.0] * 12)
-                    if plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).index() != world:
-                        posed.append((len(geom) - 1, gid))
+                    body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+                    (posed if body.index() != world else static).append((rows[gid], gid))
             geom = np.array(geom)
-            static = [r for r in range(len(geom)) if r not in {p for p, _ in posed}]
-            for gid, r in rows.items():
-                if r in static:
-                    _pose_row(geom[r], query.GetPoseInWorld(gid))
+            for row, gid in static:
+                _pose_row(geom[row], query.GetPoseInWorld(gid))
             self._separation = _SeparationTable(
                 geom=geom, posed=posed, context=context,
                 pairs=np.array([[rows[ga], rows[gb]] for ga, gb, *_ in pairs], dtype=np.int64),
@@ -507,7 +504,7 @@ class ClassicalChecker:
         trusted: the bounds are separations along directions, from Drake's poses."""
         from highfive.collision import _ckernels
 
-        table = self._separation
+        table = self._separation_table()
         self.checker.UpdateContextPositions(table.context, full_q)
         query = table.context.GetQueryObject()
         for row, gid in table.posed:
@@ -518,7 +515,7 @@ class ClassicalChecker:
 
     def _probe_reach(self, full_q, rates) -> int:
         """How many points either side of a probe at ``full_q`` are proved free
-        (:meth:`check_edges_by_clearance`); -1 when a distance is within the margin, -2
+        (:meth:`check_edges_by_probes`); -1 when a distance is within the margin, -2
         when one is negative.
 
         Args:
