@@ -1,6 +1,7 @@
 """Where the learned checker's planning time goes: exclusive wall time per step.
 
-    python experiments/profile_split.py [SCENARIO] [PLANS] [noproofs]   (default: rooms 10)
+    python experiments/profile_split.py [SCENARIO] [PLANS] [noproofs] [stride]
+                                                                    (default: rooms 10)
     python experiments/profile_split.py --bounds [SCENARIO]  (the static bound alone)
     python experiments/profile_split.py --learning [SCENARIO] [EDGES] [alone]
                                                          (default: rooms 500, interleaved)
@@ -16,8 +17,10 @@ Plans mission 0 of SCENARIO (seed 0) PLANS times with ``cached-free`` (planner s
 steps (``time.perf_counter``; a step's time excludes the wrapped steps it calls), and
 prints each step's share of the planning time, and per plan the checker's own exact
 checks (the residue's; the verifier's are not counted), collision proofs, witness queries
-and regions learned (``noproofs``: with ``CachedChecker.PROVE`` off, for the counts without
-collision proofs). "Drake configs" counts every exact
+and regions learned, and the clearance bounds the checker computed (the edge pass's
+probes and the ends it certified) (``noproofs``: with ``CachedChecker.PROVE`` off, for the
+counts without collision proofs; ``stride``: with ``CachedChecker.LEAP`` off, the probes at
+every ``advance_stride``-th point). "Drake configs" counts every exact
 configuration check: the residue's and the final verification's ("verification" is only
 the verifier's own glue around them). The wrappers add about 1-2 us per call. A
 developer's tool for the README's profile table, not part of the package.
@@ -251,7 +254,7 @@ def fixed_cost(scenario: str, calls: int = 20000, repeats: int = 5) -> None:
         ckernels.edge_pass_fused(checker._pass_scene(), A, B, t, t, checker._node_map(),
                                  cache.cert_columns(), cache.certs.n, cache.max_certificates,
                                  cache._clock, checker.advance_stride, cache.region_tables(),
-                                 checker.REGION_STRIDE, checker.MARCH)
+                                 checker.REGION_STRIDE, checker.MARCH, checker.LEAP)
 
     def best(fn) -> float:
         out = np.inf
@@ -326,8 +329,10 @@ def main(argv: list[str]) -> int:
         return 0
     scenario = argv[0] if argv else "rooms"
     plans = int(argv[1]) if len(argv) > 1 else 10
-    if len(argv) > 2 and argv[2] == "noproofs":
+    if "noproofs" in argv[2:]:
         cached.CachedChecker.PROVE = False
+    if "stride" in argv[2:]:
+        cached.CachedChecker.LEAP = False
     for owner, name, label in STEPS:
         _wrap(owner, name, label)
     problem = load_problem(scenario, 0, "cached-free")
@@ -348,7 +353,8 @@ def main(argv: list[str]) -> int:
         stats = checker.stats
         counts.update({"exact checks": stats["classical_checks"],
                        "collision proofs": stats["collision_proofs"],
-                       "witness queries": checker._witnesses, "regions": stats["regions"]})
+                       "witness queries": checker._witnesses, "regions": stats["regions"],
+                       "bounds (probes and ends)": stats["bound_queries"]})
     steps = sum(TIME.values())
     print(f"{scenario}: {plans} plans, {total:.3f} s, {iterations} iterations, "
           f"{total / iterations * 1e6:.0f} us per iteration")

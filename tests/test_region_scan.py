@@ -384,6 +384,144 @@ def test_march_equals_its_reference(request, name):
     assert all(v > 0 for v in counts.values()), counts
 
 
+def leap_reference(checker, scene, A, B, t_a, t_b, ends, stride, region_stride):
+    """The pass with ``march`` and ``leap`` in Python, edge by edge: the end runs (the
+    pass without probes or regions), the coarse scan (``contains``), the leaps, the fine
+    scan and the march, each probe bounded by ``ClearanceBound.compiled`` and each point
+    tested against a proved probe's certificate by ``cert_slack``. Returns (edge_hit,
+    hit_point, known_free, probes in order, their bounds (env, moving, self), proved, and
+    counts: the points the leaps covered before and after their probes, the march's
+    probes)."""
+    cache = checker.cache
+    lever, pair_w = scene.lever, scene.pair_w
+    base = ckernels.edge_pass(scene, A, B, t_a, t_b, ends[0], ends[1],
+                              ckernels.cert_store(cache), 0)
+    points, times = base.points, base.times
+    known = base.known_free.copy()
+    E = len(A)
+    edge_hit = np.full(E, -1, np.int64)
+    hit_point = np.full(E, -1, np.int64)
+    is_probe = np.zeros(len(points), bool)
+    probes, rows, proved_at, certs = [], [], {}, {}
+    stats = dict.fromkeys(["back", "forward", "march"], 0)
+
+    def probe(i):
+        q, t = points[i], float(times[i])
+        env, mov, d_self = checker.bound.compiled(q[None], np.array([t]))
+        is_probe[i] = True
+        probes.append(int(i))
+        rows.append((env[0], mov[0], d_self[0]))
+        ok = bool(np.all(env > CERT_MARGIN) and np.all(d_self > CERT_MARGIN)
+                  and np.all(mov > CERT_MARGIN))
+        proved_at[int(i)] = ok
+        if ok:
+            known[i] = True
+            certs[int(i)] = one_certificate(checker, q, t, env[0], mov[0], d_self[0])
+        return ok
+
+    def inside(i, c):
+        q, t = points[i], float(times[i])
+        slack = ckernels.cert_slack(q[None].copy(), np.zeros(1, np.int64), *certs[c],
+                                    positions(cache, t), lever, pair_w, CONTINUOUS)
+        return slack[0] > 0
+
+    for e in range(E):
+        pts = np.flatnonzero(base.edge_index == e)
+        und = pts[~base.known_free[pts]]
+        nu = len(und)
+        if nu == 0:
+            continue
+        hit, which = contains_first(cache, points[und], times[und])
+        coarse = (np.arange(nu) % region_stride == 0) | (np.arange(nu) == nu - 1)
+        first = np.flatnonzero(hit & coarse)
+        if len(first):
+            edge_hit[e], hit_point[e] = which[first[0]], und[first[0]]
+            continue
+        reach, u = stride, 0
+        while u < nu:
+            p = min(u + reach, nu - 1)
+            c = int(und[p])
+            if not probe(c):
+                reach, u = max(reach // 2, 1), p + 1
+                continue
+            for v in range(p - 1, u - 1, -1):
+                if not inside(und[v], c):
+                    break
+                known[und[v]] = True
+                stats["back"] += 1
+            f = p + 1
+            while f < nu and inside(und[f], c):
+                known[und[f]] = True
+                stats["forward"] += 1
+                f += 1
+            reach, u = max(f - 1 - p, 1), f
+        fine = np.flatnonzero(hit & ~coarse & ~known[und])
+        if len(fine):
+            edge_hit[e], hit_point[e] = which[fine[0]], und[fine[0]]
+            continue
+        last = None
+        for i in und:
+            if known[i] or is_probe[i]:
+                continue
+            if last is not None and inside(i, last):
+                known[i] = True
+                continue
+            stats["march"] += 1
+            if probe(i):
+                last = int(i)
+    return edge_hit, hit_point, known, probes, rows, proved_at, stats
+
+
+@pytest.mark.parametrize("name,region_stride", [("rooms", 4), ("missions", 4), ("arch", 7)])
+def test_leaps_equal_their_reference(request, name, region_stride):
+    """With ``leap``, the probes before the fine scan go one reach past the first point not
+    covered yet (the stride first, half the reach after a failed probe), each proved one
+    covering the points before and after it up to the first outside; then the fine scan
+    and the march as before. Every output equals a Python transcription's, and the leaps
+    take fewer probes than the stride for the same verdicts."""
+    scenario = request.getfixturevalue(f"{name}_scenario")
+    checker = learned(scenario, 3, 40)
+    rng = np.random.default_rng(31)
+    for A, B, t_a, t_b in edge_batches(checker, rng, 4):
+        checker.are_edges_free(A, B, t_a, t_b)
+    cache = checker.cache
+    scene = ckernels.edge_pass_scene(checker.space, cache, checker.bound, CERT_MARGIN)
+    stride = checker.advance_stride
+    counts = dict.fromkeys(["leap_probes", "stride_probes", "failed", "decided", "back",
+                            "forward", "march"], 0)
+    for A, B, t_a, t_b in edge_batches(checker, rng, 25):
+        n = len(A)
+        ends = checker._end_certificates(np.concatenate([A, B]), np.concatenate([t_a, t_b]))
+        ends = (ends[:n], ends[n:])
+        args = (scene, A, B, t_a, t_b, ends[0], ends[1], ckernels.cert_store(cache), stride,
+                cache.region_tables(), region_stride)
+        got = ckernels.edge_pass(*args, march=True, leap=True)
+        old = ckernels.edge_pass(*args, march=True)
+        edge_hit, hit_point, known, probes, rows, proved_at, stats = leap_reference(
+            checker, scene, A, B, t_a, t_b, ends, stride, region_stride)
+        for k, v in stats.items():
+            counts[k] += v
+        identical(got.edge_hit, edge_hit, "edge_hit")
+        identical(got.hit_point, hit_point, "hit_point")
+        identical(got.known_free, known, "known_free")
+        identical(got.probe, np.array(probes, dtype=np.int64), "probes")
+        for k, (env, mov, d_self) in enumerate(rows):
+            identical(got.env[k], env, "env")
+            identical(got.moving[k], mov, "moving")
+            identical(got.self_[k], d_self, "self")
+        identical(got.proved[got.probe], np.array([proved_at[i] for i in probes], bool),
+                  "proved")
+        # the same verdicts as the stride probes': a point free in one is free or left to
+        # Drake in the other, and the edges a region decides are the same ones
+        identical(got.edge_hit >= 0, old.edge_hit >= 0, "decided edges")
+        counts["leap_probes"] += len(got.probe)
+        counts["stride_probes"] += len(old.probe)
+        counts["failed"] += int((~got.proved[got.probe]).sum())
+        counts["decided"] += int((got.edge_hit >= 0).sum())
+    assert all(v > 0 for v in counts.values()), counts
+    assert counts["leap_probes"] < counts["stride_probes"], counts
+
+
 @pytest.mark.parametrize("name", ["rooms", "missions"])
 def test_obstacle_only_pass_decides_the_edges_contains_decides(request, name):
     """The obstacle-only cache's pass (no certificates, no probes): an edge is decided

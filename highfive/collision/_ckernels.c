@@ -1323,12 +1323,15 @@ typedef struct {
     const HfRegions *R;
     int64_t rstride;
     /* march (after the fine scan): every point still undecided, in order, is tested
-     * against the certificate of the last one proved by the march, else probed */
+     * against the certificate of the last one proved by the march, else probed; 2: and
+     * the probes before the fine scan placed by leaps (hf_edge_leaps) instead of every
+     * stride-th point (hf_edge_probes) */
     int march;
     int64_t *edge_hit, *hit_point;
 } HfEdgePass;
 
 static Py_ssize_t hf_edge_probes(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes);
+static Py_ssize_t hf_edge_leaps(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes);
 static Py_ssize_t hf_edge_march(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes);
 
 /* Each moving obstacle's position at time t into pos (M, 3): np.interp over its
@@ -1424,7 +1427,8 @@ static Py_ssize_t hf_edge_pass(const HfEdgePass *X)
                 continue;
         }
         if (X->stride > 0)
-            nprobes = hf_edge_probes(X, nu, nprobes);
+            nprobes = X->march == 2 ? hf_edge_leaps(X, nu, nprobes)
+                                    : hf_edge_probes(X, nu, nprobes);
         if (X->R) {
             /* the fine region scan: the points still undecided */
             for (Py_ssize_t u = 0; u < nu; u++) {
@@ -1539,6 +1543,54 @@ static Py_ssize_t hf_edge_probes(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t 
         if ((X->proved[before] && hf_in_probe_cert(X, i, before))
             || (X->proved[after] && hf_in_probe_cert(X, i, after)))
             X->known_free[i] = 1;
+    }
+    return nprobes;
+}
+
+/* The probes of one edge (its nu undecided points X->und) placed by leaps, and the
+ * points their certificates cover; returns the number of probes so far. From the first
+ * point of the run that is neither covered nor left behind, u, the next probe goes
+ * `reach` points on (at most to the run's last point), where reach is how many points
+ * the certificate of the previous proved probe covered after it (the stride, to begin
+ * with; half the last reach after a probe that fails, at least 1). A certificate's inside
+ * meets the edge's line in an interval which, against static obstacles, is symmetric
+ * about its centre (every cost is |s| times a constant along a line, s the offset from
+ * the centre), so a probe one reach past u covers u when the clearance changes little.
+ * A proved probe's certificate is tested on the points before it, from the probe back to
+ * u, and after it, each up to the first point outside; the points it did not reach
+ * before it, and a failed probe's, are left behind, to the fine scan and the march.
+ * Only the placement differs from hf_edge_probes: a point is called free only inside
+ * the certificate of a proved probe, by the same test (hf_in_probe_cert), so the
+ * verdicts are those of any placement; the certificates learned differ. */
+static Py_ssize_t hf_edge_leaps(const HfEdgePass *X, Py_ssize_t nu, Py_ssize_t nprobes)
+{
+    int64_t reach = X->stride;
+    Py_ssize_t u = 0;
+    while (u < nu) {
+        Py_ssize_t p = u + (Py_ssize_t)reach;
+        if (p > nu - 1)
+            p = nu - 1;
+        const int64_t c = X->und[p];
+        if (!hf_probe(X, c, nprobes++)) {
+            reach = reach > 1 ? reach / 2 : 1;
+            u = p + 1;
+            continue;
+        }
+        for (Py_ssize_t v = p - 1; v >= u; v--) {
+            const int64_t i = X->und[v];
+            if (!hf_in_probe_cert(X, i, c))
+                break;
+            X->known_free[i] = 1;
+        }
+        Py_ssize_t f = p + 1;
+        for (; f < nu; f++) {
+            const int64_t i = X->und[f];
+            if (!hf_in_probe_cert(X, i, c))
+                break;
+            X->known_free[i] = 1;
+        }
+        reach = f - 1 - p > 1 ? f - 1 - p : 1;
+        u = f;
     }
     return nprobes;
 }
@@ -3252,7 +3304,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(
             args,
             "OOOOOOdOO" "OOOOOOOOO" "OOO" "dOOOOOO" "OOOOO" "OOOOO" "dLd" "OOOOOOOOOO"
-            "OOOOOOO" "OOOOOOOOO" "LpOO" "|O" ":edge_pass",
+            "OOOOOOO" "OOOOOOOOO" "LiOO" "|O" ":edge_pass",
             &o[EP_A], &o[EP_B], &o[EP_TA], &o[EP_TB], &o[EP_W], &o[EP_SCONT], &step, &o[EP_CA],
             &o[EP_CB], &o[EP_S], &o[EP_D], &o[EP_DS], &o[EP_RXY], &o[EP_DM], &o[EP_REF],
             &o[EP_LEVER], &o[EP_PAIRW], &o[EP_CONT], &o[EP_WPT], &o[EP_WPX], &o[EP_WPN], &l0,
@@ -3266,6 +3318,10 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
             &o[EP_RTHI], &o[EP_RREF], &o[EP_RBOX], &rstride, &march, &o[EP_EHIT],
             &o[EP_HITPT], &fused))
         return NULL;
+    if (march < 0 || march > 2) {
+        PyErr_SetString(PyExc_ValueError, "edge_pass(): march must be 0, 1 or 2");
+        return NULL;
+    }
     HfRegions R;
     double *A, *Bq, *ta, *tb, *w, *S, *D, *DS, *RXY, *DM, *REF, *lever, *pair_w;
     double *points, *times, *env, *moving, *self_;
@@ -3469,7 +3525,7 @@ static PyObject *py_edge_pass(PyObject *self, PyObject *args)
     X.und = und;
     X.R = R.G ? &R : NULL;
     X.rstride = (int64_t)rstride;
-    X.march = march && stride > 0;
+    X.march = stride > 0 ? march : 0;
     X.edge_hit = edge_hit, X.hit_point = hit_point;
     Py_ssize_t row = n0, certified = 0, ends_proved = 0;
     int probes_appended = 0;

@@ -88,7 +88,8 @@ class CacheOptions:
         bound_influence: distance cap of the analytic bounds, metres.
         advance_stride: in free-space mode, every this many uncovered points of an edge
             get a clearance probe (a certificate) before the remaining ones are checked
-            exactly (0: no probes).
+            exactly (0: no probes); in the compiled pass with ``LEAP``, the first leap
+            (later ones go as far as the previous probe's certificate reached).
         edge_certificates: certify each edge's two ends once (tree nodes and the new
             sample; remembered by configuration) and test the edge's points against
             those two certificates only.
@@ -814,7 +815,8 @@ class CachedChecker:
         # its time (probe bounds included) counts as cache time, not bound time
         r = ckernels.edge_pass(self._pass_scene(), A, B, ta, tb, ends[:n], ends[n:],
                                ckernels.cert_store(self.cache), stride,
-                               self.cache.region_tables(), self.REGION_STRIDE, march)
+                               self.cache.region_tables(), self.REGION_STRIDE, march,
+                               self.LEAP)
         return self._after_pass(r, start)
 
     def _after_pass(self, r, start: float, appended: bool = False) -> np.ndarray:
@@ -859,7 +861,7 @@ class CachedChecker:
             got = ckernels.edge_pass_fused(
                 scene, A, B, ta, tb, node_map, cache.cert_columns(), C.n,
                 cache.max_certificates, cache._clock, self.advance_stride, tables,
-                self.REGION_STRIDE, self.MARCH)
+                self.REGION_STRIDE, self.MARCH, self.LEAP)
             if type(got) is not int:
                 break
             if C.n + got > cache.max_certificates:
@@ -1154,6 +1156,8 @@ class CachedChecker:
     REGION_STRIDE = 4
     # and the march over the points still undecided after the probes (edge_pass)
     MARCH = True
+    # with MARCH: the probes before the fine scan placed by leaps (edge_pass's ``leap``)
+    LEAP = True
     WITNESSES_PER_COLLISION = 1  # regions learned per colliding configuration
 
     def _track_certificates(self, points, edge_index, times) -> np.ndarray:

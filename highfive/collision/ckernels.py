@@ -231,7 +231,8 @@ def _pass_outputs(m: int, E: int, M: int, P: int) -> tuple:
 
 
 def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, stride,
-              regions=None, region_stride: int = 4, march: bool = False) -> EdgePass:
+              regions=None, region_stride: int = 4, march: bool = False,
+              leap: bool = False) -> EdgePass:
     """The cached-free edge check of a batch of edges up to Drake's step, in one call.
 
     Exactly what ``CachedChecker.are_edges_free`` and ``_check_points`` compute before
@@ -263,6 +264,18 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     after the edge's stride probes. A bound costs a few microseconds, an exact check
     about a hundred: most free points near obstacles are proved here instead of by Drake.
 
+    With ``march`` and ``leap``, the probes before the fine scan are placed by leaps
+    instead of at every stride-th point: from the first point of the edge's undecided
+    run that is not covered yet, the next probe goes as many points on as the previous
+    proved probe's certificate reached past it (the stride to begin with, half of it
+    after a probe that fails), and each proved probe's certificate is tested on the
+    points before it back to there and after it, up to the first point outside. A
+    certificate meets the edge in an interval, symmetric about its centre against static
+    obstacles, so one probe covers about twice its reach instead of the stride. Only
+    the placement changes (a point is called free inside a proved probe's certificate,
+    by the same test), so the verdicts are those of the stride probes; the probes and
+    the certificates learned are fewer.
+
     The caller appends those certificates, in probe order, as ``_add_certificates``
     does: ``Q = points[probe]``, proved rows ``proved[probe]``, bounds ``env``,
     ``self_``, ``moving`` (None without moving obstacles), ``t0 = times[probe]``.
@@ -284,19 +297,24 @@ def edge_pass(scene: EdgePassScene, A, B, t_a, t_b, cert_a, cert_b, certs, strid
     m = _c.edge_point_counts(A, B, scene.weights, scene.space_continuous, scene.step, None)
     out = _pass_outputs(m, E, scene.wp_t.shape[0], scene.pairs.shape[0])
     got = _run_pass(scene, A, B, t_a, t_b, cert_a, cert_b, certs, stride, regions,
-                    region_stride, march, out)
+                    region_stride, march, leap, out)
     return _result(out, *got[1:])
 
 
 def _run_pass(scene, A, B, t_a, t_b, cert_a, cert_b, certs, stride, regions, region_stride,
-              march, out, *fused):
+              march, leap, out, *fused):
     """The C ``edge_pass`` call, its outputs ``out`` (:func:`_pass_outputs`) written."""
     return _c.edge_pass(A, B, t_a, t_b, scene.weights, scene.space_continuous, scene.step,
                         cert_a, cert_b, *certs, scene.lever, scene.pair_w, scene.continuous,
                         scene.wp_t, scene.wp_x, scene.wp_n, scene.l0, *scene.dh, scene.cap,
                         *scene.static, *scene.moving, scene.pairs, scene.influence, int(stride),
                         scene.margin, *out[:10], *(_NO_REGIONS if regions is None else regions),
-                        int(region_stride), bool(march), *out[10:], *fused)
+                        int(region_stride), _march_code(march, leap), *out[10:], *fused)
+
+
+def _march_code(march, leap) -> int:
+    """The C pass's ``march``: 0 none, 1 the march, 2 the march and the leaps."""
+    return (2 if leap else 1) if march else 0
 
 
 def _result(out, k, free_known, residue, nproved) -> EdgePass:
@@ -320,7 +338,7 @@ class FusedPass(NamedTuple):
 
 def edge_pass_fused(scene: EdgePassScene, A, B, t_a, t_b, node_map, store, n: int,
                     limit: int, clock: int, stride, regions=None, region_stride: int = 4,
-                    march: bool = False) -> FusedPass | int:
+                    march: bool = False, leap: bool = False) -> FusedPass | int:
     """:func:`edge_pass` with the ends' certificates and the appends in the same call.
 
     What ``CachedChecker._edges_fused`` does around :func:`edge_pass` with ``C_APPEND``:
@@ -361,7 +379,7 @@ def edge_pass_fused(scene: EdgePassScene, A, B, t_a, t_b, node_map, store, n: in
     ends = _empty(2 * E, _INT)
     out = _pass_outputs(m, E, M, scene.pairs.shape[0])
     got = _run_pass(scene, A, B, t_a, t_b, ends[:E], ends[E:], (s, d, d_self, r_xy, d_moving, ref),
-                    stride, regions, region_stride, march, out,
+                    stride, regions, region_stride, march, leap, out,
                     (node_map, ends, *store, int(n), int(limit), int(clock)))
     if type(got) is int:
         return got
