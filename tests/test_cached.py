@@ -769,6 +769,30 @@ def test_adopted_cache_answers_exactly_under_a_new_trajectory(missions_scenario)
         static.adopt_cache(first.cache)
 
 
+def test_a_cache_learned_in_another_scene_is_not_adopted():
+    """adopt_cache checks the whole layout, not only the moving obstacles, robot pairs and
+    bounds: a cache of another arch (its wall elsewhere, the same workspace and no moving
+    obstacle) claimed collisions and free space here before (review by helper-32), and a
+    ``seed`` cache (regions that are not sound) would have been taken by a certified
+    checker. The same scene is adopted, and a cache made outside a checker is refused."""
+    donor = CachedChecker(generate("arch", 1), free_space=True)
+    donor.are_configs_free(donor.space.sample(np.random.default_rng(0), 400))
+    here = CachedChecker(generate("arch", 0), free_space=True)
+    with pytest.raises(ValueError, match="adopt_cache: the cache was learned under another "
+                                         "scene"):
+        here.adopt_cache(donor.cache)
+    seed = CachedChecker(generate("arch", 0), mode="seed")
+    with pytest.raises(ValueError, match="another mode"):
+        here.adopt_cache(seed.cache)
+    same = CachedChecker(generate("arch", 0), free_space=True)
+    same.are_configs_free(same.space.sample(np.random.default_rng(1), 100))
+    here.adopt_cache(same.cache)
+    assert here.cache is same.cache
+    bare = CSpaceCache(here.space.lower, here.space.upper, robot_pairs=here.robot_pairs)
+    with pytest.raises(ValueError, match="has no layout"):
+        here.adopt_cache(bare)
+
+
 def test_a_small_configuration_batch_skips_the_certificate_index(rooms_scenario):
     """A replan's first query (its start and goals, a few configurations) must not pay
     for indexing the thousands of certificates an adopted cache holds; its verdicts stay

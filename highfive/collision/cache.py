@@ -548,6 +548,10 @@ class CSpaceCache:
     # would be copies, no longer views of its columns)
     _DERIVED = ("_cert_store", "_packed", "_tables_out", "_grid_consts", "_arena", "_box")
 
+    # the learning checker's key without the moving obstacles' trajectories
+    # (CachedChecker.adopt_cache compares it); None: not made by a CachedChecker
+    layout: dict | None = None
+
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         for key in self._DERIVED:

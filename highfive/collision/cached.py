@@ -135,6 +135,16 @@ class CacheOptions:
                 bad(name, getattr(self, name))
 
 
+def layout_export(scene: dict) -> dict:
+    """The scene (:func:`highfive.scene.geometry.export`) without what a learned cache
+    does not depend on: the moving obstacles' positions and motions (their names, shapes,
+    sizes and orientations stay), the missions and the robot's start."""
+    obstacles = [{k: v for k, v in o.items() if k not in ("position", "motion")}
+                 if o.get("motion") else o for o in scene["obstacles"]]
+    return {"robot_urdf": scene["robot_urdf"], "workspace": scene["workspace"],
+            "obstacles": obstacles}
+
+
 def end_runs(ok: np.ndarray, edge_index: np.ndarray, num_edges: int):
     """(prefix, suffix) (m,) bool: per edge, its points before the first one not ``ok``,
     and its points after the last one not ``ok`` (every point when all are).
@@ -191,10 +201,14 @@ class CachedChecker:
                                  robot_pairs=self.robot_pairs)
         self.bound = ClearanceBound(list(self.primitives.values()), self.robot_pairs,
                                     influence=options.bound_influence)
-        self.key = cache_key(export(scenario), mode=options.mode,
-                             certificate_source=options.certificate_source,
-                             edge_step=self.space.edge_step, influence=options.influence,
-                             bound_influence=options.bound_influence, padding=options.padding)
+        settings = dict(mode=options.mode, certificate_source=options.certificate_source,
+                        edge_step=self.space.edge_step, influence=options.influence,
+                        bound_influence=options.bound_influence, padding=options.padding)
+        scene = export(scenario)
+        self.key = cache_key(scene, **settings)
+        # what a cache handed to adopt_cache must have been learned under: the key with
+        # the moving obstacles' trajectories left out (layout_export)
+        self.cache.layout = cache_key(layout_export(scene), **settings)
         self._node_cert = None  # _ckernels.node_map of the edge ends' ids, made on first use
         self._node_epoch = 0
         self._edge_scene = None  # the fused edge pass's constant arrays (_pass_scene)
@@ -236,9 +250,13 @@ class CachedChecker:
         Sound because nothing in the cache depends on a trajectory: a moving obstacle's
         regions and certificates keep the obstacle's position where they were learned
         (regions are transported to it, certificates lose the distance it has moved), so
-        they hold for any trajectory of the same obstacle with the same shape. Refused
-        (ValueError, one line) when the cache was made for other moving obstacles, robot
-        pairs or bounds of the space.
+        they hold for any trajectory of the same obstacle with the same shape. Everything
+        else must be the same: refused (ValueError, one line) when the cache was made for
+        other moving obstacles, robot pairs or bounds of the space, or under another
+        layout (:attr:`CSpaceCache.layout`: the robot, the static obstacles, the moving
+        obstacles' shapes and orientations, the collision code and the settings of
+        :attr:`key`; a cache learned in another scene would claim its collisions and
+        free space here).
         """
         mine = self.cache
         for what, a, b in (("moving obstacles", list(cache.moving), list(mine.moving)),
@@ -247,6 +265,14 @@ class CachedChecker:
                             mine.lower.tolist() + mine.upper.tolist())):
             if a != b:
                 raise ValueError(f"adopt_cache: the cache has {what} {a}, this checker {b}")
+        theirs, ours = getattr(cache, "layout", None), mine.layout
+        if theirs is None:
+            raise ValueError("adopt_cache: the cache has no layout (not made by a "
+                             "CachedChecker); this checker's scene cannot be checked")
+        for k in ours:
+            if theirs.get(k) != ours[k]:
+                raise ValueError(f"adopt_cache: the cache was learned under another {k} "
+                                 f"({theirs.get(k)!r}, this checker {ours[k]!r})")
         cache.position = self._obstacle_position
         self.cache = cache
         self._node_cert = None
