@@ -793,6 +793,31 @@ def test_a_cache_learned_in_another_scene_is_not_adopted():
         here.adopt_cache(bare)
 
 
+def test_a_cache_of_a_moving_obstacle_of_another_size_is_not_adopted(missions_scenario):
+    """The same moving obstacle's name with another size (as the closed loop's band copies
+    under other prediction margins): a cache learned around the smaller one would claim
+    free space the larger one takes (false free, helper-32's reproducer), so it is
+    refused; another trajectory of the same shape is adopted."""
+    from dataclasses import replace
+
+    def variant(scale, shift):
+        out = []
+        for ob in missions_scenario.obstacles:
+            if ob.motion is not None:
+                w = [[t, x + shift, y, z] for t, x, y, z in ob.motion.waypoints]
+                ob = replace(ob, size=[scale * v for v in ob.size],
+                             motion=replace(ob.motion, waypoints=w))
+            out.append(ob)
+        return replace(missions_scenario, obstacles=out)
+
+    small = CachedChecker(missions_scenario, free_space=True)
+    with pytest.raises(ValueError, match="another scene"):
+        CachedChecker(variant(1.5, 0.0), free_space=True).adopt_cache(small.cache)
+    moved = CachedChecker(variant(1.0, 0.4), free_space=True)
+    moved.adopt_cache(small.cache)
+    assert moved.cache is small.cache
+
+
 def test_a_small_configuration_batch_skips_the_certificate_index(rooms_scenario):
     """A replan's first query (its start and goals, a few configurations) must not pay
     for indexing the thousands of certificates an adopted cache holds; its verdicts stay
