@@ -3,7 +3,7 @@
     python experiments/profile_split.py [SCENARIO] [PLANS] [noproofs] [stride]
                                                                     (default: rooms 10)
     python experiments/profile_split.py --bounds [SCENARIO]  (the static bound alone)
-    python experiments/profile_split.py --learning [SCENARIO] [EDGES] [alone]
+    python experiments/profile_split.py --learning [SCENARIO] [EDGES] [alone] [stride]
                                                          (default: rooms 500, interleaved)
     python experiments/profile_split.py --obstacle-only [SCENARIO] [EDGES] [alone]
                                       (the same for the obstacle-only ``cached`` checker)
@@ -32,7 +32,8 @@ fresh RRT-like edges between free training configurations in batches of 20, lear
 each batch after the exact checker's check of the same batch and of its free edges
 alone (the benchmark's interleaving; the exact checker's times are not in the table, but
 printed above it, with the ratio, the obstacle-only ceiling and its share as ``bench
-checkers`` defines them; ``alone``: without them). Per edge. ``--obstacle-only``: the same
+checkers`` defines them; ``alone``: without them). Per edge, with the clearance bounds
+per edge (``stride``: with ``CachedChecker.LEAP`` off). ``--obstacle-only``: the same
 for the obstacle-only ``cached`` checker (learning on, as in the benchmark).
 
 ``--fixed``: the fixed cost of one ``cached-free`` edge check, after one plan of mission 0
@@ -198,6 +199,7 @@ def learning_split(scenario: str, edges: int = 500, alone: bool = False,
     free = exact.are_edges_free(A, B)
     TIME.clear()
     CALLS.clear()
+    bounds0 = checker.stats.get("bound_queries", 0)
     total = exact_total = exact_free = 0.0
     for sl in batches(edges, 20):
         if not alone:
@@ -218,7 +220,9 @@ def learning_split(scenario: str, edges: int = 500, alone: bool = False,
     what = "with learning" if name == "cached-free" else f"with the {name!r} checker"
     print(f"{scenario}: {edges} fresh edges {what}"
           f"{' (alone)' if alone else ' (after the exact check of each batch)'}, "
-          f"{total / edges * 1e6:.1f} us per edge")
+          f"{total / edges * 1e6:.1f} us per edge, "
+          f"{(checker.stats.get('bound_queries', 0) - bounds0) / edges:.2f} clearance bounds "
+          f"per edge")
     if not alone:
         ceiling = 1 - exact_free / exact_total
         share = (f", share of the ceiling {(1 - total / exact_total) / ceiling:.3f}"
@@ -319,20 +323,20 @@ def main(argv: list[str]) -> int:
     if argv and argv[0] == "--scan":
         scan_timing(argv[1] if len(argv) > 1 else "rooms")
         return 0
+    if "stride" in argv[1:]:
+        cached.CachedChecker.LEAP = False
     if argv and argv[0] in ("--learning", "--obstacle-only"):
         for owner, name, label in STEPS:
             _wrap(owner, name, label)
         learning_split(argv[1] if len(argv) > 1 else "rooms",
                        int(argv[2]) if len(argv) > 2 else 500,
-                       len(argv) > 3 and argv[3] == "alone",
+                       "alone" in argv[3:],
                        "cached-free" if argv[0] == "--learning" else "cached")
         return 0
     scenario = argv[0] if argv else "rooms"
     plans = int(argv[1]) if len(argv) > 1 else 10
     if "noproofs" in argv[2:]:
         cached.CachedChecker.PROVE = False
-    if "stride" in argv[2:]:
-        cached.CachedChecker.LEAP = False
     for owner, name, label in STEPS:
         _wrap(owner, name, label)
     problem = load_problem(scenario, 0, "cached-free")
