@@ -472,13 +472,38 @@ def leap_reference(checker, scene, A, B, t_a, t_b, ends, stride, region_stride):
     return edge_hit, hit_point, known, probes, rows, proved_at, stats
 
 
-@pytest.mark.parametrize("name,region_stride", [("rooms", 4), ("missions", 4), ("arch", 7)])
-def test_leaps_equal_their_reference(request, name, region_stride):
+def covered_by_proved_probes(checker, scene, got, base):
+    """Whether every point the pass calls free lies in its edge's end runs (``base``: the
+    pass without probes) or inside the certificate of a proved probe of its own edge, by
+    ``cert_slack`` (a check of the claim itself, whatever placed the probes)."""
+    cache = checker.cache
+    ok = base.known_free.copy()
+    for k, c in enumerate(got.probe):
+        if not got.proved[c]:
+            continue
+        pts = np.flatnonzero(got.edge_index == got.edge_index[c])
+        cert = one_certificate(checker, got.points[c], float(got.times[c]), got.env[k],
+                               got.moving[k], got.self_[k])
+        pos = np.concatenate([positions(cache, float(t)) for t in got.times[pts]])
+        slack = ckernels.cert_slack(np.ascontiguousarray(got.points[pts]),
+                                    np.zeros(len(pts), np.int64), *cert, pos, scene.lever,
+                                    scene.pair_w, CONTINUOUS)
+        ok[pts[slack > 0]] = True
+    ok[got.probe[got.proved[got.probe]]] = True
+    return bool(np.all(ok[got.known_free]))
+
+
+@pytest.mark.parametrize("name,region_stride,stride", [
+    ("rooms", 4, 1), ("rooms", 4, 2), ("rooms", 4, 5), ("rooms", 4, 7), ("missions", 4, 5),
+    ("missions", 4, 2), ("arch", 7, 5)])
+def test_leaps_equal_their_reference(request, name, region_stride, stride):
     """With ``leap``, the probes before the fine scan go one reach past the first point not
     covered yet (the stride first, half the reach after a failed probe), each proved one
     covering the points before and after it up to the first outside; then the fine scan
-    and the march as before. Every output equals a Python transcription's, and the leaps
-    take fewer probes than the stride for the same verdicts."""
+    and the march as before. Every output equals a Python transcription's, every point
+    called free lies in an end run or inside a proved probe's certificate of its edge, and
+    the leaps take fewer probes than the stride for the same verdicts. Several strides
+    (the first leap): review by helper-33 found mutants only other strides catch."""
     scenario = request.getfixturevalue(f"{name}_scenario")
     checker = learned(scenario, 3, 40)
     rng = np.random.default_rng(31)
@@ -486,7 +511,6 @@ def test_leaps_equal_their_reference(request, name, region_stride):
         checker.are_edges_free(A, B, t_a, t_b)
     cache = checker.cache
     scene = ckernels.edge_pass_scene(checker.space, cache, checker.bound, CERT_MARGIN)
-    stride = checker.advance_stride
     counts = dict.fromkeys(["leap_probes", "stride_probes", "failed", "decided", "back",
                             "forward", "march"], 0)
     for A, B, t_a, t_b in edge_batches(checker, rng, 25):
@@ -511,6 +535,9 @@ def test_leaps_equal_their_reference(request, name, region_stride):
             identical(got.self_[k], d_self, "self")
         identical(got.proved[got.probe], np.array([proved_at[i] for i in probes], bool),
                   "proved")
+        base = ckernels.edge_pass(scene, A, B, t_a, t_b, ends[0], ends[1],
+                                  ckernels.cert_store(cache), 0)
+        assert covered_by_proved_probes(checker, scene, got, base)
         # the same verdicts as the stride probes': a point free in one is free or left to
         # Drake in the other, and the edges a region decides are the same ones
         identical(got.edge_hit >= 0, old.edge_hit >= 0, "decided edges")
