@@ -320,17 +320,25 @@ def one_certificate(checker, q, t, env, moving, self_):
             positions(cache, t))
 
 
+def warmed_pass(request, name, seed, rng_seed):
+    """A checker of scenario ``name`` that learned 40 regions (``learned``) and checked 4
+    batches of edges (certificates for the ends and the probes' neighbours), the random
+    generator for the batches to come, and its edge pass's scene."""
+    checker = learned(request.getfixturevalue(f"{name}_scenario"), seed, 40)
+    rng = np.random.default_rng(rng_seed)
+    for A, B, t_a, t_b in edge_batches(checker, rng, 4):
+        checker.are_edges_free(A, B, t_a, t_b)
+    scene = ckernels.edge_pass_scene(checker.space, checker.cache, checker.bound,
+                                     CERT_MARGIN)
+    return checker, rng, scene
+
+
 @pytest.mark.parametrize("name", ["rooms", "missions"])
 def test_march_equals_its_reference(request, name):
     """With ``march``, each edge's still-undecided points are marched over: inside the
     last marched certificate, or a probe of their own; the rest is the same."""
-    scenario = request.getfixturevalue(f"{name}_scenario")
-    checker = learned(scenario, 6, 40)
-    rng = np.random.default_rng(12)
-    for A, B, t_a, t_b in edge_batches(checker, rng, 4):
-        checker.are_edges_free(A, B, t_a, t_b)
+    checker, rng, scene = warmed_pass(request, name, 6, 12)
     cache = checker.cache
-    scene = ckernels.edge_pass_scene(checker.space, cache, checker.bound, CERT_MARGIN)
     stride = checker.advance_stride
     from highfive.robot.model import CONTINUOUS
     lever, pair_w = scene.lever, scene.pair_w
@@ -504,13 +512,8 @@ def test_leaps_equal_their_reference(request, name, region_stride, stride):
     called free lies in an end run or inside a proved probe's certificate of its edge, and
     the leaps take fewer probes than the stride for the same verdicts. Several strides
     (the first leap): review by helper-33 found mutants only other strides catch."""
-    scenario = request.getfixturevalue(f"{name}_scenario")
-    checker = learned(scenario, 3, 40)
-    rng = np.random.default_rng(31)
-    for A, B, t_a, t_b in edge_batches(checker, rng, 4):
-        checker.are_edges_free(A, B, t_a, t_b)
+    checker, rng, scene = warmed_pass(request, name, 3, 31)
     cache = checker.cache
-    scene = ckernels.edge_pass_scene(checker.space, cache, checker.bound, CERT_MARGIN)
     counts = dict.fromkeys(["leap_probes", "stride_probes", "failed", "decided", "back",
                             "forward", "march"], 0)
     for A, B, t_a, t_b in edge_batches(checker, rng, 25):
