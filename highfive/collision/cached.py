@@ -135,6 +135,17 @@ class CacheOptions:
                 bad(name, getattr(self, name))
 
 
+# collision_candidates' answer when there are none (empty arrays: nothing to write into)
+def _read_only(*arrays) -> tuple:
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
+
+
+_NO_CANDIDATES = _read_only(np.zeros(0, np.int64), np.zeros(0, np.int64),
+                            np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0))
+
+
 def layout_export(scene: dict) -> dict:
     """The scene (:func:`highfive.scene.geometry.export`) without what a learned cache
     does not depend on: the moving obstacles' positions and motions (their names, shapes,
@@ -429,6 +440,8 @@ class CachedChecker:
                 self._candidate_out = (ints, d)
         count = call(Q, *head, at, *tail, ints[0, :room], ints[1, :room], ints[2, :room],
                      d[:room])
+        if count == 0:  # the planner's new configurations, mostly: nothing to copy
+            return _NO_CANDIDATES
         qi, bi, ki = ints[0, :count].copy(), ints[1, :count].copy(), ints[2, :count].copy()
         where = pos[ki]
         if moving:
