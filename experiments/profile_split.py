@@ -9,6 +9,8 @@
                                       (the same for the obstacle-only ``cached`` checker)
     python experiments/profile_split.py --scan [SCENARIO]  (the region scan alone)
     python experiments/profile_split.py --fixed [SCENARIO]  (one edge check's fixed cost)
+    python experiments/profile_split.py --reach [SCENARIO] [stride]
+                                      (how far the probes' certificates reach along edges)
     python experiments/profile_split.py --perf-window learning|plans [SCENARIO] [N]
                                       (a window for perf: the compiled functions' split)
 
@@ -40,6 +42,12 @@ for the obstacle-only ``cached`` checker (learning on, as in the benchmark).
 (seed 0) warmed the checker: a 0.01 m edge from the start configuration (its two ends
 certified, two points), best of 5 x 20 000 calls of ``are_edges_free`` and of the fused C
 call alone (``ckernels.edge_pass_fused`` with its wrapper).
+
+``--reach``: one plan of mission 0 (seed 0), and for every proved probe of the edge pass
+the points of its edge inside its certificate after it and before it, each way up to the
+first one outside (``cert_slack``, the moving obstacles at the certificate's reference
+positions, so exact for static scenes); their median and quartiles (``stride``: the
+probes at every ``advance_stride``-th point, as before the leaps).
 
 ``--perf-window``: the workload of ``--learning ... alone`` (N fresh edges, default 3 000)
 or of the plans (N plans, default 10, their checkers and planners made beforehand), with
@@ -273,6 +281,55 @@ def fixed_cost(scenario: str, calls: int = 20000, repeats: int = 5) -> None:
           f"us; the fused C call with its wrapper {best(fused):.1f} us")
 
 
+def certificate_reach(scenario: str, plans: int = 1) -> None:
+    """``--reach`` (see the module docstring)."""
+    from highfive.collision.cache import CERT_MARGIN
+    from highfive.robot.model import CONTINUOUS
+
+    reach = {1: [], -1: []}
+    inner = ckernels.edge_pass_fused
+
+    def recording(scene, A, B, *args, **kwargs):
+        got = inner(scene, A, B, *args, **kwargs)
+        if type(got) is int:
+            return got
+        r = got.result
+        for k, i in enumerate(r.probe):
+            if not r.proved[i]:
+                continue
+            # the probe's certificate as add_certificates makes it (cert_slack's columns)
+            D = r.env[k][None] - CERT_MARGIN
+            DM = r.moving[k][None] - CERT_MARGIN
+            cert = (r.points[i][None].copy(), D, r.self_[k][None] - CERT_MARGIN,
+                    np.array([min(D.min(), DM.min() if DM.size else np.inf)]),
+                    np.ascontiguousarray(DM), np.zeros((1, DM.shape[1], 3)))
+            for way in (1, -1):
+                n, j = 0, i + way
+                while 0 <= j < len(r.points) and r.edge_index[j] == r.edge_index[i]:
+                    slack = ckernels.cert_slack(r.points[j:j + 1].copy(), np.zeros(1, np.int64),
+                                                *cert, cert[5], scene.lever, scene.pair_w,
+                                                CONTINUOUS)
+                    if not slack[0] > 0:
+                        break
+                    n, j = n + 1, j + way
+                reach[way].append(n)
+        return got
+
+    ckernels.edge_pass_fused = recording
+    problem = load_problem(scenario, 0, "cached-free")
+    for s in range(plans):
+        planner = problem.planner(RRTStarOptions(time_limit_s=30.0, anytime=False),
+                                  checker=problem.new_checker("cached-free"))
+        planner.plan(problem.scenario.robot.start, problem.goals(0, np.random.default_rng(s), 6),
+                     np.random.default_rng(s), seed=s)
+    ckernels.edge_pass_fused = inner
+    for way, label in ((1, "after"), (-1, "before")):
+        v = np.array(reach[way])
+        print(f"{scenario}: {len(v)} proved probes, points their certificate covers {label} "
+              f"them: median {np.median(v):g}, quartiles {np.percentile(v, 25):g} and "
+              f"{np.percentile(v, 75):g}, mean {v.mean():.2f}")
+
+
 def perf_window(workload: str, scenario: str, count: int | None) -> None:
     """``--perf-window`` (see the module docstring)."""
     from highfive.bench.common import batches
@@ -325,6 +382,9 @@ def main(argv: list[str]) -> int:
         return 0
     if "stride" in argv[1:]:
         cached.CachedChecker.LEAP = False
+    if argv and argv[0] == "--reach":
+        certificate_reach(argv[1] if len(argv) > 1 and argv[1] != "stride" else "rooms")
+        return 0
     if argv and argv[0] in ("--learning", "--obstacle-only"):
         for owner, name, label in STEPS:
             _wrap(owner, name, label)
