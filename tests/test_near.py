@@ -1,8 +1,8 @@
 """The planner's compiled inner loops (highfive.planning._cnear) against the numpy code.
 
 Every function must give the numpy code's values bit for bit (the planner must grow the
-same tree): the squared metric against ``rrt_star._TreeMetric`` (both summation paths:
-the calibrated dgemv order and numpy's own ``@``), steering against ``space.clip(
+same tree): the squared metric against ``rrt_star._TreeMetric`` (on every kernel: AVX-512,
+AVX2, scalar; and whatever BLAS numpy runs on), steering against ``space.clip(
 space.interpolate(...))``, the near-set bookkeeping, the rewiring candidates and the
 edge arrays against the numpy expressions the planner used. Inputs are adversarial:
 wrapped angles at and beyond +-pi, exact ties, empty ranges, NaN, buffers that grow.
@@ -26,7 +26,6 @@ from highfive.space import ConfigurationSpace
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PI = np.pi
-ORDERS = sorted({cnear.ORDER_NUMPY, cnear.sum_order()})
 
 
 def make_space(weights=None) -> ConfigurationSpace:
@@ -57,16 +56,6 @@ def test_source_matches_the_build():
     assert_built_from(cnear, "_cnear.c", _c.SOURCE_SHA256)
 
 
-def test_calibration_picks_at_most_one_order():
-    order = cnear.sum_order()
-    assert order in (cnear.ORDER_NUMPY, cnear.ORDER_SKYLAKEX, cnear.ORDER_HASWELL)
-    both = cnear.calibrate(cnear.ORDER_SKYLAKEX) and cnear.calibrate(cnear.ORDER_HASWELL)
-    assert not both  # the two orders round differently: a probe tells them apart
-    if order != cnear.ORDER_NUMPY:
-        assert cnear.calibrate(order)
-    assert not cnear.calibrate(99)
-
-
 def test_wrapped_squares_are_numpy_elementwise():
     rng = np.random.default_rng(1)
     continuous = np.array([2, 6], dtype=np.int64)
@@ -85,13 +74,12 @@ def test_wrapped_squares_are_numpy_elementwise():
             assert bits(out) == bits(want)
 
 
-@pytest.mark.parametrize("order", ORDERS)
 @pytest.mark.parametrize("name", sorted(SPACES))
-def test_metric_is_the_numpy_metric_bit_for_bit(order, name):
+def test_metric_is_the_numpy_metric_bit_for_bit(name):
     """Same values as _TreeMetric.squared, through a history of growing/shrinking calls."""
     space = SPACES[name]
     rng = np.random.default_rng(2)
-    reference, compiled = _TreeMetric(space), cnear.CompiledMetric(space, order=order)
+    reference, compiled = _TreeMetric(space), cnear.CompiledMetric(space)
     sizes = [1, 2, 3, 4, 2, 5, 7, 8, 3, 13, 64, 1, 130, 2049, 4, 5003, 2, 3, 12001]
     for n in sizes:
         nodes = adversarial_nodes(rng, n, capacity=n + int(rng.integers(0, 9)))
@@ -99,14 +87,13 @@ def test_metric_is_the_numpy_metric_bit_for_bit(order, name):
                   np.array([0.5, 0.1, PI, 0, 0, 0, -PI])):
             want = reference.squared(nodes, q)
             got = compiled.squared(nodes, q)
-            assert bits(got) == bits(want), (n, order)
+            assert bits(got) == bits(want), n
 
 
-@pytest.mark.parametrize("order", ORDERS)
-def test_nearest_ties_nan_and_empty_ranges(order):
+def test_nearest_ties_nan_and_empty_ranges():
     space = SPACES["weighted"]
     rng = np.random.default_rng(3)
-    metric = cnear.CompiledMetric(space, order=order)
+    metric = cnear.CompiledMetric(space)
     for n in (1, 3, 4, 9, 31, 1000):
         nodes = np.asfortranarray(rng.uniform(-2, 2, (n, 7)))
         q = rng.uniform(-2, 2, 7)
@@ -301,12 +288,15 @@ def test_sq_dist_argument_checks():
     nodes, q, w2 = np.asfortranarray(np.ones((5, 7))), np.zeros(7), np.ones(7)
     continuous = np.array([2, 6], dtype=np.int64)
     out = np.empty(5)
-    order = cnear.ORDER_SKYLAKEX
-    if _c.HAVE_FMA:
-        with pytest.raises(ValueError):  # numpy's @ takes other paths below 4 rows
-            _c.sq_dist(nodes[:3], q, continuous, w2, order, 0, out[:3])
-        with pytest.raises(ValueError):
-            _c.sq_dist(nodes, q, continuous, w2, 7, 0, out)
+    assert _c.sq_dist(nodes[:0], q, continuous, w2, 0, out[:0]) == (-1, np.inf, np.inf)
+    with pytest.raises(TypeError):  # the old signature, with an order
+        _c.sq_dist(nodes, q, continuous, w2, 1, 0, out)
+    with pytest.raises(ValueError):
+        _c.sq_dist(nodes, q, continuous, w2, 0, out[:4])
+    with pytest.raises(ValueError):
+        _c.sq_dist(nodes, q, continuous, w2, -1, out)
+    with pytest.raises(IndexError):
+        _c.sq_dist(nodes, q, np.array([7], dtype=np.int64), w2, 0, out)
     with pytest.raises(IndexError):
         cnear.wrapped_squares(nodes, q, np.array([7], dtype=np.int64), np.empty((5, 7)))
     with pytest.raises(TypeError):
@@ -331,9 +321,35 @@ class FreeChecker:
         return np.ones(len(np.atleast_2d(A)), dtype=bool)
 
 
+class NumpyMetric(_TreeMetric):
+    """The numpy reference with the compiled metric's interface."""
+
+    def squared_argmin(self, nodes, q, start):
+        sq = self.squared(nodes, q)
+        rest = sq[start:]
+        i = int(np.argmin(rest)) if len(rest) else -1
+        v = float(rest[i]) if len(rest) else np.inf
+        return sq, i, v, float(sq[:start].min()) if start > 0 else np.inf
+
+
+def free_tree(space, rewire: str, metric=None) -> tuple:
+    """The tree of 1300 iterations against :class:`FreeChecker` (seed 7): its size, node,
+    parent and cost bits."""
+    planner = RRTStar(space, FreeChecker(space), options=RRTStarOptions(
+        max_iterations=1300, time_limit_s=600.0, rewire=rewire,
+        rewire_factor=3.0 if rewire == "k_nearest" else 10.0))
+    if metric is not None:
+        planner._metric = metric
+    goal = np.where(space.continuous, 0.0, space.upper)
+    planner.plan(np.zeros(7), goal[None], np.random.default_rng(7), seed=7)
+    tree = planner.last_tree
+    return tree.size, bits(tree.nodes), tree.parent.tobytes(), bits(tree.cost)
+
+
 @pytest.mark.parametrize("rewire", ["k_nearest", "radius"])
-def test_planner_grows_the_same_tree_with_either_sum(rewire, monkeypatch):
-    """Past the tree's (1024) and the near buffers' (64) initial capacities."""
+def test_planner_grows_the_same_tree_with_either_metric(rewire, monkeypatch):
+    """The compiled metric and its numpy reference grow the same tree, past the tree's
+    (1024) and the near buffers' (64) initial capacities."""
     space = SPACES["weighted"]
     capacities = []
     grow = _PlanRun._near_buffers
@@ -343,35 +359,39 @@ def test_planner_grows_the_same_tree_with_either_sum(rewire, monkeypatch):
         grow(self, capacity)
 
     monkeypatch.setattr(_PlanRun, "_near_buffers", recording)
-    trees = []
-    for order in (cnear.ORDER_NUMPY, cnear.sum_order()):
-        planner = RRTStar(space, FreeChecker(space), options=RRTStarOptions(
-            max_iterations=1300, time_limit_s=600.0, rewire=rewire,
-            rewire_factor=3.0 if rewire == "k_nearest" else 10.0))
-        planner._metric = cnear.CompiledMetric(space, order=order)
-        goal = np.where(space.continuous, 0.0, space.upper)
-        planner.plan(np.zeros(7), goal[None], np.random.default_rng(7), seed=7)
-        tree = planner.last_tree
-        trees.append((tree.size, bits(tree.nodes), tree.parent.tobytes(), bits(tree.cost)))
+    trees = [free_tree(space, rewire, metric)
+             for metric in (NumpyMetric(space), cnear.CompiledMetric(space))]
     assert trees[0][0] > 1024
     assert trees[0] == trees[1]
     assert max(capacities) > 64
 
 
-def test_planner_construction_calibrates_the_metric():
-    """A fresh process calibrates when it builds its first planner, not in its first plan
-    (whose time to first solution the planner benchmark reports)."""
-    code = ("import numpy as np\n"
-            "from highfive.planning import RRTStar, cnear\n"
-            "from highfive.space import ConfigurationSpace\n"
-            "space = ConfigurationSpace.for_workspace((-2.0, 2.0), (-2.0, 2.0))\n"
-            "class Free:\n    is_static = True\n    space = space\n"
-            "assert not cnear._order_cache\n"
-            "RRTStar(space, Free())\n"
-            "print(len(cnear._order_cache))\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=REPO_ROOT, timeout=60, check=True).stdout
-    assert out.strip() == "1"
+TREE_CODE = (
+    "import hashlib, sys\n"
+    "import numpy as np\n"
+    "sys.path.insert(0, 'tests')\n"
+    "from test_near import SPACES, free_tree\n"
+    "rng = np.random.default_rng(1)\n"
+    "a, w = np.asfortranarray(rng.uniform(0, 9, (999, 7))), rng.uniform(0.3, 3, 7)\n"
+    "print(hashlib.sha256(repr(free_tree(SPACES['weighted'], 'k_nearest')).encode())"
+    ".hexdigest(), hashlib.sha256((a @ w).tobytes()).hexdigest())\n")
+
+
+def test_the_tree_does_not_depend_on_the_blas_kernel():
+    """The same seed grows the same tree whatever BLAS kernel numpy's OpenBLAS runs
+    (``OPENBLAS_CORETYPE``): the metric's sum has one order of its own. Its matrix-vector
+    product, which the metric used to be, rounds differently under some of them (printed
+    second; on this project's machines Sandybridge's differs from the others')."""
+    out = {}
+    for core in ("", "Sandybridge", "Haswell"):
+        env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+        if core:
+            env["OPENBLAS_CORETYPE"] = core
+        run = subprocess.run([sys.executable, "-c", TREE_CODE], capture_output=True,
+                             text=True, cwd=REPO_ROOT, timeout=300, env=env)
+        assert run.returncode == 0, run.stderr
+        out[core] = run.stdout.split()
+    assert len({tree for tree, _ in out.values()}) == 1, out
 
 
 def test_missing_extension_says_how_to_build_it():
@@ -410,24 +430,28 @@ def test_shift_subtree_is_the_numpy_shift():
         cnear.shift_subtree([[1], [0]], 0, cost, time, 0.0, 0.0)
 
 
-def test_the_avx2_kernel_too():
-    """With AVX-512 switched off (HIGHFIVE_CNEAR_NO_AVX512), the AVX2 kernel: same bits."""
+@pytest.mark.parametrize("narrower", ["HIGHFIVE_CNEAR_NO_AVX512", "HIGHFIVE_CNEAR_NO_AVX2"])
+def test_the_narrower_kernels_too(narrower):
+    """With AVX-512 (or AVX2 as well) switched off, the AVX2 (or the scalar) kernel: the
+    same bits as the numpy reference."""
     code = ("import numpy as np\n"
-            "from highfive.planning import cnear, _cnear\n"
+            "from highfive.planning import cnear\n"
             "from highfive.planning.rrt_star import _TreeMetric\n"
             "from highfive.space import ConfigurationSpace\n"
-            "assert not _cnear.HAVE_AVX512\n"
+            f"assert not cnear.HAVE_AVX512 and cnear.HAVE_AVX2 != {narrower.endswith('AVX2')}"
+            " or not cnear.HAVE_AVX2\n"
             "space = ConfigurationSpace.for_workspace((-3, 3), (-2, 2),\n"
             "    weights=np.array([1, 2, 0.5, 1, 1.3, 3, 0.7]))\n"
             "rng = np.random.default_rng(9)\n"
             "ref, new = _TreeMetric(space), cnear.CompiledMetric(space)\n"
-            "for n in (4, 5, 11, 17, 999, 5003):\n"
+            "for n in (0, 1, 3, 4, 5, 11, 17, 999, 5003):\n"
             "    nodes = np.asfortranarray(rng.uniform(-7, 7, (n, 7)))\n"
+            "    nodes[: n // 3, 2] = rng.choice([np.pi, -np.pi, 3 * np.pi], n // 3)\n"
             "    q = rng.uniform(-4, 4, 7)\n"
             "    assert ref.squared(nodes, q).tobytes() == new.squared(nodes, q).tobytes()\n"
-            "print(cnear.sum_order())\n")
-    env = {**os.environ, "HIGHFIVE_CNEAR_NO_AVX512": "1"}
+            "print('ok')\n")
+    env = {**os.environ, narrower: "1"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=REPO_ROOT, timeout=120, env=env)
     assert out.returncode == 0, out.stderr
-    assert int(out.stdout) == cnear.sum_order()
+    assert out.stdout.strip() == "ok"

@@ -6,9 +6,8 @@
  *   wrapped_squares  (node - q)^2 per coordinate, the continuous joints wrapped, into a
  *                    caller's (n, d) buffer: the elementwise half of the planner's metric
  *                    (rrt_star._TreeMetric.squared) with numpy's operations.
- *   sq_dist          the whole squared metric (n,) plus the argmin over out[start:], with
- *                    the weighted sum done in the order of OpenBLAS's dgemv_n kernels
- *                    (SkylakeX or Haswell, see "The sum" below).
+ *   sq_dist          the whole squared metric (n,) plus the argmin over out[start:], the
+ *                    weighted sum in one fixed order (see "The sum" below).
  *   steer            space.clip(space.interpolate(a, b, s)) for one configuration.
  *   near_prepare     the near set's distances, costs, cost through each node, its stable
  *                    order by that cost and the positions of the first checker call.
@@ -29,29 +28,19 @@
  *     "a < b ? a : b" and a NaN passed through;
  *   - np.sqrt and IEEE sqrt are both correctly rounded; one add is one add.
  *
- * The sum. ``diff @ w2`` on the planner's column-major (n, 7) buffer is a BLAS dgemv
- * ("N", column-major). Its rounding depends on the BLAS kernel: OpenBLAS's dgemv_n
- * (kernel/x86_64/dgemv_n_4.c) adds the columns in blocks of 4, then 2, then 1, each block
- * summed by a microkernel and added to y (y starts at 0, alpha = 1); the last n % 4 rows
- * are summed one column after the other by plain C. The SkylakeX
- * microkernel (dgemv_n_microk_skylakex-4.c, vector C that gcc contracts) sums a block as
- * fma(a3, x3, fma(a2, x2, fma(a0, x0, a1 * x1))); the Haswell one (inline assembly)
- * as fma(a2, x2, a0 * x0) + fma(a3, x3, a1 * x1); the 2-block as fma(a4, x4, a5 * x5)
- * (SkylakeX) or a4 * x4 + a5 * x5 (Haswell); the single column as y + a6 * x6; the
- * tail rows as t = fma(a_k, x_k, t) (SkylakeX build) or t = t + a_k * x_k (Haswell
- * build), k = 0, 1, ..., from t = 0 (both found by calibration, below). sq_dist
- * reproduces one of the two orders. Which one numpy's BLAS uses on this machine (if
- * either) is not known at build time, so highfive/planning/cnear.py calibrates once per
- * process: it compares sq_dist with numpy's ``@`` on random buffers of many shapes and
- * uses sq_dist only when one order matches every row bit for bit (on CPUs with AVX-512F
- * eight rows at a time, otherwise four, the same operations per row); otherwise it keeps
- * numpy's ``@`` on wrapped_squares' buffer (the same BLAS call as before, so the same
- * bits whatever the BLAS). The fused multiply-adds are the hardware's (functions
- * compiled for AVX2 + FMA, called only when the CPU has them).
+ * The sum. The metric's weighted sum of the squares is defined in one order, the same on
+ * every machine: y = s_0 w_0, then y = y + s_k w_k for k = 1 .. d-1, each product and
+ * each sum rounded (no fused multiply-add; rrt_star._TreeMetric.squared does the same
+ * operations with numpy's elementwise multiply and add). It used to be numpy's ``diff @
+ * w2``, a BLAS dgemv whose rounding depends on the BLAS kernel the CPU selects (fused
+ * multiply-adds on some CPUs, not on others), so the same seed grew trees that differed
+ * in their last bits from one machine to the next (and, through them, the certificates
+ * learned). The AVX2 and AVX-512 kernels below do the operations of the scalar code
+ * lane by lane, so every path gives the same bits (``HIGHFIVE_CNEAR_NO_AVX512=1`` and
+ * ``HIGHFIVE_CNEAR_NO_AVX2=1`` in the environment force the narrower kernels, for tests).
  *
- * Built with -O3 -std=c99 -ffp-contract=off (no contraction but the explicit fma
- * calls), without -ffast-math (refused below): reassociation or contraction would change
- * the bits.
+ * Built with -O3 -std=c99 -ffp-contract=off (no contraction), without -ffast-math
+ * (refused below): reassociation or contraction would change the bits.
  */
 
 #define PY_SSIZE_T_CLEAN
@@ -194,25 +183,22 @@ static inline Py_ssize_t hf_argmin(const double *y, Py_ssize_t n)
     return best;
 }
 
-#define HF_ORDER_SKYLAKEX 1
-#define HF_ORDER_HASWELL 2
 #define HF_CHUNK 256
 
 #if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
 #define HF_X86 1
-#define HF_FMA_TARGET __attribute__((target("avx2,fma")))
+#define HF_AVX2_TARGET __attribute__((target("avx2")))
+#define HF_AVX512_TARGET __attribute__((target("avx512f,avx2")))
 #else
 #define HF_X86 0
-#define HF_FMA_TARGET
+#define HF_AVX2_TARGET
 #endif
 
-/* The squares of rows [i0, i0 + m) into s (column-major, leading dimension ld). In this
- * AVX2 + FMA build, rint is the hardware's round instruction in the current mode
- * (nearest, ties to even): the same result as hf_rint. */
-HF_FMA_TARGET static void hf_squares_block(const char *base, Py_ssize_t s0, Py_ssize_t s1,
-                                           Py_ssize_t i0, Py_ssize_t m, int d,
-                                           const double *q, const int *wrap, double *s,
-                                           Py_ssize_t ld)
+/* The squares of rows [i0, i0 + m) into s (column-major, leading dimension ld). rint is
+ * the current rounding mode's (nearest, ties to even): the same result as hf_rint. */
+static void hf_squares_block(const char *base, Py_ssize_t s0, Py_ssize_t s1, Py_ssize_t i0,
+                             Py_ssize_t m, int d, const double *q, const int *wrap,
+                             double *s, Py_ssize_t ld)
 {
     const double inv = 1.0 / HF_TWO_PI;
     for (int j = 0; j < d; j++) {
@@ -241,82 +227,41 @@ HF_FMA_TARGET static void hf_squares_block(const char *base, Py_ssize_t s0, Py_s
     }
 }
 
-/* y[i] for rows [0, m) of the squares s (leading dimension ld), in dgemv_n's order;
- * rows at and after `tail` are dgemv_n's last n % 4 rows. */
-HF_FMA_TARGET static void hf_weighted_sum(const double *restrict s, Py_ssize_t ld,
-                                          Py_ssize_t m, Py_ssize_t tail, int d,
-                                          const double *w, int order, double *restrict y)
+/* y[i] for rows [0, m) of the squares s (leading dimension ld): the metric's sum, in
+ * its one order, s_0 w_0 + s_1 w_1 + ... + s_{d-1} w_{d-1} from the left, a rounded
+ * product and a rounded sum each (no fused multiply-add). */
+static void hf_weighted_sum(const double *restrict s, Py_ssize_t ld, Py_ssize_t m, int d,
+                            const double *w, double *restrict y)
 {
-    Py_ssize_t body = tail < m ? tail : m;
-    if (body < 0)
-        body = 0;
-    for (Py_ssize_t i = 0; i < body; i++)
-        y[i] = 0.0;
-    int j = 0;
-    for (; j + 4 <= d; j += 4) {
-        const double *a0 = s + j * ld, *a1 = a0 + ld, *a2 = a1 + ld, *a3 = a2 + ld;
-        double x0 = w[j], x1 = w[j + 1], x2 = w[j + 2], x3 = w[j + 3];
-        if (order == HF_ORDER_SKYLAKEX)
-            for (Py_ssize_t i = 0; i < body; i++) {
-                double t = fma(a0[i], x0, a1[i] * x1);
-                t = fma(a2[i], x2, t);
-                t = fma(a3[i], x3, t);
-                y[i] = y[i] + t;
-            }
-        else
-            for (Py_ssize_t i = 0; i < body; i++) {
-                double t4 = fma(a2[i], x2, a0[i] * x0);
-                double t5 = fma(a3[i], x3, a1[i] * x1);
-                y[i] = y[i] + (t4 + t5);
-            }
-    }
-    if (d - j >= 2) {
-        const double *a0 = s + j * ld, *a1 = a0 + ld;
-        double x0 = w[j], x1 = w[j + 1];
-        if (order == HF_ORDER_SKYLAKEX)
-            for (Py_ssize_t i = 0; i < body; i++)
-                y[i] = y[i] + fma(a0[i], x0, a1[i] * x1);
-        else
-            for (Py_ssize_t i = 0; i < body; i++)
-                y[i] = y[i] + (a0[i] * x0 + a1[i] * x1);
-        j += 2;
-    }
-    if (d - j == 1) {
-        const double *a0 = s + j * ld;
-        double x0 = w[j];
-        for (Py_ssize_t i = 0; i < body; i++)
-            y[i] = y[i] + a0[i] * x0;
-    }
-    for (Py_ssize_t i = body; i < m; i++) { /* dgemv_n's scalar tail */
-        double t = 0.0;
-        if (order == HF_ORDER_SKYLAKEX) /* compiled with FMA contraction */
-            for (int k = 0; k < d; k++)
-                t = fma(s[i + k * ld], w[k], t);
-        else /* compiled without */
-            for (int k = 0; k < d; k++)
-                t = t + s[i + k * ld] * w[k];
-        y[i] = 0.0 + t;
+    const double w0 = w[0];
+    for (Py_ssize_t i = 0; i < m; i++)
+        y[i] = s[i] * w0;
+    for (int k = 1; k < d; k++) {
+        const double *a = s + k * ld;
+        const double wk = w[k];
+        for (Py_ssize_t i = 0; i < m; i++)
+            y[i] = y[i] + a[i] * wk;
     }
 }
 
+static int have_avx2;   /* hf_sq_dist7 and hf_argmin4 */
 static int have_avx512; /* AVX-512F too: hf_sq_dist7_512 */
 
-static int hf_have_avx512(void)
+static int hf_have_avx2(void)
 {
 #if HF_X86
     __builtin_cpu_init();
-    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx2")
-           && __builtin_cpu_supports("fma");
+    return __builtin_cpu_supports("avx2");
 #else
     return 0;
 #endif
 }
 
-static int hf_have_fma(void)
+static int hf_have_avx512(void)
 {
 #if HF_X86
     __builtin_cpu_init();
-    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx2");
 #else
     return 0;
 #endif
@@ -324,7 +269,7 @@ static int hf_have_fma(void)
 
 #if HF_X86
 /* (x - q)^2 of four rows, wrapped as hf_sq (round: the current mode, nearest even) */
-HF_FMA_TARGET static inline __m256d hf_sq4(const double *c, __m256d q, int wrap)
+HF_AVX2_TARGET static inline __m256d hf_sq4(const double *c, __m256d q, int wrap)
 {
     __m256d x = _mm256_sub_pd(_mm256_loadu_pd(c), q);
     if (wrap) {
@@ -338,9 +283,9 @@ HF_FMA_TARGET static inline __m256d hf_sq4(const double *c, __m256d q, int wrap)
 
 /* hf_sq_dist for d = 7 on column-major rows (unit row stride): the squares and the sum
  * of four rows at a time in registers, hf_weighted_sum's operations lane by lane. */
-HF_FMA_TARGET static void hf_sq_dist7(const double *base, Py_ssize_t ld, Py_ssize_t n,
-                                      const double *qv, const int *wrap_in, const double *w,
-                                      int order, double *y)
+HF_AVX2_TARGET static void hf_sq_dist7(const double *base, Py_ssize_t ld, Py_ssize_t n,
+                                       const double *qv, const int *wrap_in, const double *w,
+                                       double *y)
 {
     const double *c0 = base, *c1 = c0 + ld, *c2 = c1 + ld, *c3 = c2 + ld, *c4 = c3 + ld,
                  *c5 = c4 + ld, *c6 = c5 + ld;
@@ -351,79 +296,44 @@ HF_FMA_TARGET static void hf_sq_dist7(const double *base, Py_ssize_t ld, Py_ssiz
     __m256d x0 = _mm256_set1_pd(w[0]), x1 = _mm256_set1_pd(w[1]), x2 = _mm256_set1_pd(w[2]),
             x3 = _mm256_set1_pd(w[3]), x4 = _mm256_set1_pd(w[4]), x5 = _mm256_set1_pd(w[5]),
             x6 = _mm256_set1_pd(w[6]);
-    const __m256d zero = _mm256_setzero_pd();
     Py_ssize_t body = n - (n & 3), i = 0;
     /* a local copy: the stores to y cannot alias it, so it stays out of the loop */
     const int wrap[7] = {wrap_in[0], wrap_in[1], wrap_in[2], wrap_in[3], wrap_in[4],
                          wrap_in[5], wrap_in[6]};
     /* one group of four rows at r (two groups per loop turn: independent chains) */
-#define HF_SKX4(r, out)                                                                   \
+#define HF_SUM4(r, out)                                                                   \
     do {                                                                                  \
-        __m256d s0 = hf_sq4(c0 + (r), q0, wrap[0]), s1 = hf_sq4(c1 + (r), q1, wrap[1]);   \
-        __m256d s2 = hf_sq4(c2 + (r), q2, wrap[2]), s3 = hf_sq4(c3 + (r), q3, wrap[3]);   \
-        __m256d t = _mm256_fmadd_pd(s0, x0, _mm256_mul_pd(s1, x1));                       \
-        t = _mm256_fmadd_pd(s2, x2, t);                                                   \
-        t = _mm256_fmadd_pd(s3, x3, t);                                                   \
-        __m256d acc = _mm256_add_pd(zero, t);                                             \
-        __m256d s4 = hf_sq4(c4 + (r), q4, wrap[4]), s5 = hf_sq4(c5 + (r), q5, wrap[5]);   \
-        acc = _mm256_add_pd(acc, _mm256_fmadd_pd(s4, x4, _mm256_mul_pd(s5, x5)));         \
-        __m256d s6 = hf_sq4(c6 + (r), q6, wrap[6]);                                       \
-        out = _mm256_add_pd(acc, _mm256_mul_pd(s6, x6));                                  \
+        __m256d t = _mm256_mul_pd(hf_sq4(c0 + (r), q0, wrap[0]), x0);                     \
+        t = _mm256_add_pd(t, _mm256_mul_pd(hf_sq4(c1 + (r), q1, wrap[1]), x1));           \
+        t = _mm256_add_pd(t, _mm256_mul_pd(hf_sq4(c2 + (r), q2, wrap[2]), x2));           \
+        t = _mm256_add_pd(t, _mm256_mul_pd(hf_sq4(c3 + (r), q3, wrap[3]), x3));           \
+        t = _mm256_add_pd(t, _mm256_mul_pd(hf_sq4(c4 + (r), q4, wrap[4]), x4));           \
+        t = _mm256_add_pd(t, _mm256_mul_pd(hf_sq4(c5 + (r), q5, wrap[5]), x5));           \
+        out = _mm256_add_pd(t, _mm256_mul_pd(hf_sq4(c6 + (r), q6, wrap[6]), x6));         \
     } while (0)
-#define HF_HSW4(r, out)                                                                   \
-    do {                                                                                  \
-        __m256d s0 = hf_sq4(c0 + (r), q0, wrap[0]), s1 = hf_sq4(c1 + (r), q1, wrap[1]);   \
-        __m256d s2 = hf_sq4(c2 + (r), q2, wrap[2]), s3 = hf_sq4(c3 + (r), q3, wrap[3]);   \
-        __m256d t4 = _mm256_fmadd_pd(s2, x2, _mm256_mul_pd(s0, x0));                      \
-        __m256d t5 = _mm256_fmadd_pd(s3, x3, _mm256_mul_pd(s1, x1));                      \
-        __m256d acc = _mm256_add_pd(zero, _mm256_add_pd(t4, t5));                         \
-        __m256d s4 = hf_sq4(c4 + (r), q4, wrap[4]), s5 = hf_sq4(c5 + (r), q5, wrap[5]);   \
-        acc = _mm256_add_pd(acc, _mm256_add_pd(_mm256_mul_pd(s4, x4),                     \
-                                               _mm256_mul_pd(s5, x5)));                   \
-        __m256d s6 = hf_sq4(c6 + (r), q6, wrap[6]);                                       \
-        out = _mm256_add_pd(acc, _mm256_mul_pd(s6, x6));                                  \
-    } while (0)
-    if (order == HF_ORDER_SKYLAKEX) {
-        for (; i + 8 <= body; i += 8) {
-            __m256d ya, yb;
-            HF_SKX4(i, ya);
-            HF_SKX4(i + 4, yb);
-            _mm256_storeu_pd(y + i, ya);
-            _mm256_storeu_pd(y + i + 4, yb);
-        }
-        for (; i < body; i += 4) {
-            __m256d ya;
-            HF_SKX4(i, ya);
-            _mm256_storeu_pd(y + i, ya);
-        }
-    } else {
-        for (; i + 8 <= body; i += 8) {
-            __m256d ya, yb;
-            HF_HSW4(i, ya);
-            HF_HSW4(i + 4, yb);
-            _mm256_storeu_pd(y + i, ya);
-            _mm256_storeu_pd(y + i + 4, yb);
-        }
-        for (; i < body; i += 4) {
-            __m256d ya;
-            HF_HSW4(i, ya);
-            _mm256_storeu_pd(y + i, ya);
-        }
+    for (; i + 8 <= body; i += 8) {
+        __m256d ya, yb;
+        HF_SUM4(i, ya);
+        HF_SUM4(i + 4, yb);
+        _mm256_storeu_pd(y + i, ya);
+        _mm256_storeu_pd(y + i + 4, yb);
     }
-#undef HF_SKX4
-#undef HF_HSW4
-    for (; i < n; i++) { /* dgemv_n's scalar tail */
-        const double *row[7] = {c0, c1, c2, c3, c4, c5, c6};
-        double t = 0.0;
-        for (int k = 0; k < 7; k++) {
-            double sk = hf_sq(row[k][i], qv[k], wrap[k]);
-            t = order == HF_ORDER_SKYLAKEX ? fma(sk, w[k], t) : t + sk * w[k];
-        }
-        y[i] = 0.0 + t;
+    for (; i < body; i += 4) {
+        __m256d ya;
+        HF_SUM4(i, ya);
+        _mm256_storeu_pd(y + i, ya);
+    }
+#undef HF_SUM4
+    for (; i < n; i++) { /* the last n % 4 rows, one by one: the same operations */
+        double t = hf_sq(c0[i], qv[0], wrap[0]) * w[0];
+        t = t + hf_sq(c1[i], qv[1], wrap[1]) * w[1];
+        t = t + hf_sq(c2[i], qv[2], wrap[2]) * w[2];
+        t = t + hf_sq(c3[i], qv[3], wrap[3]) * w[3];
+        t = t + hf_sq(c4[i], qv[4], wrap[4]) * w[4];
+        t = t + hf_sq(c5[i], qv[5], wrap[5]) * w[5];
+        y[i] = t + hf_sq(c6[i], qv[6], wrap[6]) * w[6];
     }
 }
-
-#define HF_AVX512_TARGET __attribute__((target("avx512f,avx2,fma")))
 
 /* hf_sq4 on eight rows (AVX-512): the same operations lane by lane */
 HF_AVX512_TARGET static inline __m512d hf_sq8(const double *c, __m512d q, int wrap)
@@ -439,11 +349,10 @@ HF_AVX512_TARGET static inline __m512d hf_sq8(const double *c, __m512d q, int wr
 }
 
 /* hf_sq_dist7 with eight rows per step (CPUs with AVX-512F): every row's value is
- * computed by the same operations as hf_sq_dist7's, so the results are the same bits
- * (the calibration, which runs this code, checks them against numpy too). */
+ * computed by the same operations as hf_sq_dist7's, so the results are the same bits. */
 HF_AVX512_TARGET static void hf_sq_dist7_512(const double *base, Py_ssize_t ld, Py_ssize_t n,
                                              const double *qv, const int *wrap_in,
-                                             const double *w, int order, double *y)
+                                             const double *w, double *y)
 {
     const double *c0 = base, *c1 = c0 + ld, *c2 = c1 + ld, *c3 = c2 + ld, *c4 = c3 + ld,
                  *c5 = c4 + ld, *c6 = c5 + ld;
@@ -456,43 +365,24 @@ HF_AVX512_TARGET static void hf_sq_dist7_512(const double *base, Py_ssize_t ld, 
     __m512d x0 = _mm512_set1_pd(w[0]), x1 = _mm512_set1_pd(w[1]), x2 = _mm512_set1_pd(w[2]),
             x3 = _mm512_set1_pd(w[3]), x4 = _mm512_set1_pd(w[4]), x5 = _mm512_set1_pd(w[5]),
             x6 = _mm512_set1_pd(w[6]);
-    const __m512d zero = _mm512_setzero_pd();
-    Py_ssize_t body8 = (n - (n & 3)) & ~(Py_ssize_t)7, i = 0;
-    if (order == HF_ORDER_SKYLAKEX)
-        for (; i < body8; i += 8) {
-            __m512d s0 = hf_sq8(c0 + i, q0, wrap[0]), s1 = hf_sq8(c1 + i, q1, wrap[1]);
-            __m512d s2 = hf_sq8(c2 + i, q2, wrap[2]), s3 = hf_sq8(c3 + i, q3, wrap[3]);
-            __m512d t = _mm512_fmadd_pd(s0, x0, _mm512_mul_pd(s1, x1));
-            t = _mm512_fmadd_pd(s2, x2, t);
-            t = _mm512_fmadd_pd(s3, x3, t);
-            __m512d acc = _mm512_add_pd(zero, t);
-            __m512d s4 = hf_sq8(c4 + i, q4, wrap[4]), s5 = hf_sq8(c5 + i, q5, wrap[5]);
-            acc = _mm512_add_pd(acc, _mm512_fmadd_pd(s4, x4, _mm512_mul_pd(s5, x5)));
-            __m512d s6 = hf_sq8(c6 + i, q6, wrap[6]);
-            _mm512_storeu_pd(y + i, _mm512_add_pd(acc, _mm512_mul_pd(s6, x6)));
-        }
-    else
-        for (; i < body8; i += 8) {
-            __m512d s0 = hf_sq8(c0 + i, q0, wrap[0]), s1 = hf_sq8(c1 + i, q1, wrap[1]);
-            __m512d s2 = hf_sq8(c2 + i, q2, wrap[2]), s3 = hf_sq8(c3 + i, q3, wrap[3]);
-            __m512d t4 = _mm512_fmadd_pd(s2, x2, _mm512_mul_pd(s0, x0));
-            __m512d t5 = _mm512_fmadd_pd(s3, x3, _mm512_mul_pd(s1, x1));
-            __m512d acc = _mm512_add_pd(zero, _mm512_add_pd(t4, t5));
-            __m512d s4 = hf_sq8(c4 + i, q4, wrap[4]), s5 = hf_sq8(c5 + i, q5, wrap[5]);
-            acc = _mm512_add_pd(acc, _mm512_add_pd(_mm512_mul_pd(s4, x4),
-                                                   _mm512_mul_pd(s5, x5)));
-            __m512d s6 = hf_sq8(c6 + i, q6, wrap[6]);
-            _mm512_storeu_pd(y + i, _mm512_add_pd(acc, _mm512_mul_pd(s6, x6)));
-        }
-    if (i < n) { /* the rest (at most 7 body rows, then dgemv_n's tail): the AVX2 kernel */
-        const double *shifted = base + i;
-        hf_sq_dist7(shifted, ld, n - i, qv, wrap_in, w, order, y + i);
+    Py_ssize_t body8 = n & ~(Py_ssize_t)7, i = 0;
+    for (; i < body8; i += 8) {
+        __m512d t = _mm512_mul_pd(hf_sq8(c0 + i, q0, wrap[0]), x0);
+        t = _mm512_add_pd(t, _mm512_mul_pd(hf_sq8(c1 + i, q1, wrap[1]), x1));
+        t = _mm512_add_pd(t, _mm512_mul_pd(hf_sq8(c2 + i, q2, wrap[2]), x2));
+        t = _mm512_add_pd(t, _mm512_mul_pd(hf_sq8(c3 + i, q3, wrap[3]), x3));
+        t = _mm512_add_pd(t, _mm512_mul_pd(hf_sq8(c4 + i, q4, wrap[4]), x4));
+        t = _mm512_add_pd(t, _mm512_mul_pd(hf_sq8(c5 + i, q5, wrap[5]), x5));
+        _mm512_storeu_pd(y + i, _mm512_add_pd(t, _mm512_mul_pd(hf_sq8(c6 + i, q6, wrap[6]),
+                                                               x6)));
     }
+    if (i < n) /* the rest (at most 7 rows): the AVX2 kernel */
+        hf_sq_dist7(base + i, ld, n - i, qv, wrap_in, w, y + i);
 }
 
 /* np.argmin of y[0:n] (n >= 1): per lane the first strict minimum, then the smallest
  * index among the lanes holding the minimum; with a NaN anywhere, the scalar scan. */
-HF_FMA_TARGET static Py_ssize_t hf_argmin4(const double *y, Py_ssize_t n)
+HF_AVX2_TARGET static Py_ssize_t hf_argmin4(const double *y, Py_ssize_t n)
 {
     if (n < 16)
         return hf_argmin(y, n);
@@ -542,11 +432,28 @@ HF_FMA_TARGET static Py_ssize_t hf_argmin4(const double *y, Py_ssize_t n)
 }
 #endif
 
-/* The squared metric of n rows into y, in the given order (n >= 4, d <= HF_MAXDIM);
- * returns -1 when out of memory. */
+/* The squared metric of n rows into y (d <= HF_MAXDIM, n >= 0), in its one order (see
+ * hf_weighted_sum); returns -1 when out of memory. */
 static int hf_sq_dist(const char *base, Py_ssize_t s0, Py_ssize_t s1, Py_ssize_t n, int d,
-                      const double *q, const int *wrap, const double *w, int order, double *y)
+                      const double *q, const int *wrap, const double *w, double *y)
 {
+    if (n == 0 || d == 0) {
+        for (Py_ssize_t i = 0; i < n; i++)
+            y[i] = 0.0;
+        return 0;
+    }
+#if HF_X86
+    if (have_avx2 && d == 7 && s0 == (Py_ssize_t)sizeof(double)
+        && s1 % (Py_ssize_t)sizeof(double) == 0) {
+        if (have_avx512)
+            hf_sq_dist7_512((const double *)base, s1 / (Py_ssize_t)sizeof(double), n, q, wrap,
+                            w, y);
+        else
+            hf_sq_dist7((const double *)base, s1 / (Py_ssize_t)sizeof(double), n, q, wrap, w,
+                        y);
+        return 0;
+    }
+#endif
     double s[HF_CHUNK * 8];
     double *scratch = s;
     double *heap = NULL;
@@ -556,22 +463,10 @@ static int hf_sq_dist(const char *base, Py_ssize_t s0, Py_ssize_t s1, Py_ssize_t
             return -1;
         scratch = heap;
     }
-#if HF_X86
-    if (d == 7 && s0 == (Py_ssize_t)sizeof(double) && s1 % (Py_ssize_t)sizeof(double) == 0) {
-        if (have_avx512)
-            hf_sq_dist7_512((const double *)base, s1 / (Py_ssize_t)sizeof(double), n, q, wrap,
-                            w, order, y);
-        else
-            hf_sq_dist7((const double *)base, s1 / (Py_ssize_t)sizeof(double), n, q, wrap, w,
-                        order, y);
-        return 0;
-    }
-#endif
-    Py_ssize_t tail = n - (n & 3);
     for (Py_ssize_t i0 = 0; i0 < n; i0 += HF_CHUNK) {
         Py_ssize_t m = n - i0 < HF_CHUNK ? n - i0 : HF_CHUNK;
         hf_squares_block(base, s0, s1, i0, m, d, q, wrap, scratch, HF_CHUNK);
-        hf_weighted_sum(scratch, HF_CHUNK, m, tail - i0, d, w, order, y + i0);
+        hf_weighted_sum(scratch, HF_CHUNK, m, d, w, y + i0);
     }
     PyMem_RawFree(heap);
     return 0;
@@ -720,8 +615,6 @@ static int wrap_flags(const Bufs *B, int ic, int d, int *wrap)
     return 0;
 }
 
-static int have_fma;
-
 /* a tuple of k new references (stolen); NULL (and the references dropped) if any is NULL */
 static PyObject *hf_tuple(Py_ssize_t k, PyObject **items)
 {
@@ -776,7 +669,7 @@ fail:
     return NULL;
 }
 
-/* sq_dist(nodes (n, d), q (d,), continuous (c,), w2 (d,), order, start, out (n,))
+/* sq_dist(nodes (n, d), q (d,), continuous (c,), w2 (d,), start, out (n,))
  *   -> (argmin over out[start:] counted from start, its value, min of out[:start]); the
  *   argmin is -1 and the values inf where their range is empty */
 static PyObject *py_sq_dist(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
@@ -785,30 +678,21 @@ static PyObject *py_sq_dist(PyObject *self, PyObject *const *args, Py_ssize_t na
     B.fn = "sq_dist";
     B.n = 0;
     int in, iq, ic, iw, io, wrap[HF_MAXDIM];
-    if (nargs_is(B.fn, nargs, 7) < 0)
+    if (nargs_is(B.fn, nargs, 6) < 0)
         return NULL;
     TAKE(in, 0, "nodes", 'd', 2, 0, 1);
     TAKE(iq, 1, "q", 'd', 1, 0, 0);
     TAKE(ic, 2, "continuous", 'q', 1, 0, 0);
     TAKE(iw, 3, "w2", 'd', 1, 0, 0);
-    long order = PyLong_AsLong(args[4]);
-    Py_ssize_t start = PyLong_AsSsize_t(args[5]);
+    Py_ssize_t start = PyLong_AsSsize_t(args[4]);
     if (PyErr_Occurred())
         goto fail;
-    TAKE(io, 6, "out", 'd', 1, 1, 0);
+    TAKE(io, 5, "out", 'd', 1, 1, 0);
     Py_ssize_t n = len0(&B, in);
     int d = (int)B.v[in].shape[1];
     if (d > HF_MAXDIM || len0(&B, iq) != d || len0(&B, iw) != d || len0(&B, io) != n)
         FAIL(PyExc_ValueError, "sq_dist(): shapes nodes (n, d), q (d,), w2 (d,), out (n,)"
                                " with d <= %d", HF_MAXDIM);
-    if (order != HF_ORDER_SKYLAKEX && order != HF_ORDER_HASWELL)
-        FAIL(PyExc_ValueError, "sq_dist(): order must be %d or %d", HF_ORDER_SKYLAKEX,
-             HF_ORDER_HASWELL);
-    if (!have_fma)
-        FAIL(PyExc_RuntimeError, "sq_dist(): this CPU has no AVX2 + FMA");
-    if (n < 4)
-        FAIL(PyExc_ValueError, "sq_dist(): needs n >= 4 rows (numpy's @ takes other paths"
-                               " below)");
     if (start < 0)
         FAIL(PyExc_ValueError, "sq_dist(): start must be >= 0");
     if (wrap_flags(&B, ic, d, wrap) < 0)
@@ -817,14 +701,19 @@ static PyObject *py_sq_dist(PyObject *self, PyObject *const *args, Py_ssize_t na
         double *y = (double *)data(&B, io);
         if (hf_sq_dist((const char *)data(&B, in), stride(&B, in, 0), stride(&B, in, 1), n,
                        d, (const double *)data(&B, iq), wrap, (const double *)data(&B, iw),
-                       (int)order, y) < 0) {
+                       y) < 0) {
             PyErr_NoMemory();
             goto fail;
         }
         Py_ssize_t best = -1;
         double v = INFINITY, head = INFINITY;
         if (start < n) {
-            best = hf_argmin4(y + start, n - start);
+#if HF_X86
+            best = have_avx2 ? hf_argmin4(y + start, n - start)
+                             : hf_argmin(y + start, n - start);
+#else
+            best = hf_argmin(y + start, n - start);
+#endif
             v = y[start + best];
         }
         for (Py_ssize_t i = 0; i < start && i < n; i++) { /* np.min: NaN propagates */
@@ -1211,8 +1100,8 @@ static PyMethodDef methods[] = {
      "wrapped_squares(nodes, q, continuous, out): out = (nodes - q)**2, continuous columns "
      "wrapped as the planner's metric does"},
     {"sq_dist", (PyCFunction)(void (*)(void))py_sq_dist, METH_FASTCALL,
-     "sq_dist(nodes, q, continuous, w2, order, start, out) -> (argmin and min of "
-     "out[start:], min of out[:start]): the squared metric in a dgemv_n summation order"},
+     "sq_dist(nodes, q, continuous, w2, start, out) -> (argmin and min of "
+     "out[start:], min of out[:start]): the squared metric, in its one summation order"},
     {"duration", (PyCFunction)(void (*)(void))py_duration, METH_FASTCALL,
      "duration(a, b, vmax, continuous) -> segment_durations(space, a, b, vmax)[0]"},
     {"steer", (PyCFunction)(void (*)(void))py_steer, METH_FASTCALL,
@@ -1238,16 +1127,14 @@ static struct PyModuleDef moduledef = {
 PyMODINIT_FUNC PyInit__cnear(void)
 {
     import_array(); /* numpy's C API (take's arrays), or NULL with numpy's error */
-    have_fma = hf_have_fma();
-    have_avx512 = have_fma && hf_have_avx512() && !getenv("HIGHFIVE_CNEAR_NO_AVX512");
+    have_avx2 = hf_have_avx2() && !getenv("HIGHFIVE_CNEAR_NO_AVX2");
+    have_avx512 = have_avx2 && hf_have_avx512() && !getenv("HIGHFIVE_CNEAR_NO_AVX512");
     PyObject *m = PyModule_Create(&moduledef);
     if (!m)
         return NULL;
     if (PyModule_AddStringConstant(m, "SOURCE_SHA256", HF_SOURCE_SHA256) < 0
-        || PyModule_AddIntConstant(m, "HAVE_FMA", have_fma) < 0
-        || PyModule_AddIntConstant(m, "HAVE_AVX512", have_avx512) < 0
-        || PyModule_AddIntConstant(m, "ORDER_SKYLAKEX", HF_ORDER_SKYLAKEX) < 0
-        || PyModule_AddIntConstant(m, "ORDER_HASWELL", HF_ORDER_HASWELL) < 0) {
+        || PyModule_AddIntConstant(m, "HAVE_AVX2", have_avx2) < 0
+        || PyModule_AddIntConstant(m, "HAVE_AVX512", have_avx512) < 0) {
         Py_DECREF(m);
         return NULL;
     }

@@ -431,6 +431,16 @@ class SearchTree:
         return new_index
 
 
+def weighted_sum(squares: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(n,) sum over k of squares[:, k] * weights[k], from k = 0 on, each product and sum
+    rounded: the planner metric's sum, the same bits on every machine (``_cnear.c``'s
+    "The sum")."""
+    out = squares[:, 0] * weights[0]
+    for k in range(1, squares.shape[1]):
+        out += squares[:, k] * weights[k]
+    return out
+
+
 class _TreeMetric:
     """``space.distance`` from every tree node to one configuration: the numpy reference.
 
@@ -438,7 +448,8 @@ class _TreeMetric:
     test asserts agreement to 1e-12), specialised for the tree's column-major
     storage: only the continuous columns are wrapped (with ``rint``, which gives
     the same magnitude as the space's wrap), in place, and the weighted sum of
-    squares is one matrix-vector product. The planner uses
+    squares is taken column by column from the first (one order on every machine: a
+    BLAS product's rounding depends on the CPU's kernel). The planner uses
     :class:`~highfive.planning.cnear.CompiledMetric`, the same values bit for bit
     (``tests/test_near.py``) at a fraction of the cost; this class defines them.
     """
@@ -460,7 +471,7 @@ class _TreeMetric:
             turns *= _TWO_PI
             column -= turns
         np.square(diff, out=diff)
-        return diff @ self.weights_squared
+        return weighted_sum(diff, self.weights_squared)
 
     def __call__(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Distances (n,) from each row of ``nodes`` to ``q``."""
@@ -568,8 +579,6 @@ class RRTStar:
         self.gamma_rrt = self.options.rewire_factor * (
             2.0 * (1.0 + 1.0 / d) * _space_volume(space) / _unit_ball_volume(d)) ** (1.0 / d)
         self._metric = cnear.CompiledMetric(space)
-        # the metric's once-per-process calibration (a few ms) here, not in the first plan
-        self._metric.order  # noqa: B018
         self.last_tree: SearchTree | None = None
 
     # -- helpers ---------------------------------------------------------------
