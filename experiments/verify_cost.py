@@ -71,8 +71,9 @@ def replay(checker: ClassicalChecker, calls: list) -> float:
 
 
 def probe_cost(checker: ClassicalChecker, calls: list, count: int = 200) -> tuple[float, float]:
-    """(a certified probe, its bounds alone), microseconds, over up to ``count`` of the
-    calls' interpolated points (the rest of a probe is Drake posing the geometries)."""
+    """(a certified probe, its bounds alone), microseconds, the best of five passes over up
+    to ``count`` of the calls' interpolated points (the rest of a probe is Drake posing the
+    geometries)."""
     from highfive.collision import _ckernels
 
     A, B, t_a, t_b, _ = calls[0]
@@ -80,15 +81,17 @@ def probe_cost(checker: ClassicalChecker, calls: list, count: int = 200) -> tupl
     full = checker.model.full_positions(points, times)[:count]
     table = checker._separation_table()
     rates = np.zeros(len(table.pairs))
-    start = time.perf_counter()
-    for q in full:
-        checker._certified_reach(q, rates)
-    probe = time.perf_counter() - start
-    start = time.perf_counter()
-    for _ in full:
-        _ckernels.separation_bounds(table.geom, table.pairs, rates,
-                                    classical.PROBE_MARGIN, table.out)
-    bounds = time.perf_counter() - start
+    probe = bounds = np.inf
+    for _ in range(5):  # the best of five passes
+        start = time.perf_counter()
+        for q in full:
+            checker._certified_reach(q, rates)
+        probe = min(probe, time.perf_counter() - start)
+        start = time.perf_counter()
+        for _ in full:
+            _ckernels.separation_bounds(table.geom, table.pairs, rates,
+                                        classical.PROBE_MARGIN, table.out)
+        bounds = min(bounds, time.perf_counter() - start)
     return 1e6 * probe / len(full), 1e6 * bounds / len(full)
 
 

@@ -401,3 +401,48 @@ def test_understated_self_lever_arms_are_caught(monkeypatch):
     monkeypatch.setattr(classical, "_SELF_LEVER_ARMS", classical._SELF_LEVER_ARMS * 0.5)
     got = certified.are_edges_free(A, B)
     assert (got & ~want).any()
+
+
+@pytest.mark.parametrize("scene", ["rooms", "dynamic"])
+def test_the_probes_poses_are_drakes(scene):
+    """A probe poses its moving primitives from the plant's body poses and their poses in
+    their bodies (``_pose_rows``): within 1e-15 m of SceneGraph's ``GetPoseInWorld`` of
+    each geometry, robot and moving obstacles (``dynamic``: the person and the cart) alike,
+    at random configurations and times; the static rows are untouched."""
+    checker = ClassicalChecker(generate(scene, 0), edge_step=STEP, edge_check="certified")
+    table = checker._separation_table()
+    if scene == "dynamic":
+        assert len(checker.model.moving) == 2
+    assert len(table.posed) == len(table.posed_bodies) > 6 * (scene == "dynamic")
+    rng = np.random.default_rng(21)
+    Q = checker.space.sample(rng, 100)
+    static = np.setdiff1d(np.arange(len(table.geom)), table.posed_rows)
+    before = table.geom[static].copy()
+    ref = table.geom.copy()
+    for full in checker.model.full_positions(Q, rng.uniform(0.0, 40.0, len(Q))):
+        checker.checker.UpdateContextPositions(table.context, full)
+        query = table.context.GetQueryObject()
+        for row, gid in table.posed:
+            classical._pose_row(ref[row], query.GetPoseInWorld(gid))
+        table.geom[table.posed_rows, 4:] = 0.0
+        classical._pose_rows(table)
+        assert np.abs(table.geom - ref).max() < 1e-15
+    assert np.array_equal(table.geom[static], before)
+
+
+def test_pose_rows_checks_its_arguments():
+    from highfive.collision import _ckernels
+
+    geom = np.zeros((3, 16))
+    W = np.tile(np.eye(4), (2, 1, 1))
+    _ckernels.pose_rows(W, W.copy(), np.array([0, 2]), geom)
+    assert np.array_equal(geom[[0, 2], 7:16], np.tile(np.eye(3).ravel(), (2, 1)))
+    W[1, :3, 3] = [1.0, 2.0, 3.0]
+    _ckernels.pose_rows(W, np.tile(np.eye(4), (2, 1, 1)), np.array([0, 1]), geom)
+    assert np.array_equal(geom[1, 4:7], [1.0, 2.0, 3.0])
+    with pytest.raises(IndexError):
+        _ckernels.pose_rows(W, W, np.array([0, 3]), geom)
+    with pytest.raises(ValueError):
+        _ckernels.pose_rows(W[:, :3], W, np.array([0, 1]), geom)
+    with pytest.raises(ValueError):
+        _ckernels.pose_rows(W, W, np.array([0]), geom)

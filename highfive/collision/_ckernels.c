@@ -4103,6 +4103,48 @@ fail:
     return NULL;
 }
 
+/* pose_rows(W (k, 4, 4), X_BG (k, 4, 4), rows (k,) int64, geom (G, 16)): row rows[i] of
+   the geometry table gets the pose X_WG = W[i] X_BG[i] (its centre at columns 4..6, its
+   rotation row-major at 7..15): the verifier's moving primitives posed from their bodies'
+   poses W (Drake's) and their poses in their bodies' frames. */
+static PyObject *py_pose_rows(PyObject *self, PyObject *args)
+{
+    PyObject *o[4];
+    Bufs B;
+    B.fn = "pose_rows";
+    B.n = 0;
+    double *W, *X, *geom;
+    int64_t *rows;
+    if (!PyArg_ParseTuple(args, "OOOO:pose_rows", &o[0], &o[1], &o[2], &o[3]))
+        return NULL;
+    TAKE(W, o[0], "W", 'd', 3, 0);
+    TAKE(X, o[1], "X_BG", 'd', 3, 0);
+    TAKE(rows, o[2], "rows", 'q', 1, 0);
+    TAKE(geom, o[3], "geom", 'd', 2, 1);
+    Py_ssize_t k = dim(&B, 2, 0), G = dim(&B, 3, 0);
+    if (SHAPE(0, "W", "(k, 4, 4)", k, 4, 4) || SHAPE(1, "X_BG", "(k, 4, 4)", k, 4, 4)
+        || SHAPE(3, "geom", "(G, 16)", -1, HF_GEOM_ROW))
+        goto fail;
+    if (indices_ok(&B, rows, k, 1, 0, G, "rows", "a row of geom"))
+        goto fail;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        const double *w = W + 16 * i, *x = X + 16 * i;
+        double *g = geom + HF_GEOM_ROW * rows[i];
+        for (int r = 0; r < 3; r++) {
+            for (int c = 0; c < 3; c++)
+                g[7 + 3 * r + c] = w[4 * r] * x[c] + w[4 * r + 1] * x[4 + c]
+                                   + w[4 * r + 2] * x[8 + c];
+            g[4 + r] = w[4 * r] * x[3] + w[4 * r + 1] * x[7] + w[4 * r + 2] * x[11]
+                       + w[4 * r + 3];
+        }
+    }
+    bufs_release(&B);
+    Py_RETURN_NONE;
+fail:
+    bufs_release(&B);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"_point_seg_sq", py_point_seg_sq, METH_VARARGS,
      "_point_seg_sq(x, y, z, px, py, pz, dx, dy, dz) -> squared point-segment distance"},
@@ -4116,6 +4158,8 @@ static PyMethodDef methods[] = {
     {"_seg_box", py_seg_box, METH_VARARGS,
      "_seg_box(p, q, c, R, h, alpha, beta, cut=inf) -> bound; alpha, beta (6,) scratch, "
      "written"},
+    {"pose_rows", py_pose_rows, METH_VARARGS,
+     "pose_rows(W, X_BG, rows, geom): geom[rows] posed at W[i] @ X_BG[i]"},
     {"separation_bounds", py_separation_bounds, METH_VARARGS,
      "separation_bounds(geom, pairs, rates, margin, out) -> steps (certified bounds)"},
     {"env_bounds", py_env_bounds, METH_VARARGS,

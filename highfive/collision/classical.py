@@ -464,7 +464,7 @@ class ClassicalChecker:
             plant = self.model.plant
             world = plant.world_body().index()
             rows: dict = {}
-            geom, posed, static = [], [], []
+            geom, posed, static, bodies = [], [], [], []
             for ga, gb, *_ in pairs:
                 for gid in (ga, gb):
                     if gid in rows:
@@ -482,12 +482,21 @@ class ClassicalChecker:
                     rows[gid] = len(geom)
                     geom.append(row + [0.0] * 12)
                     body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
-                    (posed if body.index() != world else static).append((rows[gid], gid))
+                    if body.index() != world:
+                        posed.append((rows[gid], gid))
+                        bodies.append(int(body.index()))
+                    else:
+                        static.append((rows[gid], gid))
             geom = np.array(geom)
             for row, gid in static:
                 _pose_row(geom[row], query.GetPoseInWorld(gid))
+            X_BG = np.array([inspector.GetPoseInFrame(gid).GetAsMatrix4() for _, gid in posed]
+                            ).reshape(len(posed), 4, 4)
             self._separation = _SeparationTable(
                 geom=geom, posed=posed, context=context,
+                posed_rows=np.array([row for row, _ in posed], dtype=np.int64),
+                posed_bodies=bodies, X_BG=X_BG, plant_context=context.plant_context(),
+                body_poses=plant.get_body_poses_output_port(),
                 pairs=np.array([[rows[ga], rows[gb]] for ga, gb, *_ in pairs], dtype=np.int64),
                 body_row=np.array([self._body_row[int(r)] for _, _, r, _, _ in pairs],
                                   dtype=np.int64),
@@ -506,9 +515,7 @@ class ClassicalChecker:
 
         table = self._separation_table()
         self.checker.UpdateContextPositions(table.context, full_q)
-        query = table.context.GetQueryObject()
-        for row, gid in table.posed:
-            _pose_row(table.geom[row], query.GetPoseInWorld(gid))
+        _pose_rows(table)
         self._probes += 1
         return _ckernels.separation_bounds(table.geom, table.pairs, rates, PROBE_MARGIN,
                                            table.out)
@@ -734,6 +741,14 @@ class _SeparationTable:
     geom: np.ndarray
     posed: list  # (row, geometry id) of the primitives that move
     context: object
+    # the moving primitives' rows, their bodies (indices into the plant's body poses) and
+    # their poses in their bodies' frames X_BG (k, 4, 4): a probe poses them from one
+    # evaluation of the plant's body poses (_pose_rows)
+    posed_rows: np.ndarray
+    posed_bodies: list
+    X_BG: np.ndarray
+    plant_context: object
+    body_poses: object  # the plant's body poses output port
     pairs: np.ndarray  # (P, 2) rows of geom
     body_row: np.ndarray  # (P,) the robot body of each pair
     moving: np.ndarray  # (P,) the moving obstacle of each pair, -1: none
@@ -745,6 +760,22 @@ def _pose_row(row: np.ndarray, pose) -> None:
     m = pose.GetAsMatrix34()
     row[4:7] = m[:, 3]
     row[7:16] = m[:, :3].reshape(9)
+
+
+def _pose_rows(table: _SeparationTable) -> None:
+    """Pose the moving primitives' rows of ``table.geom`` at its context's positions:
+    X_WG = X_WB X_BG (``_ckernels.pose_rows``), the bodies' poses X_WB from one
+    evaluation of the plant's body poses (Drake's kinematics, which SceneGraph's poses
+    of the geometries compose the same way; the product's rounding, about 1e-16 m, is
+    far inside PROBE_MARGIN). Several times cheaper than a ``GetPoseInWorld`` per
+    geometry, which ``tests/test_verifier.py`` holds it to."""
+    if not table.posed_bodies:
+        return
+    from highfive.collision import _ckernels
+
+    poses = table.body_poses.Eval(table.plant_context)
+    W = np.array([poses[b].GetAsMatrix4() for b in table.posed_bodies])
+    _ckernels.pose_rows(W, table.X_BG, table.posed_rows, table.geom)
 
 
 def _steps_within(distance: float, rate: float) -> int:
