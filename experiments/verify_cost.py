@@ -11,7 +11,8 @@ stretch lengths (``PROBE_INFLUENCE``, ``PROBE_DIRECT_POINTS`` of
 :mod:`highfive.collision.classical`), in alternating rounds, checking every verdict
 against the recording, and prints each setting's time over the point-by-point time
 (the best of the rounds), and its probes and point checks per interpolated point; the
-same for the certified check (the verifier's, ``edge_check="certified"``).
+same for the certified check (the verifier's, ``edge_check="certified"``) at stretch
+lengths 0 (every stretch probed), 1 and 2.
 The clearance check is not sound (Drake's distances can overstate: docs/design.md, "The
 verifier's edges by certified bounds"; the verifier's check is ``certified``); a replay
 whose verdict differs stops with an error. A developer's tool for the clearance probe's
@@ -31,7 +32,8 @@ from highfive.planning.rrt_star import RRTStarOptions
 from highfive.problem import ProblemConfig, load_problem
 
 INFLUENCES = (0.05, 0.07, 0.1, 0.15, 0.2)
-STRETCHES = (1, 2, 4)
+STRETCHES = (0, 1, 2, 4)
+CERTIFIED_STRETCHES = (0, 1, 2)  # 0: every stretch probed, down to single points
 ROUNDS = 3
 
 
@@ -125,12 +127,25 @@ def main(argv: list[str]) -> int:
         classical.PROBE_INFLUENCE, classical.PROBE_DIRECT_POINTS = saved
     certified = ClassicalChecker(points.scenario, scene_model=points.model,
                                  space=points.space, edge_check="certified")
-    times = [replay(certified, calls) for _ in range(ROUNDS)]
-    stats = certified.stats
+    times = {s: np.inf for s in CERTIFIED_STRETCHES}
+    certified_counts = {}
+    try:
+        for r in range(ROUNDS):  # the stretch settings alternating, as above
+            for stretch in CERTIFIED_STRETCHES[::1 if r % 2 == 0 else -1]:
+                classical.PROBE_DIRECT_POINTS = stretch
+                certified.reset_stats()
+                times[stretch] = min(times[stretch], replay(certified, calls))
+                stats = certified.stats
+                certified_counts[stretch] = (stats.clearance_queries / n,
+                                             stats.classical_checks / n)
+    finally:
+        classical.PROBE_DIRECT_POINTS = saved[1]
     print(f"points: {best[None]:.3f} s (best of {ROUNDS})")
-    print(f"certified (the verifier's): {min(times) / best[None]:.3f} of it; per point "
-          f"{stats.clearance_queries / ROUNDS / n:.3f} probes, "
-          f"{stats.classical_checks / ROUNDS / n:.3f} checks")
+    for stretch in CERTIFIED_STRETCHES:
+        probes, checks = certified_counts[stretch]
+        mark = "  <- the verifier's" if stretch == saved[1] else ""
+        print(f"certified, stretches <= {stretch}: {times[stretch] / best[None]:.3f} of it; "
+              f"per point {probes:.3f} probes, {checks:.3f} checks{mark}")
     probe, bounds = probe_cost(certified, calls)
     pairs = len(certified._separation_table().pairs)
     print(f"a certified probe: {probe:.1f} us, the bounds of its {pairs} pairs "

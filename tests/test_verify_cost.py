@@ -21,11 +21,12 @@ def verify_cost():
 
 def test_the_edge_checks_replay_to_the_recorded_verdicts(verify_cost, capsys, monkeypatch):
     monkeypatch.setattr(verify_cost, "INFLUENCES", (0.1,))
-    monkeypatch.setattr(verify_cost, "STRETCHES", (2,))
+    monkeypatch.setattr(verify_cost, "STRETCHES", (0,))
     monkeypatch.setattr(verify_cost, "ROUNDS", 1)
     assert verify_cost.main(["arch", "1"]) == 0
     out = capsys.readouterr().out
-    assert "2 verifier calls" in out and "<- the default" in out and "certified" in out
+    assert "2 verifier calls" in out and "<- the default" in out
+    assert "certified, stretches <= 0" in out and "<- the verifier's" in out
     assert "a certified probe" in out
     calls, points = verify_cost.record("arch", 1)
     A, B, t_a, t_b, want = calls[0]

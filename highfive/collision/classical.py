@@ -45,12 +45,15 @@ SINGLE_ROUND_POINTS = 16  # at most this many points: check them all in one call
 # Edges checked by probes (``edge_check="certified"``, the verifier's, or "clearance": NOT
 # sound, measurements only; see ClassicalChecker.check_edges_by_probes). A point is
 # proved free by a probe only with PROBE_MARGIN metres to spare; stretches of at most
-# PROBE_DIRECT_POINTS points are checked point by point instead (a probe costs about two
-# point checks). A clearance probe is one Drake clearance query capped at
-# PROBE_INFLUENCE metres (`python experiments/verify_cost.py`: the influence's choice).
+# PROBE_DIRECT_POINTS points are checked point by point, longer ones probed (0: every
+# stretch probed, down to single points: a certified probe costs about half a point check,
+# and the certified check took 0.102 against 0.118 of the point-by-point time on arch,
+# 0.144 against 0.165 on missions, 0.082 either way on rooms, with 0 against 2 in
+# `python experiments/verify_cost.py S 3`, which also chose the clearance probe's
+# PROBE_INFLUENCE, one Drake clearance query capped at that many metres).
 PROBE_INFLUENCE = 0.1
 PROBE_MARGIN = 1e-6
-PROBE_DIRECT_POINTS = 2
+PROBE_DIRECT_POINTS = 0
 # R (7, 6) for self pairs: the base joints (x, y, yaw) move every body alike, so only the
 # arm joints move one body relative to another
 _SELF_LEVER_ARMS = LEVER_ARMS.copy()
