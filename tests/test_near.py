@@ -33,7 +33,10 @@ def make_space(weights=None) -> ConfigurationSpace:
     return ConfigurationSpace.for_workspace((-3.0, 3.0), (-2.0, 2.0), **kwargs)
 
 
-SPACES = {"unit": make_space(), "weighted": make_space([1.0, 2.0, 0.5, 1.0, 1.3, 3.0, 0.7])}
+# weights whose squares are not powers of two, so that no product of the metric's sum is
+# exact and a fused multiply-add anywhere in it changes the bits (review, helper-34)
+WEIGHTS = [1.1, 1.7, 0.9, 1.3, 1.3, 3.0, 0.7]
+SPACES = {"unit": make_space(), "weighted": make_space(WEIGHTS)}
 
 
 def bits(a) -> bytes:
@@ -441,7 +444,7 @@ def test_the_narrower_kernels_too(narrower):
             f"assert not cnear.HAVE_AVX512 and cnear.HAVE_AVX2 != {narrower.endswith('AVX2')}"
             " or not cnear.HAVE_AVX2\n"
             "space = ConfigurationSpace.for_workspace((-3, 3), (-2, 2),\n"
-            "    weights=np.array([1, 2, 0.5, 1, 1.3, 3, 0.7]))\n"
+            f"    weights=np.array({WEIGHTS}))\n"
             "rng = np.random.default_rng(9)\n"
             "ref, new = _TreeMetric(space), cnear.CompiledMetric(space)\n"
             "for n in (0, 1, 3, 4, 5, 11, 17, 999, 5003):\n"

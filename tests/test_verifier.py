@@ -446,3 +446,30 @@ def test_pose_rows_checks_its_arguments():
         _ckernels.pose_rows(W[:, :3], W, np.array([0, 1]), geom)
     with pytest.raises(ValueError):
         _ckernels.pose_rows(W, W, np.array([0]), geom)
+
+
+def test_the_steps_keep_the_margin(rooms_scenario):
+    """A pair whose bound exceeds 3 steps of its rate by less than PROBE_MARGIN is credited
+    2 steps, not 3 (every bound must exceed i steps by the margin; a mutant without it
+    survived the other tests, review helper-34)."""
+    from highfive.collision import _ckernels
+
+    checker = ClassicalChecker(rooms_scenario, edge_step=STEP, edge_check="certified")
+    table = checker._separation_table()
+    rng = np.random.default_rng(22)
+    out = np.empty(len(table.pairs))
+    seen = 0
+    for full in checker.model.full_positions(checker.space.sample(rng, 60)):
+        zero = np.zeros(len(table.pairs))
+        if checker._certified_reach(full, zero) < 0:
+            continue  # some pair within the margin
+        _ckernels.separation_bounds(table.geom, table.pairs, zero, PROBE_MARGIN, out, False)
+        lb = out.copy()
+        rates = (lb - PROBE_MARGIN / 2) / 3  # 3 steps exceed by half the margin only
+        assert _ckernels.separation_bounds(table.geom, table.pairs, rates, PROBE_MARGIN,
+                                           out) == 2
+        rates = (lb - 2 * PROBE_MARGIN) / 3  # by twice the margin: 3 steps
+        assert _ckernels.separation_bounds(table.geom, table.pairs, rates, PROBE_MARGIN,
+                                           out) == 3
+        seen += 1
+    assert seen >= 20

@@ -10,10 +10,14 @@ C source's header; ``tests/test_near.py`` checks every function against the nump
 
 The squared metric's weighted sum has one order on every machine (``_cnear.c``'s "The
 sum"; :func:`highfive.planning.rrt_star.weighted_sum` is its numpy form): the same seed
-grows the same tree, bit for bit, whatever the CPU and its BLAS. The sum runs eight rows
-at a time on CPUs with AVX-512F, four with AVX2, one otherwise (the same operations per
-row; ``HIGHFIVE_CNEAR_NO_AVX512=1`` or ``HIGHFIVE_CNEAR_NO_AVX2=1`` in the environment
-force the narrower kernels).
+grows the same tree, bit for bit, whatever the CPU and its BLAS (a NaN's sign bit aside:
+where two NaN terms meet, which one survives the addition depends on the operands' order
+the compiler picks, so C and numpy may return NaNs of opposite sign; a NaN is a NaN to
+every comparison the planner makes). The sum runs eight rows at a time on CPUs with
+AVX-512F, four with AVX2, one otherwise (the same operations per row;
+``HIGHFIVE_CNEAR_NO_AVX512=1`` or ``HIGHFIVE_CNEAR_NO_AVX2=1`` in the environment force
+the narrower kernels). The tests run the widest kernel the machine has: on a machine
+without AVX-512 that kernel is not run (a review emulated it lane by lane: the same bits).
 
 What stays numpy, on purpose: ``np.argpartition`` picks the k nearest (its output order,
 an artefact of numpy's selection algorithm, fixes the order of the near set and so of
