@@ -378,8 +378,10 @@ class ClassicalChecker:
         once by 12.5 mm in a sweep (``tests/test_verifier.py``); kept for measurements.
 
         Each edge is split at the midpoint of what is left (coarse first, so a collision
-        is found early); short stretches, and probes with a distance within the margin, go
-        to one batch of Drake's point checks, which decides the verdicts.
+        is found early), down to single points (stretches of at most
+        :data:`PROBE_DIRECT_POINTS` points, none by default, are checked point by point);
+        probes with a distance within the margin go to one batch of Drake's point checks,
+        which decides the verdicts.
 
         Args: as :meth:`check_edge_points` (without ``skip``).
         """
