@@ -1016,6 +1016,46 @@ def test_proved_in_collision_is_a_proof_or_false(rooms_scenario):
     assert not any(seed.proved_in_collision(q) for q in Q[~truth][:20])
 
 
+def test_proved_in_static_collision_holds_at_every_time(missions_scenario):
+    """``proved_in_static_collision`` (the planner's question about a new configuration
+    when obstacles move): True only for configurations in collision at every time tried,
+    often enough to matter, never for one that collides with a moving obstacle only
+    (configurations around each moving obstacle's position at t = 0, which a proof at
+    t = 0 with every obstacle would claim), and no exact query; the candidates it proves
+    from are the full candidates less the moving obstacles'."""
+    from highfive.scene import generate
+
+    for scenario in (missions_scenario, generate("dynamic", 0)):
+        checker = CachedChecker(scenario, free_space=True)
+        rng = np.random.default_rng(5)
+        parts = [checker.space.sample(rng, 300)]
+        for prim in checker.bound.moving:
+            P = checker.space.sample(rng, 100)
+            P[:, :2] = prim.position_at(0.0)[:2] + rng.uniform(-0.6, 0.6, (100, 2))
+            parts.append(P)
+        Q = np.concatenate(parts)
+        times = (-5.0, 0.0, 2.5, 5.0, 7.5, 10.0, 15.0, 20.0, 40.0)
+        exact = CachedChecker(scenario).exact
+        free_at = np.array([exact.are_configs_free(Q, t) for t in times])
+        always = ~free_at.any(axis=0)
+        by_moving = free_at.any(axis=0) & ~free_at[1]  # in collision at t = 0, not always
+        assert by_moving[300:].sum() > 10
+        got = np.array([checker.proved_in_static_collision(q) for q in Q])
+        assert not (got & ~always).any()
+        assert got.sum() > 0.3 * always.sum()
+        assert checker.stats["classical_checks"] == 0
+        assert checker.stats["collision_proofs"] == got.sum()
+        # with every obstacle at t = 0, some of those would have been proved
+        assert any(checker.proved_in_collision(q, 0.0) for q in Q[by_moving])
+        K = len(checker.bound.static)
+        full = checker.collision_candidates(Q, 0.0)
+        mine = checker.collision_candidates(Q, 0.0, static_only=True)
+        assert (full[2] >= K).any() and (mine[2] < K).all()
+        keep = full[2] < K
+        assert (sorted(zip(*(a[keep].tolist() for a in full[:3]), strict=True))
+                == sorted(zip(*(a.tolist() for a in mine[:3]), strict=True)))
+
+
 def test_collision_candidates_results_outlive_the_next_call(rooms_scenario):
     """collision_candidates keeps its output buffers for small batches: what one call
     returned is not changed by the next (small or large), and a batch gives the same

@@ -357,6 +357,67 @@ def test_collision_proofs_are_not_asked_in_moving_scenes():
     assert checker.asked == 0 and result.proved_rejections == 0
 
 
+class LateWallChecker(WallChecker):
+    """A moving-obstacle scene: the wall with its gap, static, and a second wall
+    |q1 - 0.6| < 0.1 that exists from t = 3 s on (``is_static`` False)."""
+
+    def __init__(self, space: ConfigurationSpace) -> None:
+        super().__init__(space, gap=True)
+        self.is_static = False
+        self.edges_into_proved = 0
+
+    def _collides(self, Q: np.ndarray, t) -> np.ndarray:
+        late = (np.abs(np.atleast_2d(Q)[:, 0] - 0.6) < 0.1) & (np.asarray(t) >= 3.0)
+        return super()._collides(Q, t) | late
+
+    @staticmethod
+    def _provable(Q) -> np.ndarray:  # the static wall, away from the gap's edges
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        return (np.abs(Q[:, 0]) < 0.05) & (np.abs(Q[:, 1] - 0.5) > 0.45)
+
+    def are_edges_free(self, A, B, t_a=0.0, t_b=None) -> np.ndarray:
+        self.edges_into_proved += int(self._provable(B).sum())
+        return super().are_edges_free(A, B, t_a, t_b)
+
+
+class StaticProvingChecker(LateWallChecker):
+    """:class:`LateWallChecker` that proves the static wall (``proved_in_static_collision``,
+    the cached checkers' proofs with only the static obstacles), and offers the
+    time-dependent ``proved_in_collision`` too, which the planner must not ask."""
+
+    def __init__(self, space: ConfigurationSpace) -> None:
+        super().__init__(space)
+        self.asked = self.proved = 0
+
+    def proved_in_static_collision(self, q) -> bool:
+        self.asked += 1
+        hit = bool(self._provable(q)[0])
+        self.proved += int(hit)
+        return hit
+
+    def proved_in_collision(self, q, t=0.0) -> bool:
+        raise AssertionError("proved_in_collision asked in a scene with moving obstacles")
+
+
+def test_static_collision_proofs_reject_new_configurations_in_moving_scenes():
+    """With moving obstacles the planner asks ``proved_in_static_collision`` (a collision
+    at every time) about each new configuration: a proved one is rejected with no edge
+    check, and the tree is the one the edge checks alone grow."""
+    ref_checker = LateWallChecker(make_space())
+    ref, ref_result = plan(ref_checker, velocity_limits=VMAX, seed=1, max_iterations=400)
+    checker = StaticProvingChecker(make_space())
+    got, result = plan(checker, velocity_limits=VMAX, seed=1, max_iterations=400)
+    a, b = tree_snapshot(ref), tree_snapshot(got)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert result.iterations == ref_result.iterations
+    assert result.rejected_samples == ref_result.rejected_samples
+    assert checker.asked > 0 and result.proved_rejections == checker.proved > 0
+    assert ref_result.proved_rejections == 0
+    assert checker.edges_into_proved == 0 < ref_checker.edges_into_proved
+    assert checker.classical_checks < ref_checker.classical_checks
+
+
 def test_a_wrong_collision_proof_changes_the_tree():
     """The test above can fail: a checker claiming collisions in the wall's gap grows
     another tree."""

@@ -193,10 +193,11 @@ def _planner_notes(problem: Problem) -> list[str]:
         "2, the two-sided cache 4: what each is fastest with), which changes the edges "
         "checked, not the tree of a checker with exact answers (seed's unsound regions "
         "can change its tree)",
-        "in static scenes the planner first asks a checker that can prove collisions without "
-        "Drake (the certified caches' proved_in_collision) about each new configuration; a "
-        "proved one is rejected before its edges are checked (proved_rejections per run; the "
-        "same verdicts and tree as checking its edges)",
+        "the planner first asks a checker that can prove collisions without Drake (the "
+        "certified caches' proved_in_collision; with moving obstacles "
+        "proved_in_static_collision, a collision with a static obstacle, at every time) about "
+        "each new configuration; a proved one is rejected before its edges are checked "
+        "(proved_rejections per run; the same verdicts and tree as checking its edges)",
         "OMPL: RealVectorStateSpace(7) with our bounds, [-pi, pi] on the continuous joints q3 "
         "and q7 (OMPL does not wrap them: its paths may turn the long way round; they are "
         "re-checked as straight lines in R^7); validity = our exact checker's "

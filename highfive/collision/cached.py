@@ -404,12 +404,13 @@ class CachedChecker:
         self._regions_built += added
         return added
 
-    def collision_candidates(self, Q, t=0.0):
+    def collision_candidates(self, Q, t=0.0, *, static_only: bool = False):
         """The (configuration, body, obstacle) pairs that may be in contact at Q (scene
         times t): those whose capsule bound (``ckernels.pair_bounds``, a lower bound on
         the distance from the body's capsule, which contains the body) is not positive,
         obstacles without a region polytope left out; per configuration, smallest bound
-        first.
+        first. ``static_only``: the static obstacles' pairs only (those of the moving ones
+        left out; t is not used).
 
         Returns:
             (qi, bi, ki, where, d): row of Q, body (BODY_NAMES index), obstacle (index into
@@ -422,8 +423,11 @@ class CachedChecker:
         made = self._candidate_call
         if made is None or made[0] is not scene:
             made = self._candidate_call = self._make_candidate_call(scene)
-        _, call, head, tail, pos = made
+        _, call, head, tail, pos, _ = made
         moving, K = self.bound.moving, len(scene.static[0])
+        if static_only and moving:
+            head, tail = made[5]
+            moving = ()
         M = len(moving)
         at = np.empty((n, M, 3))
         if moving:
@@ -456,7 +460,8 @@ class CachedChecker:
         """What :meth:`collision_candidates` hands ``_ckernels.candidates`` on every call,
         gathered once per edge-pass scene: (scene, the function, the arguments before the
         moving obstacles' centres, those after them up to the outputs, the obstacles'
-        positions)."""
+        positions, and the two argument groups with no moving obstacle, for
+        ``static_only``)."""
         from highfive.collision import _ckernels as ck
         from highfive.collision.bounds import CAPSULE_RADIUS, compiled_dh
 
@@ -464,7 +469,9 @@ class CachedChecker:
         kinds, centers, rot, sizes, ext = scene.static
         mkinds, mrot, msize, mext = scene.moving
         head = (*compiled_dh(), CAPSULE_RADIUS, kinds, centers, rot, sizes, ext, mkinds)
-        return scene, ck.candidates, head, (mrot, msize, mext, rows.valid), rows.pos
+        K = len(kinds)
+        static = ((*head[:-1], mkinds[:0]), (mrot[:0], msize[:0], mext[:0], rows.valid[:K]))
+        return scene, ck.candidates, head, (mrot, msize, mext, rows.valid), rows.pos, static
 
     def _obstacle_rows(self) -> ProofRows:
         """:class:`ProofRows` of the bound's obstacles, made once."""
@@ -486,7 +493,8 @@ class CachedChecker:
         return (self.PROVE and self.mode == "certified" and self.solver == "numpy"
                 and compiled_builder() is not None)
 
-    def prove_collisions(self, Q, t=0.0) -> tuple[np.ndarray, int]:
+    def prove_collisions(self, Q, t=0.0, *, static_only: bool = False
+                         ) -> tuple[np.ndarray, int]:
         """Configurations proved in collision without Drake, and (when learning) their
         regions kept.
 
@@ -499,7 +507,9 @@ class CachedChecker:
         grow). The others (no candidate, or no region containing q: a shallow contact, a
         self-collision) are left to Drake.
 
-        Only where :attr:`proves` (otherwise nothing is proved).
+        Only where :attr:`proves` (otherwise nothing is proved). ``static_only``: only
+        the static obstacles' candidates, so that a proof holds at every scene time (a
+        static obstacle's region does not depend on t).
 
         Returns:
             (n,) bool, proved in collision; and how many regions were added.
@@ -511,7 +521,7 @@ class CachedChecker:
             return proved, 0
         from highfive.collision import cregions
 
-        qi, bi, ki, where, _ = self.collision_candidates(Q, t)
+        qi, bi, ki, where, _ = self.collision_candidates(Q, t, static_only=static_only)
         if len(qi) == 0:
             return proved, 0
         start = time.perf_counter()
@@ -776,6 +786,23 @@ class CachedChecker:
             return False
         self._queries += 1
         proved, _ = self.prove_collisions(np.asarray(q, dtype=float).reshape(1, -1), t)
+        if proved[0]:
+            self._hits += 1
+            return True
+        return False
+
+    def proved_in_static_collision(self, q) -> bool:
+        """Whether q is proved in collision with an obstacle that does not move, so at
+        every scene time, without Drake: :meth:`proved_in_collision` with only the
+        static obstacles' candidates (``prove_collisions(..., static_only=True)``). The
+        planner asks it about each new configuration of a scene with moving obstacles,
+        where the new node's time depends on the parent it gets: every candidate edge
+        ends at q, whatever its time."""
+        if not self.proves:
+            return False
+        self._queries += 1
+        proved, _ = self.prove_collisions(np.asarray(q, dtype=float).reshape(1, -1), 0.0,
+                                          static_only=True)
         if proved[0]:
             self._hits += 1
             return True

@@ -43,6 +43,9 @@ class EdgeChecker(Protocol):
     proves, without an exact query, that q is in collision at t (False: not proved,
     free or not); :class:`~highfive.planning.RRTStar` asks it about each new
     configuration of a static scene before checking its edges.
+    ``proved_in_static_collision(q) -> bool``, the same for the obstacles that do not
+    move (True only when q collides at every scene time); asked about each new
+    configuration of a scene with moving obstacles (``is_static`` False).
     ``preferred_parent_batch: int``, how many candidate parents the planner's delayed
     checking should hand over per call when its options do not say (an exact checker
     pays per edge, a cache mostly per call; with exact answers the tree is the same either

@@ -39,7 +39,10 @@ chosen, so they take a second call in the iterations that have any.
 
 A static checker that offers ``proved_in_collision(q, t)`` (a certified verdict
 "in collision" without an exact query, False when it cannot prove it; the cached
-checkers' collision proofs) is asked about each new configuration before its edges:
+checkers' collision proofs), and a checker with moving obstacles that offers
+``proved_in_static_collision(q)`` (the same for the obstacles that do not move, a
+collision at every time: the new node's time depends on the parent it would get), is
+asked about each new configuration before its edges:
 every candidate edge ends there (its last checked point is the new configuration up to
 rounding and whole turns of the continuous joints, well inside the margins a proof
 keeps), so when it is proved in collision the iteration is rejected with no edge check,
@@ -195,7 +198,8 @@ class PlanResult:
             any near node (every candidate edge in collision).
         proved_rejections: of those, the iterations whose new configuration the
             checker proved in collision without an exact query
-            (``proved_in_collision``, static scenes): no edge of theirs was checked.
+            (``proved_in_collision`` in static scenes, ``proved_in_static_collision``
+            with moving obstacles): no edge of theirs was checked.
         rewires: parent changes made by rewiring.
         tree_size: nodes in the final tree (goal nodes included).
         best_cost_history: (time_s, iteration, cost) each time the best verified
@@ -904,9 +908,17 @@ class _PlanRun:
         self.static = static
         self.delayed = static and opts.delay_collision_checks
         # a checker that can prove a configuration in collision without an exact query
-        # (the cached checkers' collision proofs): asked first about each new configuration
-        # of a static scene, whose edges all collide when it does (the same verdicts)
-        self.prove = getattr(self.checker, "proved_in_collision", None) if static else None
+        # (the cached checkers' collision proofs): asked first about each new configuration,
+        # whose edges all collide when it does (the same verdicts); with moving obstacles
+        # only a collision with a static obstacle, which holds at every time (the new
+        # node's time depends on the parent it would get)
+        self.prove: Callable[[np.ndarray], bool] | None = None
+        if static:
+            prove_at = getattr(self.checker, "proved_in_collision", None)
+            if prove_at is not None:
+                self.prove = lambda q: prove_at(q, t_start)
+        else:
+            self.prove = getattr(self.checker, "proved_in_static_collision", None)
         self.t_start = t_start
         self.timed = planner.velocity_limits is not None  # node times from joint speeds
         self.goals = goals
@@ -1064,7 +1076,7 @@ class _PlanRun:
                 # every candidate edge ends at x_new: proved in collision, all would
                 # collide (checked or not), so the near set is not needed either
                 timer.switch("collision")
-                if prove(step.x_new, self.t_start):
+                if prove(step.x_new):
                     self.state.rejected += 1
                     self.state.proved_rejections += 1
                     return
