@@ -249,6 +249,32 @@ def test_delayed_collision_checks_grow_the_same_tree(seed, kwargs):
     assert lazy_checker.edge_calls > eager_checker.edge_calls  # next batches were needed
 
 
+@pytest.mark.parametrize(("seed", "parent_batch"), [(1, 1), (3, 3)])
+def test_delayed_checks_in_moving_scenes_grow_the_same_tree(seed, parent_batch):
+    """With moving obstacles (no rewiring) delayed checking asks only for the parent,
+    the cheapest free candidate, at the edges' times: the same tree and path as checking
+    the whole near set, for fewer edges, with further calls where the first batch
+    collides."""
+    goals = np.stack([GOAL, np.array([2.0, -1.5, 0.5, 0.3, -0.2, 0.1, 3.0])])
+    kwargs = {"velocity_limits": VMAX, "t_start": 1.0, "max_iterations": 600,
+              "goals": goals, "parent_batch": parent_batch, "seed": seed}
+    eager_checker, lazy_checker = LateWallChecker(make_space()), LateWallChecker(make_space())
+    eager_planner, eager = plan(eager_checker, delay_collision_checks=False, **kwargs)
+    lazy_planner, lazy = plan(lazy_checker, delay_collision_checks=True, **kwargs)
+    a, b = tree_snapshot(eager_planner), tree_snapshot(lazy_planner)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert eager.status is lazy.status is PlannerStatus.SOLVED
+    np.testing.assert_array_equal(eager.path, lazy.path)
+    assert eager.cost == lazy.cost and eager.goal_index == lazy.goal_index
+    assert (eager.rejected_samples, eager.tree_size) == (lazy.rejected_samples,
+                                                         lazy.tree_size)
+    assert eager.rejected_samples > 0 and eager.rewires == lazy.rewires == 0
+    assert_tree_consistent(lazy_planner, velocity_limits=VMAX)
+    assert lazy_checker.classical_checks < 0.9 * eager_checker.classical_checks
+    assert lazy_checker.edge_calls > eager_checker.edge_calls  # next batches were needed
+
+
 def test_delayed_collision_checks_check_fewer_edges():
     """Count edges: wrap the fake checker's edge query."""
     counts = {}
@@ -273,8 +299,9 @@ def test_delayed_collision_checks_check_fewer_edges():
     assert lazy_calls < 1.5 * (iterations + 1)
 
 
-def test_delayed_collision_checks_moving_obstacle_unchanged():
-    """Non-static checkers check the whole near set either way (and never rewire)."""
+def test_delayed_collision_checks_moving_obstacle_same_tree():
+    """Non-static checkers never rewire; delayed checking asks them only for the parent:
+    the same tree for fewer checks."""
     runs = []
     for delay in (False, True):
         checker = WallChecker(make_space(), gap=False, appears_at_s=12.0)
@@ -284,7 +311,7 @@ def test_delayed_collision_checks_moving_obstacle_unchanged():
     (a, checks_a, ra), (b, checks_b, rb) = runs
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    assert checks_a == checks_b and ra.rewires == rb.rewires == 0
+    assert checks_b < checks_a and ra.rewires == rb.rewires == 0
 
 
 class ProvingWallChecker(WallChecker):
@@ -359,7 +386,8 @@ def test_collision_proofs_are_not_asked_in_moving_scenes():
 
 class LateWallChecker(WallChecker):
     """A moving-obstacle scene: the wall with its gap, static, and a second wall
-    |q1 - 0.6| < 0.1 that exists from t = 3 s on (``is_static`` False)."""
+    |q1 - 0.6| < 0.1 with a gap at q2 = -0.5 that exists from t = 3 s on (``is_static``
+    False)."""
 
     def __init__(self, space: ConfigurationSpace) -> None:
         super().__init__(space, gap=True)
@@ -367,7 +395,9 @@ class LateWallChecker(WallChecker):
         self.edges_into_proved = 0
 
     def _collides(self, Q: np.ndarray, t) -> np.ndarray:
-        late = (np.abs(np.atleast_2d(Q)[:, 0] - 0.6) < 0.1) & (np.asarray(t) >= 3.0)
+        Q = np.atleast_2d(Q)
+        late = ((np.abs(Q[:, 0] - 0.6) < 0.1) & (np.abs(Q[:, 1] + 0.5) > 0.4)
+                & (np.asarray(t) >= 3.0))
         return super()._collides(Q, t) | late
 
     @staticmethod
@@ -490,8 +520,10 @@ def checker_trace(*, delay: bool, moving: bool = False, broken: bool = False,
 GOLDEN_TRACES = {
     "static_delayed": (175, 757, "1377859a6c0c6d02", "8c12c9fa4c20f96f"),
     "static_eager": (151, 2141, "fb17c3f4080e3dbc", "8c12c9fa4c20f96f"),  # same tree
-    "moving_delayed": (153, 2164, "b5f02ca1a73610ac", "9e3ffcdd6df1f785"),
-    "moving_eager": (153, 2164, "b5f02ca1a73610ac", "9e3ffcdd6df1f785"),  # not delayed
+    # since 2026-12-21 delayed checking with moving obstacles asks only for the parent:
+    # fewer edges, the same tree (it was the eager trace before)
+    "moving_delayed": (153, 596, "99c599a9b183a914", "9e3ffcdd6df1f785"),
+    "moving_eager": (153, 2164, "b5f02ca1a73610ac", "9e3ffcdd6df1f785"),
     "broken_verified_delayed": (169, 675, "560262dc4147b19a", "ba4f0e58ec2fbfa5"),
 }
 

@@ -33,9 +33,12 @@ fewer edges. With ``delay_collision_checks`` False, every iteration hands the
 checker all the edges in ONE call: near_i -> new for every near node (for the
 parent and, edges being symmetric, for rewiring) plus new -> goal.
 
-With a non-static checker there is no rewiring and the near set is checked in one
-call; the goal edges need the new node's time, known only once its parent is
-chosen, so they take a second call in the iterations that have any.
+With a non-static checker there is no rewiring, so delayed checking needs only the
+parent: the first call holds the ``parent_batch`` cheapest candidates, at their
+times, and a further call the next ones while none is free (without delayed checking
+the whole near set is checked in one call); the goal edges need the new node's time,
+known only once its parent is chosen, so they take a call of their own in the
+iterations that have any.
 
 A static checker that offers ``proved_in_collision(q, t)`` (a certified verdict
 "in collision" without an exact query, False when it cannot prove it; the cached
@@ -136,8 +139,8 @@ class RRTStarOptions:
             node, stopping at the first free one (the parent), and check for
             rewiring only the neighbours the new node improves. Same tree as False
             (same parents and costs for the same random sequence), fewer edge
-            checks; False checks the whole near set in one call per iteration.
-            Only static checkers are affected.
+            checks; False checks the whole near set in one call per iteration. With
+            a non-static checker (no rewiring) only the parent is searched for.
         parent_batch: with ``delay_collision_checks``, how many candidate parents
             (cheapest first) each checker call tests; further batches are checked
             only when every edge checked so far is in collision. None (the default):
@@ -906,7 +909,7 @@ class _PlanRun:
         self.state = state
         self.timer = timer
         self.static = static
-        self.delayed = static and opts.delay_collision_checks
+        self.delayed = opts.delay_collision_checks
         # a checker that can prove a configuration in collision without an exact query
         # (the cached checkers' collision proofs): asked first about each new configuration,
         # whose edges all collide when it does (the same verdicts); with moving obstacles
@@ -1212,18 +1215,17 @@ class _PlanRun:
         ``parent_batch`` cheapest, plus every neighbour the new node would improve
         even at its lowest possible cost, a superset of the rewiring candidates;
         otherwise the whole near set), then new -> goal for the goals in range.
-        Non-static checkers: the whole near set at the edges' times (the goal edges
-        need the new node's time, see :meth:`connect_goals`).
+        Non-static checkers: near -> new at the edges' times, for the ``parent_batch``
+        cheapest candidates (delayed; there is no rewiring) or the whole near set (the
+        goal edges need the new node's time, see :meth:`connect_goals`).
         """
         nodes = self.tree._nodes
         near, x_new = step.near, step.x_new
         if not self.static:
-            t_a = self.tree._time[near]
-            t_b = t_a + self.planner._durations(nodes[near], x_new)
-            A = nodes[near]
-            B = np.empty_like(A)
-            B[:] = x_new
-            return _EdgeBatch(A, B, t_a, t_b, near=np.arange(len(near)))
+            # delayed: the parent_batch cheapest candidates (no rewiring); otherwise all
+            pos = (np.sort(step.order[:self.parent_batch]) if self.delayed
+                   else np.arange(len(near)))
+            return self._timed_near(step, pos)
         # delayed: the sorted union of the parent_batch cheapest candidates and the
         # neighbours the new node improves even at its lowest possible cost (lowest +
         # d_near < cost_near - _IMPROVEMENT); otherwise the whole near set (near_set)
@@ -1422,8 +1424,21 @@ class _PlanRun:
             return np.asarray(self.checker.are_edges_free(edges.A, edges.B, edges.t_a,
                                                           edges.t_b), dtype=bool)
 
+    def _timed_near(self, step: _Step, positions: np.ndarray) -> _EdgeBatch:
+        """The edges ``near[positions] -> x_new`` at their times (moving obstacles): from
+        each node's time, for the time the joint speed limits take."""
+        rows = step.near[positions]
+        A = self.tree._nodes[rows]
+        t_a = self.tree._time[rows]
+        t_b = t_a + self.planner._durations(A, step.x_new)
+        B = np.empty_like(A)
+        B[:] = step.x_new
+        return _EdgeBatch(A, B, t_a, t_b, near=positions)
+
     def _check_near(self, step: _Step, positions: np.ndarray) -> np.ndarray:
-        """Check the static edges ``near[positions] -> x_new`` in one call."""
+        """Check the edges ``near[positions] -> x_new`` in one call."""
+        if not self.static:
+            return self.check(self._timed_near(step, positions))
         A = self.tree._nodes[step.near[positions]]
         B = np.empty_like(A)
         B[:] = step.x_new
