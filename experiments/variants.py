@@ -3,6 +3,7 @@
 
     python experiments/variants.py stride [SCENARIO]        (probe stride 5, 10, 20, 1000)
     python experiments/variants.py parent-batch [SCENARIO]  (1, 2, 4, 8, 16 candidate parents)
+    python experiments/variants.py later-batch [SCENARIO]   (the further calls' batch)
     python experiments/variants.py merge-keys               (pending merges at 2048 .. 32768)
     python experiments/variants.py residue [SCENARIO]       (Drake's residue calls replayed)
     python experiments/variants.py nearest-first [SCENARIO] (the static bound's visit order)
@@ -12,7 +13,10 @@ fresh checker each) per variant, two rounds in alternating order; prints the pla
 (and, for the stride, the probes, residue points and Drake checks), and asserts that every
 variant grows the same tree (iterations, tree size, cost). ``parent-batch`` times
 ``cached-free``, ``cached`` and ``classical`` (each checker's ``preferred_parent_batch``
-comes from it). ``merge-keys``: the learning phase of ``bench checkers``
+comes from it). ``later-batch``: ``cached-free``'s further calls (once its first batch
+collided) with the parent batch (4) and with every unchecked candidate (0, its
+``preferred_later_batch``), eight rounds in alternating order, each round's times and the
+medians. ``merge-keys``: the learning phase of ``bench checkers``
 (``profile_split.py --learning``'s edges, each batch after the exact checker's check of it)
 per ``_MultiGrid.MERGE_KEYS``, three rounds alternating; us per edge. ``residue``: Drake's
 residue calls of 3 ``cached-free`` plans, their time inside the plans, then replayed alone
@@ -121,6 +125,22 @@ def parent_batch(scenario: str) -> None:
     for name in ("cached-free", "cached", "classical"):
         print(name, "  ".join(f"parent_batch {pb}: {times[(name, pb)]:.3f} s "
                               f"({checks[(name, pb)]} exact checks)" for pb in variants))
+
+
+def later_batch(scenario: str, rounds: int = 8) -> None:
+    problem = load_problem(scenario, 0, "cached-free")
+    _warm(problem, ["cached-free"])
+    variants, times, trees = (4, 0), {4: [], 0: []}, {}
+    for rnd in range(rounds):
+        for lb in variants if rnd % 2 == 0 else variants[::-1]:
+            options = RRTStarOptions(time_limit_s=60.0, anytime=False, later_batch=lb)
+            t, results, _ = _plans(problem, "cached-free", options=options)
+            times[lb].append(t)
+            trees.setdefault("tree", _tree_key(results))
+            assert trees["tree"] == _tree_key(results), f"later batch {lb}: another tree"
+    for lb in variants:
+        print(f"{scenario} cached-free later_batch {lb}: median {np.median(times[lb]):.3f} s "
+              f"({', '.join(f'{t:.3f}' for t in times[lb])})")
 
 
 def merge_keys() -> None:
@@ -263,12 +283,13 @@ def nearest_first(scenario: str) -> None:
 
 
 def main(argv: list[str]) -> int:
-    if not argv or argv[0] not in ("stride", "parent-batch", "merge-keys", "residue",
-                                   "nearest-first"):
+    if not argv or argv[0] not in ("stride", "parent-batch", "later-batch", "merge-keys",
+                                   "residue", "nearest-first"):
         print(__doc__.split("\n\n")[1], file=sys.stderr)
         return 2
     scenario = argv[1] if len(argv) > 1 else "rooms"
     {"stride": lambda: stride(scenario), "parent-batch": lambda: parent_batch(scenario),
+     "later-batch": lambda: later_batch(scenario),
      "merge-keys": merge_keys, "residue": lambda: residue(scenario),
      "nearest-first": lambda: nearest_first(scenario)}[argv[0]]()
     return 0

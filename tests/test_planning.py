@@ -721,9 +721,14 @@ def test_options_validation():
     for bad in (0, -1, 2.0, True):
         with pytest.raises(ValueError, match="parent_batch"):
             RRTStarOptions(parent_batch=bad)
+    for bad in (-1, 2.0, True):
+        with pytest.raises(ValueError, match="later_batch"):
+            RRTStarOptions(later_batch=bad)
+    assert RRTStarOptions(later_batch=0).later_batch == 0
     defaults = RRTStarOptions()
     assert defaults.range is None and defaults.max_iterations == 20000
     assert defaults.delay_collision_checks is True and defaults.parent_batch is None
+    assert defaults.later_batch is None
     assert all(not isinstance(f.default, list | dict | set) for f in dataclasses.fields(defaults))
     planner = RRTStar(make_space(), WallChecker(make_space()))
     assert planner.range == pytest.approx(0.2 * make_space().extent)
@@ -938,6 +943,36 @@ def test_parent_batch_from_the_options_else_the_checker(preferred, option, used)
     assert result.cost == reference.cost
 
 
+@pytest.mark.parametrize(("preferred", "option", "used"), [
+    (None, None, 2), (0, None, 0), (1, None, 1), (0, 3, 3), (None, 0, 0)])
+def test_later_batch_from_the_options_else_the_checker(preferred, option, used):
+    """The further calls' batch (once every checked edge collides): the options'
+    ``later_batch``, else the checker's ``preferred_later_batch``, else the parent batch
+    (2 here); 0 checks every unchecked candidate in one call. Fewer calls for more edges
+    than at 1, and the same tree whatever the batch."""
+    space = make_space()
+    checker = WallChecker(space)
+    if preferred is not None:
+        checker.preferred_later_batch = preferred
+    calls = counting_edges(checker)
+    planner, result = plan(checker, seed=1, max_iterations=300, parent_batch=2,
+                           later_batch=option)
+    assert planner.later_batch == used
+    reference_checker = WallChecker(space)
+    reference_calls = counting_edges(reference_checker)
+    reference_planner, reference = plan(reference_checker, seed=1, max_iterations=300,
+                                        parent_batch=2, later_batch=1)
+    if used != 1:
+        assert len(calls) < len(reference_calls)
+        assert sum(calls) > sum(reference_calls)
+    else:
+        assert calls == reference_calls
+    a, b = tree_snapshot(planner), tree_snapshot(reference_planner)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert result.cost == reference.cost
+
+
 def test_a_bad_preferred_parent_batch_is_refused():
     checker = WallChecker(make_space())
     checker.preferred_parent_batch = 0
@@ -951,3 +986,7 @@ def test_a_bad_preferred_parent_batch_is_refused():
     # a numpy integer is taken as the int it is
     assert RRTStar(make_space(), WallChecker(make_space()),
                    options=RRTStarOptions(parent_batch=np.int64(3))).parent_batch == 3
+    checker = WallChecker(make_space())
+    checker.preferred_later_batch = -1
+    with pytest.raises(ValueError, match="WallChecker.preferred_later_batch"):
+        RRTStar(make_space(), checker)

@@ -54,9 +54,12 @@ def test_each_checker_plans_with_its_own_parent_batch(problems):
     from highfive.planning import RRTStarOptions
 
     want = {"classical": 2, "cached": 2, "seed": 2, "cached-free": 4}
+    later = {"classical": 2, "cached": 2, "seed": 2, "cached-free": 0}  # 0: all the rest
     for name, problem in problems.items():
         assert problem.planner().parent_batch == want[name], name
+        assert problem.planner().later_batch == later[name], name
         assert problem.planner(RRTStarOptions(parent_batch=3)).parent_batch == 3
+        assert problem.planner(RRTStarOptions(later_batch=1)).later_batch == 1
 
 
 def test_a_checker_without_the_contract_is_not_one():

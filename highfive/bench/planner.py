@@ -143,6 +143,7 @@ def _first_solution_run(args, problem: Problem, name: str, goals, seed: int, fin
            "rejected_samples": res.rejected_samples,
            "proved_rejections": res.proved_rejections, "rewires": res.rewires,
            "tree_size": res.tree_size, "parent_batch": planner.parent_batch,
+           "later_batch": planner.later_batch,
            "cost": res.cost if res.solved else None,
            "classical_checks": res.checker_stats.get("classical_checks"),
            "cache_hits": res.checker_stats.get("cache_hits"),
@@ -190,9 +191,10 @@ def _planner_notes(problem: Problem) -> list[str]:
         "the paired runs alternates between seeds",
         "delayed checking hands each checker its own preferred_parent_batch of candidate "
         "parents per call (runs' parent_batch; the exact checker and the obstacle-only caches "
-        "2, the two-sided cache 4: what each is fastest with), which changes the edges "
-        "checked, not the tree of a checker with exact answers (seed's unsound regions "
-        "can change its tree)",
+        "2, the two-sided cache 4: what each is fastest with) and, once those all collide, "
+        "its preferred_later_batch per further call (runs' later_batch; 0: all the unchecked "
+        "candidates, the two-sided cache's), which changes the edges checked, not the tree "
+        "of a checker with exact answers (seed's unsound regions can change its tree)",
         "the planner first asks a checker that can prove collisions without Drake (the "
         "certified caches' proved_in_collision; with moving obstacles "
         "proved_in_static_collision, a collision with a static obstacle, at every time) about "

@@ -250,6 +250,14 @@ class CachedChecker:
         1.22 s at 2 on rooms, within 0.02 s on arch)."""
         return 4 if self.free_space else 2
 
+    @property
+    def preferred_later_batch(self) -> int:
+        """The candidate parents of each further call, once the first batch collided
+        (``EdgeChecker``): all of them (0) for the two-sided cache, whose edges cost
+        little beside a call, the parent batch for the obstacle-only caches
+        (`python experiments/variants.py later-batch S`)."""
+        return 0 if self.free_space else self.preferred_parent_batch
+
     def set_learning(self, enabled: bool) -> None:
         """Learn from exact answers (True) or keep the cache frozen (False)."""
         self.learn = bool(enabled)

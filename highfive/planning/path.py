@@ -49,7 +49,9 @@ class EdgeChecker(Protocol):
     ``preferred_parent_batch: int``, how many candidate parents the planner's delayed
     checking should hand over per call when its options do not say (an exact checker
     pays per edge, a cache mostly per call; with exact answers the tree is the same either
-    way).
+    way). ``preferred_later_batch: int``, the same for each further call once every edge
+    checked so far collides (0: all the unchecked candidates; without it, the parent
+    batch).
     """
 
     is_static: bool

@@ -25,8 +25,9 @@ the common case, the first call holds the edges of the ``parent_batch`` cheapest
 candidates, those of every neighbour that could be improved even at the lowest
 possible new cost (a superset of the rewiring candidates, so rewiring needs no call
 of its own) and the edges from the new configuration to every not-yet-connected
-goal within steering range; a further call checks the next ``parent_batch``
-candidates only when none of the checked ones is free. Both modes pick the
+goal within steering range; a further call checks the next ``later_batch``
+candidates (the checker's preference: the parent batch for an exact checker, all the
+rest for the two-sided cache) only when none of the checked ones is free. Both modes pick the
 cheapest free parent and rewire exactly the improving free neighbours, so they
 grow the same tree from the same random sequence (tested); the delayed one checks
 fewer edges. With ``delay_collision_checks`` False, every iteration hands the
@@ -88,10 +89,11 @@ _SAMPLE_BLOCK = 128  # uniform samples (and goal-bias draws) drawn from the rng 
 DEFAULT_PARENT_BATCH = 4
 
 
-def _check_parent_batch(value, what: str) -> int:
-    """``value`` as a parent batch (an int >= 1), else ValueError naming ``what``."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"{what} must be an integer >= 1, got {value!r}")
+def _check_parent_batch(value, what: str, least: int = 1) -> int:
+    """``value`` as a parent batch (an int >= ``least``), else ValueError naming
+    ``what``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:
+        raise ValueError(f"{what} must be an integer >= {least}, got {value!r}")
     return int(value)
 
 
@@ -149,6 +151,10 @@ class RRTStarOptions:
             :data:`DEFAULT_PARENT_BATCH`. It changes which edges are checked; for a
             checker with exact answers, not the tree (a learning checker whose regions
             are unsound, ``seed``, may answer differently after other checks).
+        later_batch: how many candidate parents each further call tests, once every
+            edge checked so far is in collision (0: all the unchecked ones). None
+            (the default): the checker's ``preferred_later_batch``, else the parent
+            batch. The same tree either way, as for ``parent_batch``.
     """
 
     max_iterations: int = 20000
@@ -162,6 +168,7 @@ class RRTStarOptions:
     goal_tolerance: float = 1e-6
     delay_collision_checks: bool = True
     parent_batch: int | None = None
+    later_batch: int | None = None
 
     def __post_init__(self) -> None:
         if self.rewire not in ("k_nearest", "radius"):
@@ -180,6 +187,8 @@ class RRTStarOptions:
             raise ValueError("goal_tolerance must be >= 0")
         if self.parent_batch is not None:
             _check_parent_batch(self.parent_batch, "parent_batch")
+        if self.later_batch is not None:
+            _check_parent_batch(self.later_batch, "later_batch", least=0)
 
 
 @dataclass
@@ -581,6 +590,16 @@ class RRTStar:
             self.parent_batch = _check_parent_batch(
                 getattr(checker, "preferred_parent_batch", DEFAULT_PARENT_BATCH),
                 f"{type(checker).__name__}.preferred_parent_batch")
+        # the further calls' batch (0: every unchecked candidate): the options', else the
+        # checker's (a cache whose edges cost little beside the call: all of them, since
+        # once the cheapest collided the rest mostly do too), else the first call's
+        if self.options.later_batch is not None:
+            self.later_batch = _check_parent_batch(self.options.later_batch,
+                                                   "RRTStarOptions.later_batch", least=0)
+        else:
+            self.later_batch = _check_parent_batch(
+                getattr(checker, "preferred_later_batch", self.parent_batch),
+                f"{type(checker).__name__}.preferred_later_batch", least=0)
         d = space.dimension
         self.k_rrt = self.options.rewire_factor * math.e * (1.0 + 1.0 / d)
         self.gamma_rrt = self.options.rewire_factor * (
@@ -933,6 +952,7 @@ class _PlanRun:
         self.tol = opts.goal_tolerance
         self.k_nearest_mode = opts.rewire == "k_nearest"
         self.parent_batch = planner.parent_batch
+        self.later_batch = planner.later_batch
         self.has_connected = False
         self._block_next = _SAMPLE_BLOCK  # position in the current block of pre-drawn samples
         self._biased = self._samples = np.empty(0)
@@ -1252,7 +1272,8 @@ class _PlanRun:
         """The cheapest near node with a free edge to ``x_new`` (``step.j``).
 
         Delayed checking walks the candidates cheapest first, checking the next
-        ``parent_batch`` unchecked ones whenever all checked so far collide.
+        ``later_batch`` unchecked ones (0: all of them) whenever all checked so far
+        collide.
 
         Returns:
             Whether there is such a node.
@@ -1273,7 +1294,9 @@ class _PlanRun:
                     step.j = int(order[pos])
                     return True
                 rest = order[pos:]
-                batch = rest[verdict[rest] < 0][:self.parent_batch]
+                batch = rest[verdict[rest] < 0]
+                if self.later_batch:
+                    batch = batch[:self.later_batch]
                 verdict[batch] = self._check_near(step, batch)
         if not verdict.any():
             return False
