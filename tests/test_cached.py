@@ -1045,6 +1045,8 @@ def test_proved_in_static_collision_holds_at_every_time(missions_scenario):
         assert got.sum() > 0.3 * always.sum()
         assert checker.stats["classical_checks"] == 0
         assert checker.stats["collision_proofs"] == got.sum()
+        assert checker.stats["cache_collision_hits"] == got.sum()
+        assert checker.stats["queries"] == len(Q)
         # with every obstacle at t = 0, some of those would have been proved
         assert any(checker.proved_in_collision(q, 0.0) for q in Q[by_moving])
         K = len(checker.bound.static)
@@ -1054,6 +1056,21 @@ def test_proved_in_static_collision_holds_at_every_time(missions_scenario):
         keep = full[2] < K
         assert (sorted(zip(*(a[keep].tolist() for a in full[:3]), strict=True))
                 == sorted(zip(*(a.tolist() for a in mine[:3]), strict=True)))
+        # an obstacle without a region polytope is no candidate, with or without moving
+        # obstacles (its flag read at its own index; no shipped scene has one, so one
+        # static obstacle is flagged here)
+        flagged = CachedChecker(scenario, free_space=True)
+        rows = flagged._obstacle_rows()
+        j = int(np.bincount(full[2][keep]).argmax())
+        valid = rows.valid.copy()
+        valid[j] = False
+        flagged._proof_rows = rows._replace(valid=valid)
+        full_j = flagged.collision_candidates(Q, 0.0)
+        mine_j = flagged.collision_candidates(Q, 0.0, static_only=True)
+        assert j not in full_j[2] and j not in mine_j[2]
+        keep_j = full_j[2] < K
+        assert (sorted(zip(*(a[keep_j].tolist() for a in full_j[:3]), strict=True))
+                == sorted(zip(*(a.tolist() for a in mine_j[:3]), strict=True)))
 
 
 def test_collision_candidates_results_outlive_the_next_call(rooms_scenario):

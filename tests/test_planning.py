@@ -249,18 +249,35 @@ def test_delayed_collision_checks_grow_the_same_tree(seed, kwargs):
     assert lazy_checker.edge_calls > eager_checker.edge_calls  # next batches were needed
 
 
-@pytest.mark.parametrize(("seed", "parent_batch"), [(1, 1), (3, 3)])
-def test_delayed_checks_in_moving_scenes_grow_the_same_tree(seed, parent_batch):
+@pytest.mark.parametrize(("seed", "parent_batch", "later_batch"),
+                         [(1, 1, None), (3, 3, None), (3, 2, 0)])
+def test_delayed_checks_in_moving_scenes_grow_the_same_tree(seed, parent_batch, later_batch):
     """With moving obstacles (no rewiring) delayed checking asks only for the parent,
     the cheapest free candidate, at the edges' times: the same tree and path as checking
     the whole near set, for fewer edges, with further calls where the first batch
-    collides."""
+    collides, each of at most ``later_batch`` edges (the parent batch; 0: all the rest
+    in one call)."""
     goals = np.stack([GOAL, np.array([2.0, -1.5, 0.5, 0.3, -0.2, 0.1, 3.0])])
     kwargs = {"velocity_limits": VMAX, "t_start": 1.0, "max_iterations": 600,
-              "goals": goals, "parent_batch": parent_batch, "seed": seed}
+              "goals": goals, "parent_batch": parent_batch, "seed": seed,
+              "later_batch": later_batch}
     eager_checker, lazy_checker = LateWallChecker(make_space()), LateWallChecker(make_space())
+    near_calls = []  # edges per call into one configuration (the parent's candidates)
+    inner = lazy_checker.are_edges_free
+
+    def recording(A, B, t_a=0.0, t_b=None):
+        B2 = np.atleast_2d(B)
+        if not np.any(B2 - B2[0]):
+            near_calls.append(len(B2))
+        return inner(A, B, t_a, t_b)
+
+    lazy_checker.are_edges_free = recording
     eager_planner, eager = plan(eager_checker, delay_collision_checks=False, **kwargs)
     lazy_planner, lazy = plan(lazy_checker, delay_collision_checks=True, **kwargs)
+    if later_batch is None:
+        assert max(near_calls) == parent_batch
+    else:  # the rest at once: a further call larger than the first batch
+        assert max(near_calls) > parent_batch
     a, b = tree_snapshot(eager_planner), tree_snapshot(lazy_planner)
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
