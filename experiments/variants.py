@@ -7,6 +7,7 @@
     python experiments/variants.py merge-keys               (pending merges at 2048 .. 32768)
     python experiments/variants.py residue [SCENARIO]       (Drake's residue calls replayed)
     python experiments/variants.py nearest-first [SCENARIO] (the static bound's visit order)
+    python experiments/variants.py lever-arms [SCENARIO]    (certificates' reach, simulated)
 
 ``stride``, ``parent-batch``: 10 first-solution plans of mission 0 (planner seeds 0..9, a
 fresh checker each) per variant, two rounds in alternating order; prints the planning time
@@ -23,6 +24,14 @@ residue calls of 3 ``cached-free`` plans, their time inside the plans, then repl
 (per call, and per configuration, free and colliding). ``nearest-first``: the narrow-phase
 tests per probe of the static bound's branch and bound over 3 000 probes of 3 plans, in
 index order (the kernel's) and nearest box first, and how many bounds would differ.
+``lever-arms``: how far a certificate would reach along an edge with lever arms taken at
+its centre instead of ``LEVER_ARMS``' bounds over every configuration (moving the joints
+base first, joint j turns body k about an axis whose distance to k's capsule is the one
+at the centre: the chain between them has not moved yet), over 3 000 RRT-like edges
+between free configurations of the scenario (seed 0) whose first end is proved free by
+the compiled bounds: the reach (the largest step along the edge's direction inside the
+certificate) of both, their ratio's quartiles, the mean of 1/reach (probes per length)
+and which constraint binds.
 
 A developer's tool, not part of the package; timings are of this machine, read them within
 one run.
@@ -141,6 +150,62 @@ def later_batch(scenario: str, rounds: int = 8) -> None:
     for lb in variants:
         print(f"{scenario} cached-free later_batch {lb}: median {np.median(times[lb]):.3f} s "
               f"({', '.join(f'{t:.3f}' for t in times[lb])})")
+
+
+def lever_arms(scenario: str, edges: int = 3000) -> None:
+    from highfive.bench.common import rrt_like_edges
+    from highfive.collision.bounds import CAPSULE_RADIUS, compiled_segments, pair_weights
+    from highfive.collision.ckernels import certify_bounds
+    from highfive.collision.kinematics import JOINT_FRAME, LEVER_ARMS
+    from highfive.planning.rrt_star import default_steering_range
+    from highfive.robot.model import BODY_LAST_JOINT, BODY_NAMES, dh_frames
+
+    problem = load_problem(scenario, 0, "classical")
+    space, rng = problem.space, np.random.default_rng(0)
+    train = space.sample(rng, 20000)
+    pool = train[problem.exact.are_configs_free(train)]
+    A, B = rrt_like_edges(space, rng, pool, edges, default_steering_range(space))
+    checker = problem.new_checker("cached-free")
+    env, _, self_, proved = certify_bounds(checker._pass_scene(), A, np.zeros(len(A)))
+    pairs = checker.cache.robot_pairs
+    P0, P1 = compiled_segments(A)
+    names = [*BODY_NAMES, *(f"pair {a}-{b}" for a, b in pairs), "pi/2 cap", "pi/2 cap"]
+    margin, ratios, inv, binds = 1e-6, [], [], Counter()
+    for i in np.flatnonzero(proved):
+        dq = B[i] - A[i]
+        for j in np.flatnonzero(space.continuous):
+            dq[j] = (dq[j] + np.pi) % (2 * np.pi) - np.pi
+        u = np.abs(dq) / np.linalg.norm(dq)
+        frames = dh_frames(A[i])
+        local = LEVER_ARMS.copy()
+        for k, body in enumerate(BODY_NAMES):
+            if body in ("base", "column"):
+                continue  # centred on the yaw axis: the same either way
+            for j in range(2, BODY_LAST_JOINT[body] + 1):
+                if body == "hand" and j == 6:
+                    continue  # the hand's own axis
+                o, z = frames[JOINT_FRAME[j]][:3, 3], frames[JOINT_FRAME[j]][:3, 2]
+                far = max(np.linalg.norm(v - (v @ z) * z) for v in (P0[i, k] - o, P1[i, k] - o))
+                local[j, k] = far + CAPSULE_RADIUS[k]
+        caps = [np.pi / 2 / u[j] if u[j] > 0 else np.inf for j in (2, 6)]
+        reach = []
+        for R in (LEVER_ARMS, local):
+            steps = np.concatenate([(env[i] - margin) / np.maximum(u @ R, 1e-300),
+                                    (self_[i] - margin) / np.maximum(
+                                        u @ pair_weights(pairs, R), 1e-300), caps])
+            reach.append(steps.min())
+            if R is LEVER_ARMS:
+                binds[names[int(steps.argmin())]] += 1
+        ratios.append(reach[1] / reach[0])
+        inv.append((1 / reach[0], 1 / reach[1]))
+    r, inv = np.array(ratios), np.array(inv)
+    q1, q2, q3 = np.percentile(r, [25, 50, 75])
+    print(f"{scenario}: {len(r)} edges from proved ends; reach at the centre's lever arms "
+          f"over the global ones: quartiles {q1:.3f} {q2:.3f} {q3:.3f}, mean {r.mean():.3f}; "
+          f"probes per length (mean 1/reach) {inv[:, 1].mean() / inv[:, 0].mean():.3f} of "
+          f"today's")
+    print("binding constraint (global lever arms):",
+          ", ".join(f"{k} {v}" for k, v in binds.most_common()))
 
 
 def merge_keys() -> None:
@@ -284,14 +349,15 @@ def nearest_first(scenario: str) -> None:
 
 def main(argv: list[str]) -> int:
     if not argv or argv[0] not in ("stride", "parent-batch", "later-batch", "merge-keys",
-                                   "residue", "nearest-first"):
+                                   "residue", "nearest-first", "lever-arms"):
         print(__doc__.split("\n\n")[1], file=sys.stderr)
         return 2
     scenario = argv[1] if len(argv) > 1 else "rooms"
     {"stride": lambda: stride(scenario), "parent-batch": lambda: parent_batch(scenario),
      "later-batch": lambda: later_batch(scenario),
      "merge-keys": merge_keys, "residue": lambda: residue(scenario),
-     "nearest-first": lambda: nearest_first(scenario)}[argv[0]]()
+     "nearest-first": lambda: nearest_first(scenario),
+     "lever-arms": lambda: lever_arms(scenario)}[argv[0]]()
     return 0
 
 
