@@ -219,6 +219,19 @@ def tree_snapshot(planner: RRTStar) -> dict:
             "time": tree.time.copy(), "goal": tree.goal.copy()}
 
 
+def assert_same_search(eager_planner, eager, lazy_planner, lazy) -> None:
+    """Two solved runs grew the same tree and path, with the same rewires, rejections
+    and tree size."""
+    a, b = tree_snapshot(eager_planner), tree_snapshot(lazy_planner)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert eager.status is lazy.status is PlannerStatus.SOLVED
+    np.testing.assert_array_equal(eager.path, lazy.path)
+    assert eager.cost == lazy.cost and eager.goal_index == lazy.goal_index
+    assert (eager.rewires, eager.rejected_samples, eager.tree_size) == (
+        lazy.rewires, lazy.rejected_samples, lazy.tree_size)
+
+
 @pytest.mark.parametrize(("seed", "kwargs"), [
     (1, {}),
     (2, {"goals": np.stack([GOAL, np.array([2.0, -1.5, 0.5, 0.3, -0.2, 0.1, 3.0])])}),
@@ -232,14 +245,7 @@ def test_delayed_collision_checks_grow_the_same_tree(seed, kwargs):
     eager_checker, lazy_checker = WallChecker(make_space()), WallChecker(make_space())
     eager_planner, eager = plan(eager_checker, seed=seed, delay_collision_checks=False, **kwargs)
     lazy_planner, lazy = plan(lazy_checker, seed=seed, delay_collision_checks=True, **kwargs)
-    a, b = tree_snapshot(eager_planner), tree_snapshot(lazy_planner)
-    for key in a:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    assert eager.status is lazy.status is PlannerStatus.SOLVED
-    np.testing.assert_array_equal(eager.path, lazy.path)
-    assert eager.cost == lazy.cost and eager.goal_index == lazy.goal_index
-    assert (eager.rewires, eager.rejected_samples, eager.tree_size) == (
-        lazy.rewires, lazy.rejected_samples, lazy.tree_size)
+    assert_same_search(eager_planner, eager, lazy_planner, lazy)
     assert eager.rewires > 0 and eager.rejected_samples > 0  # both code paths exercised
     assert [h[1:] for h in eager.best_cost_history] == [h[1:] for h in lazy.best_cost_history]
     assert_tree_consistent(lazy_planner, velocity_limits=kwargs.get("velocity_limits"))
@@ -278,15 +284,8 @@ def test_delayed_checks_in_moving_scenes_grow_the_same_tree(seed, parent_batch, 
         assert max(near_calls) == parent_batch
     else:  # the rest at once: a further call larger than the first batch
         assert max(near_calls) > parent_batch
-    a, b = tree_snapshot(eager_planner), tree_snapshot(lazy_planner)
-    for key in a:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    assert eager.status is lazy.status is PlannerStatus.SOLVED
-    np.testing.assert_array_equal(eager.path, lazy.path)
-    assert eager.cost == lazy.cost and eager.goal_index == lazy.goal_index
-    assert (eager.rejected_samples, eager.tree_size) == (lazy.rejected_samples,
-                                                         lazy.tree_size)
-    assert eager.rejected_samples > 0 and eager.rewires == lazy.rewires == 0
+    assert_same_search(eager_planner, eager, lazy_planner, lazy)
+    assert eager.rejected_samples > 0 and eager.rewires == 0
     assert_tree_consistent(lazy_planner, velocity_limits=VMAX)
     assert lazy_checker.classical_checks < 0.9 * eager_checker.classical_checks
     assert lazy_checker.edge_calls > eager_checker.edge_calls  # next batches were needed
@@ -362,15 +361,12 @@ class ProvingWallChecker(WallChecker):
         return super().are_edges_free(A, B, t_a, t_b)
 
 
-@pytest.mark.parametrize("delay", [True, False])
-def test_new_configurations_proved_in_collision_are_rejected_without_edge_checks(delay):
-    """A checker's proof that the new configuration collides rejects the iteration before
-    any edge is checked, and the tree is the one the edge checks alone grow (every
-    candidate edge ends at that configuration, so all of them collide)."""
-    ref_checker = WallChecker(make_space())
-    ref, ref_result = plan(ref_checker, seed=3, max_iterations=800, delay_collision_checks=delay)
-    checker = ProvingWallChecker(make_space())
-    got, result = plan(checker, seed=3, max_iterations=800, delay_collision_checks=delay)
+def assert_proofs_keep_the_tree(ref_checker, checker, **kwargs) -> None:
+    """``checker`` (with collision proofs) grows ``ref_checker``'s tree (without them)
+    from the same ``plan(**kwargs)``, asked and proving, with no edge into a proved
+    configuration and fewer exact checks."""
+    ref, ref_result = plan(ref_checker, **kwargs)
+    got, result = plan(checker, **kwargs)
     a, b = tree_snapshot(ref), tree_snapshot(got)
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
@@ -381,6 +377,17 @@ def test_new_configurations_proved_in_collision_are_rejected_without_edge_checks
     # no edge ends at a proved configuration: those iterations made no edge call
     assert checker.edges_into_proved == 0
     assert checker.classical_checks < ref_checker.classical_checks
+
+
+@pytest.mark.parametrize("delay", [True, False])
+def test_new_configurations_proved_in_collision_are_rejected_without_edge_checks(delay):
+    """A checker's proof that the new configuration collides rejects the iteration before
+    any edge is checked, and the tree is the one the edge checks alone grow (every
+    candidate edge ends at that configuration, so all of them collide)."""
+    ref_checker = WallChecker(make_space())
+    checker = ProvingWallChecker(make_space())
+    assert_proofs_keep_the_tree(ref_checker, checker, seed=3, max_iterations=800,
+                                delay_collision_checks=delay)
 
 def test_a_goal_snapped_onto_is_not_asked_to_be_proved():
     """Goals are free (checked before the search): a new configuration that is a goal is
@@ -451,18 +458,10 @@ def test_static_collision_proofs_reject_new_configurations_in_moving_scenes():
     at every time) about each new configuration: a proved one is rejected with no edge
     check, and the tree is the one the edge checks alone grow."""
     ref_checker = LateWallChecker(make_space())
-    ref, ref_result = plan(ref_checker, velocity_limits=VMAX, seed=1, max_iterations=400)
     checker = StaticProvingChecker(make_space())
-    got, result = plan(checker, velocity_limits=VMAX, seed=1, max_iterations=400)
-    a, b = tree_snapshot(ref), tree_snapshot(got)
-    for key in a:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    assert result.iterations == ref_result.iterations
-    assert result.rejected_samples == ref_result.rejected_samples
-    assert checker.asked > 0 and result.proved_rejections == checker.proved > 0
-    assert ref_result.proved_rejections == 0
-    assert checker.edges_into_proved == 0 < ref_checker.edges_into_proved
-    assert checker.classical_checks < ref_checker.classical_checks
+    assert_proofs_keep_the_tree(ref_checker, checker, velocity_limits=VMAX, seed=1,
+                                max_iterations=400)
+    assert ref_checker.edges_into_proved > 0
 
 
 def test_a_wrong_collision_proof_changes_the_tree():
@@ -929,6 +928,27 @@ def counting_edges(checker) -> list[int]:
     return calls
 
 
+def _batched_runs(attr: str, preferred, kwargs: dict, reference_kwargs: dict):
+    """A run with the checker's ``attr`` set to ``preferred`` (None: unset) and the
+    options ``kwargs``, and a reference run with ``reference_kwargs``, from the same seed;
+    asserts the same tree and cost. Returns the planner and both runs' edges per call."""
+    space = make_space()
+    checker = WallChecker(space)
+    if preferred is not None:
+        setattr(checker, attr, preferred)
+    calls = counting_edges(checker)
+    planner, result = plan(checker, seed=1, max_iterations=300, **kwargs)
+    reference_checker = WallChecker(space)
+    reference_calls = counting_edges(reference_checker)
+    reference_planner, reference = plan(reference_checker, seed=1, max_iterations=300,
+                                        **reference_kwargs)
+    a, b = tree_snapshot(planner), tree_snapshot(reference_planner)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert result.cost == reference.cost
+    return planner, calls, reference_calls
+
+
 @pytest.mark.parametrize(("preferred", "option", "used"), [
     (None, None, 4), (1, None, 1), (3, None, 3), (3, 2, 2), (None, 5, 5)])
 def test_parent_batch_from_the_options_else_the_checker(preferred, option, used):
@@ -936,28 +956,16 @@ def test_parent_batch_from_the_options_else_the_checker(preferred, option, used)
     ``preferred_parent_batch``, else 4. The first checker call of an iteration holds that
     many candidate parents (plus rewiring candidates and goal edges), and the tree is the
     same whatever the batch."""
-    space = make_space()
-    checker = WallChecker(space)
-    if preferred is not None:
-        checker.preferred_parent_batch = preferred
-    calls = counting_edges(checker)
-    planner, result = plan(checker, seed=1, max_iterations=300, parent_batch=option)
+    planner, calls, reference_calls = _batched_runs(
+        "preferred_parent_batch", preferred, {"parent_batch": option}, {"parent_batch": 1})
     assert planner.parent_batch == used
     # the batch is what the run used: against a run at 1, more edges in fewer calls
     # (more candidate parents per call, fewer follow-up calls)
-    reference_checker = WallChecker(space)
-    reference_calls = counting_edges(reference_checker)
-    reference_planner, reference = plan(reference_checker, seed=1, max_iterations=300,
-                                        parent_batch=1)
     if used > 1:
         assert len(calls) < len(reference_calls)
         assert sum(calls) > sum(reference_calls)
     else:
         assert calls == reference_calls
-    a, b = tree_snapshot(planner), tree_snapshot(reference_planner)
-    for key in a:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    assert result.cost == reference.cost
 
 
 @pytest.mark.parametrize(("preferred", "option", "used"), [
@@ -967,27 +975,15 @@ def test_later_batch_from_the_options_else_the_checker(preferred, option, used):
     ``later_batch``, else the checker's ``preferred_later_batch``, else the parent batch
     (2 here); 0 checks every unchecked candidate in one call. Fewer calls for more edges
     than at 1, and the same tree whatever the batch."""
-    space = make_space()
-    checker = WallChecker(space)
-    if preferred is not None:
-        checker.preferred_later_batch = preferred
-    calls = counting_edges(checker)
-    planner, result = plan(checker, seed=1, max_iterations=300, parent_batch=2,
-                           later_batch=option)
+    planner, calls, reference_calls = _batched_runs(
+        "preferred_later_batch", preferred, {"parent_batch": 2, "later_batch": option},
+        {"parent_batch": 2, "later_batch": 1})
     assert planner.later_batch == used
-    reference_checker = WallChecker(space)
-    reference_calls = counting_edges(reference_checker)
-    reference_planner, reference = plan(reference_checker, seed=1, max_iterations=300,
-                                        parent_batch=2, later_batch=1)
     if used != 1:
         assert len(calls) < len(reference_calls)
         assert sum(calls) > sum(reference_calls)
     else:
         assert calls == reference_calls
-    a, b = tree_snapshot(planner), tree_snapshot(reference_planner)
-    for key in a:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    assert result.cost == reference.cost
 
 
 def test_a_bad_preferred_parent_batch_is_refused():
