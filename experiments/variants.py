@@ -31,7 +31,9 @@ at the centre: the chain between them has not moved yet), over 3 000 RRT-like ed
 between free configurations of the scenario (seed 0) whose first end is proved free by
 the compiled bounds: the reach (the largest step along the edge's direction inside the
 certificate) of both, their ratio's quartiles, the mean of 1/reach (probes per length)
-and which constraint binds.
+and which constraint binds; and the same with the base-upper arm pair's clearance raised
+to its smallest over the shoulder's range plus the shoulder's lever arm times the way to
+its nearer limit (the pair cannot touch within the limits).
 
 A developer's tool, not part of the package; timings are of this machine, read them within
 one run.
@@ -171,6 +173,17 @@ def lever_arms(scenario: str, edges: int = 3000) -> None:
     P0, P1 = compiled_segments(A)
     names = [*BODY_NAMES, *(f"pair {a}-{b}" for a, b in pairs), "pi/2 cap", "pi/2 cap"]
     margin, ratios, inv, binds = 1e-6, [], [], Counter()
+    # the base-upper arm pair: only q4 moves one relative to the other; its smallest
+    # clearance over q4's range (a 40 001-point grid, less the most the pair can close
+    # between grid points) lets a certificate raise its clearance by the way to the limit
+    p02, w02 = pairs.index((0, 2)), LEVER_ARMS[3, 2]
+    lo4, hi4 = space.lower[3], space.upper[3]
+    grid = np.zeros((40001, 7))
+    grid[:, 0] = 100.0  # far from every obstacle
+    grid[:, 3] = np.linspace(lo4, hi4, len(grid))
+    floor = certify_bounds(checker._pass_scene(), grid, np.zeros(len(grid)))[2][:, p02].min()
+    floor -= w02 * (grid[1, 3] - grid[0, 3]) / 2
+    global_pairs = pair_weights(pairs, LEVER_ARMS)
     for i in np.flatnonzero(proved):
         dq = B[i] - A[i]
         for j in np.flatnonzero(space.continuous):
@@ -188,22 +201,28 @@ def lever_arms(scenario: str, edges: int = 3000) -> None:
                 far = max(np.linalg.norm(v - (v @ z) * z) for v in (P0[i, k] - o, P1[i, k] - o))
                 local[j, k] = far + CAPSULE_RADIUS[k]
         caps = [np.pi / 2 / u[j] if u[j] > 0 else np.inf for j in (2, 6)]
+        raised = self_[i].copy()
+        raised[p02] = max(raised[p02], floor + w02 * min(A[i, 3] - lo4, hi4 - A[i, 3]))
         reach = []
-        for R in (LEVER_ARMS, local):
+        for R, W, d_self in ((LEVER_ARMS, global_pairs, self_[i]),
+                             (local, pair_weights(pairs, local), self_[i]),
+                             (LEVER_ARMS, global_pairs, raised)):
             steps = np.concatenate([(env[i] - margin) / np.maximum(u @ R, 1e-300),
-                                    (self_[i] - margin) / np.maximum(
-                                        u @ pair_weights(pairs, R), 1e-300), caps])
+                                    (d_self - margin) / np.maximum(u @ W, 1e-300), caps])
             reach.append(steps.min())
-            if R is LEVER_ARMS:
+            if len(reach) == 1:  # today's certificate
                 binds[names[int(steps.argmin())]] += 1
         ratios.append(reach[1] / reach[0])
-        inv.append((1 / reach[0], 1 / reach[1]))
+        inv.append([1 / x for x in reach])
     r, inv = np.array(ratios), np.array(inv)
     q1, q2, q3 = np.percentile(r, [25, 50, 75])
     print(f"{scenario}: {len(r)} edges from proved ends; reach at the centre's lever arms "
           f"over the global ones: quartiles {q1:.3f} {q2:.3f} {q3:.3f}, mean {r.mean():.3f}; "
           f"probes per length (mean 1/reach) {inv[:, 1].mean() / inv[:, 0].mean():.3f} of "
           f"today's")
+    print(f"the base-upper arm pair at least {floor:.4f} m apart over q4's range; its "
+          f"clearance raised by the way to the limit: probes per length "
+          f"{inv[:, 2].mean() / inv[:, 0].mean():.3f} of today's")
     print("binding constraint (global lever arms):",
           ", ".join(f"{k} {v}" for k, v in binds.most_common()))
 

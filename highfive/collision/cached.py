@@ -790,14 +790,7 @@ class CachedChecker:
         and always where the checker does not :attr:`proves` (the ``seed`` regions are
         not sound). The planner asks it about each new configuration of a static scene
         before checking the edges that end there."""
-        if not self.proves:
-            return False
-        self._queries += 1
-        proved, _ = self.prove_collisions(np.asarray(q, dtype=float).reshape(1, -1), t)
-        if proved[0]:
-            self._hits += 1
-            return True
-        return False
+        return self._proved_one(q, t, static_only=False)
 
     def proved_in_static_collision(self, q) -> bool:
         """Whether q is proved in collision with an obstacle that does not move, so at
@@ -806,11 +799,16 @@ class CachedChecker:
         planner asks it about each new configuration of a scene with moving obstacles,
         where the new node's time depends on the parent it gets: every candidate edge
         ends at q, whatever its time."""
+        return self._proved_one(q, 0.0, static_only=True)
+
+    def _proved_one(self, q, t: float, *, static_only: bool) -> bool:
+        """One configuration's :meth:`prove_collisions`, counted as a query (and a hit
+        when proved)."""
         if not self.proves:
             return False
         self._queries += 1
-        proved, _ = self.prove_collisions(np.asarray(q, dtype=float).reshape(1, -1), 0.0,
-                                          static_only=True)
+        proved, _ = self.prove_collisions(np.asarray(q, dtype=float).reshape(1, -1), t,
+                                          static_only=static_only)
         if proved[0]:
             self._hits += 1
             return True

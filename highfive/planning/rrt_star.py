@@ -1245,7 +1245,7 @@ class _PlanRun:
             # delayed: the parent_batch cheapest candidates (no rewiring); otherwise all
             pos = (np.sort(step.order[:self.parent_batch]) if self.delayed
                    else np.arange(len(near)))
-            return self._timed_near(step, pos)
+            return self._near_edges(step, pos)
         # delayed: the sorted union of the parent_batch cheapest candidates and the
         # neighbours the new node improves even at its lowest possible cost (lowest +
         # d_near < cost_near - _IMPROVEMENT); otherwise the whole near set (near_set)
@@ -1447,25 +1447,23 @@ class _PlanRun:
             return np.asarray(self.checker.are_edges_free(edges.A, edges.B, edges.t_a,
                                                           edges.t_b), dtype=bool)
 
-    def _timed_near(self, step: _Step, positions: np.ndarray) -> _EdgeBatch:
-        """The edges ``near[positions] -> x_new`` at their times (moving obstacles): from
-        each node's time, for the time the joint speed limits take."""
+    def _near_edges(self, step: _Step, positions: np.ndarray) -> _EdgeBatch:
+        """The edges ``near[positions] -> x_new``: at the start time in a static scene;
+        with moving obstacles from each node's time, for the time the joint speed
+        limits take."""
         rows = step.near[positions]
         A = self.tree._nodes[rows]
-        t_a = self.tree._time[rows]
-        t_b = t_a + self.planner._durations(A, step.x_new)
         B = np.empty_like(A)
         B[:] = step.x_new
-        return _EdgeBatch(A, B, t_a, t_b, near=positions)
+        if self.static:
+            return _EdgeBatch(A, B, self.t_start, self.t_start, near=positions)
+        t_a = self.tree._time[rows]
+        return _EdgeBatch(A, B, t_a, t_a + self.planner._durations(A, step.x_new),
+                          near=positions)
 
     def _check_near(self, step: _Step, positions: np.ndarray) -> np.ndarray:
         """Check the edges ``near[positions] -> x_new`` in one call."""
-        if not self.static:
-            return self.check(self._timed_near(step, positions))
-        A = self.tree._nodes[step.near[positions]]
-        B = np.empty_like(A)
-        B[:] = step.x_new
-        return self.check(_EdgeBatch(A, B, self.t_start, self.t_start, near=positions))
+        return self.check(self._near_edges(step, positions))
 
     def _attach_goals(self, node: int, targets: np.ndarray, d_goals: np.ndarray) -> None:
         """Add the goals ``targets`` (free edges from ``node``) as children of ``node``."""
